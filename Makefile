@@ -1,0 +1,48 @@
+# ExoRehab: two commands set up a fresh machine.
+#   make run   - install what is needed, migrate the embedded SQLite database, seed the demo login, serve
+#   make test  - the whole suite
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+STAMP := $(VENV)/.installed
+HOST ?= 127.0.0.1
+PORT ?= 8000
+
+.PHONY: install run test bench lint clean frontend system-deps
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+
+$(STAMP): pyproject.toml | $(VENV)/bin/python
+	$(PIP) install -q -e '.[dev]'
+	touch $(STAMP)
+
+# System packages the suite needs (Chromium for the browser tests). Skipped when already present.
+system-deps:
+	@bash scripts/system-deps.sh
+
+frontend:
+	@if [ -f frontend/package.json ]; then bash scripts/build-frontend.sh; fi
+
+install: $(STAMP) system-deps frontend
+	@mkdir -p var
+
+run: install
+	$(VENV)/bin/exo db upgrade
+	$(VENV)/bin/exo demo
+	$(VENV)/bin/exo serve --host $(HOST) --port $(PORT)
+
+test: install
+	$(PY) -m pytest -q
+
+bench: install
+	$(VENV)/bin/exo bench
+
+lint: install
+	$(VENV)/bin/ruff check backend sim controllers tests benchmarks
+
+clean:
+	rm -rf $(VENV) var frontend/dist frontend/node_modules

@@ -1,0 +1,1 @@
+"""ExoRehab service: FastAPI app, database, session runtime, hardware bridge client, CLI."""

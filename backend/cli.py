@@ -1,0 +1,40 @@
+"""The `exo` command line. Each sub-command lives in the module that owns it and registers itself here."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# module path -> it defines register(subparsers). Order is the order of `exo --help`.
+COMMAND_MODULES = [
+    "backend.cli_service",   # serve, db upgrade, user create, demo
+    "sim.cli",               # simulate
+    "benchmarks.cli",        # bench
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="exo", description="ExoRehab exoskeleton rehabilitation platform")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a part not built yet; real import errors inside it still raise
+            if exc.name != name:
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

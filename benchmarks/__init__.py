@@ -1,0 +1,1 @@
+"""Reproductions of the seeds' experiments and speed measurements (run by `exo bench`)."""
