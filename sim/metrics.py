@@ -1,0 +1,671 @@
+"""Outcome metrics of a training session or an offline run: what a therapist takes away.
+
+Pure numpy. Must not import `backend`, MuJoCo or anything with I/O: the scenario runner, the session runtime
+(when a session stops) and the report all call the same functions, so the numbers agree everywhere.
+
+Entry point: `compute_session_metrics(samples, events, dt) -> dict`, JSON-safe (no NaN/Inf: a metric that
+cannot be computed is `None` and `unavailable[name]` says why). Every metric is described in `METRICS`
+(definition, unit as a UCUM code, source); the FHIR export and the report read their labels and units there.
+
+Samples (a dict of arrays, N samples at period dt; keys in `SAMPLE_KEYS`, aliases accepted, a vector signal may
+also come as columns `name_0, name_1, ...`):
+    t_s        (N,)      s       plant time (default: arange(N) * dt)
+    q          (N, dof)  rad     measured joint angles
+    q_ref      (N, dof)  rad     joint reference (alias q_d: the desired angle the controller tracks)
+    qdot       (N, dof)  rad/s   joint speeds (default: numerical derivative of q)
+    x_ee       (N, 3)    m       hand (end point), world frame
+    x0         (N, 3)    m       point of the reference path nearest the hand (DESIGN: X0)
+    s_m        (N,)      m       arc length of X0 along the reference path
+    tau_h      (N, dof)  N m     interaction torque as measured (the patient's torque on the robot)
+    tau_robot  (N, dof)  N m     joint torque the actuators apply (alias tau_act)
+
+Events: a list of dicts with a kind (`kind`/`type`), a time in plant seconds (`t_s`) and optional `data`.
+Game events are recognised by kind: a kind containing "spawn" (a ball appears; `data.position_m` (3,) m if
+known), "touch" (the ball was touched), "miss"/"expire"/"timeout" (the ball was given up); a ball is
+identified by `data.ball` / `ball_id` / `index` when present, else they pair in order. Kinds starting with
+"safety" are listed in `safety_events`.
+
+Smoothness is computed on the hand speed profile |v(t)|, v the derivative of x_ee low-passed with a zero-phase
+2nd-order Butterworth response (|H|^2, i.e. the 4th-order forward-backward filter) at `SMOOTH_CUTOFF_HZ`, then
+resampled at `SMOOTH_RATE_HZ` (SPARC only looks below 10 Hz), and trimmed to the movement: from the first to
+the last sample faster than 0.2 % of the peak speed (rest at either end would only inflate LDLJ's T^3). The
+session-level values cover the whole session; `balls[i]` holds them per reach (spawn to touch).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+METRICS_VERSION = 1
+
+SMOOTH_CUTOFF_HZ = 10.0     # low-pass of hand position/velocity before smoothness and path length
+SMOOTH_RATE_HZ = 100.0      # resampling rate of the speed profile for SPARC/LDLJ/peaks
+ONSET_FRACTION = 0.05       # movement onset: approach speed above 5 % of the segment's peak speed
+ONSET_FLOOR_M_S = 0.005     # ... and above this absolute floor (sensor noise)
+REST_FRACTION = 0.002       # smoothness window: first to last sample above 0.2 % of peak speed
+PEAK_PROMINENCE = 0.05      # a speed peak must stand this fraction of the peak speed above its valleys
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """What one metric means. `unit` is a UCUM code (http://unitsofmeasure.org)."""
+
+    label: str
+    unit: str
+    definition: str
+    source: str
+    per_joint: bool = False
+
+
+METRICS: dict[str, MetricInfo] = {
+    "duration_s": MetricInfo("Duration", "s", "t_s[-1] - t_s[0] of the samples on record.", "-"),
+    "rmse_deg": MetricInfo(
+        "Joint tracking RMSE", "deg",
+        "Per joint sqrt(mean((q - q_ref)^2)) over all samples, q_ref the joint reference the controller tracks.",
+        "Seed 000 Table 3 (tracking RMSE)", per_joint=True),
+    "max_abs_error_deg": MetricInfo(
+        "Joint tracking max |error|", "deg", "Per joint max |q - q_ref|.", "Seed 000 section 4", per_joint=True),
+    "path_rmse_m": MetricInfo(
+        "Path RMSE", "m", "sqrt(mean(|X - X0|^2)), X the hand, X0 the nearest point of the reference path.",
+        "Seed 001 section 3.2 (deviation from the reference path)"),
+    "max_path_deviation_m": MetricInfo(
+        "Max path deviation", "m", "max |X - X0| (DESIGN section 4).", "Seed 001 Fig. 11/12"),
+    "progress_m": MetricInfo(
+        "Progress along the path", "m",
+        "Signed arc length along the reference path from X0 at the start to X0 at the end: s[-1] - s[0].",
+        "DESIGN section 4"),
+    "hand_path_length_m": MetricInfo(
+        "Hand path length", "m", "Sum of |dX| of the low-passed hand position.", "-"),
+    "path_length_ratio": MetricInfo(
+        "Path length ratio", "1",
+        "Hand path length over the length of the reference path travelled by X0 (1 = the hand moved exactly "
+        "along the path; larger = detours). Without X0: over the straight-line distance start-end.",
+        "Path length ratio / linearity, e.g. Rohrer et al. 2002, J Neurosci 22:8297; Balasubramanian 2015"),
+    "sparc": MetricInfo(
+        "SPARC (spectral arc length)", "1",
+        "Negative arc length of the normalised Fourier magnitude spectrum of the speed profile, between 0 Hz "
+        "and the adaptive cut-off: the last frequency below 10 Hz where the magnitude is >= 0.05 of its peak; "
+        "zero-padded 4 extra powers of two. Closer to 0 = smoother (minimum-jerk reach about -1.6).",
+        "Balasubramanian, Melendez-Calderon, Roby-Brami, Burdet 2015, J NeuroEng Rehabil 12:112"),
+    "ldlj": MetricInfo(
+        "LDLJ (log dimensionless jerk)", "1",
+        "Velocity form: -ln( (T^3 / v_peak^2) * integral |d^2 v/dt^2|^2 dt ), T the duration, v the hand "
+        "velocity, v_peak max |v|. Closer to 0 = smoother (minimum-jerk reach: -ln(720/1.875^2) = -5.32).",
+        "Hogan & Sternad 2009, J Mot Behav 41:529; Balasubramanian et al. 2015 (velocity-based form)"),
+    "speed_peaks": MetricInfo(
+        "Number of speed peaks", "1",
+        "Local maxima of the hand speed standing at least 5 % of the peak speed above the valleys on both "
+        "sides (a minimum-jerk reach has 1; submovements and hesitations add peaks).",
+        "Rohrer et al. 2002; Balasubramanian et al. 2012 IEEE TBME 59:2126"),
+    "peak_speed_m_s": MetricInfo("Peak hand speed", "m/s", "max |v| of the low-passed hand velocity.", "-"),
+    "mean_speed_m_s": MetricInfo("Mean hand speed", "m/s", "mean |v| of the low-passed hand velocity.", "-"),
+    "rom_deg": MetricInfo(
+        "Range of motion", "deg", "Per joint max(q) - min(q) over the session.", "-", per_joint=True),
+    "balls_spawned": MetricInfo("Balls shown", "1", "Number of ball spawn events.", "Seed 001 section 3 game"),
+    "balls_touched": MetricInfo("Balls touched", "1", "Number of balls touched.", "Seed 001 section 3 game"),
+    "balls_missed": MetricInfo(
+        "Balls missed", "1",
+        "Balls given up (miss/timeout event) or replaced by a new ball without a touch. A ball still shown when "
+        "the session stops is pending, not missed.", "Seed 001 section 3 game"),
+    "reaction_time_s": MetricInfo(
+        "Reaction time (median)", "s",
+        "Per ball: from its spawn to the first sample where the hand's speed towards it (or its speed, when "
+        "the ball position is unknown) exceeds 5 % of that segment's peak (floor 5 mm/s); median over balls.",
+        "Movement onset at a fraction of peak speed, e.g. Levin 1996 Brain 119:281"),
+    "time_to_target_s": MetricInfo(
+        "Time to target (median)", "s", "Per ball: touch time - spawn time; median over touched balls.",
+        "Seed 001 section 3 game"),
+    "human_work_pos_j": MetricInfo(
+        "Patient positive work", "J", "Integral of max(tau_h . qdot, 0) dt: mechanical work the patient did "
+        "on the robot.", "Joint power, e.g. Winter, Biomechanics and Motor Control of Human Movement"),
+    "robot_work_pos_j": MetricInfo(
+        "Robot positive work", "J", "Integral of max(tau_robot . qdot, 0) dt: work the actuators did.", "-"),
+    "patient_work_share_pct": MetricInfo(
+        "Patient's share of the work", "%",
+        "100 * human positive work / (human + robot positive work): 0 = carried by the robot, 100 = the "
+        "patient did all the positive work.", "-"),
+    "mean_abs_tau_h_nm": MetricInfo(
+        "Mean |interaction torque|", "N.m", "Per joint mean |tau_h|.", "Seed 001 eq. 30", per_joint=True),
+    "mean_abs_tau_robot_nm": MetricInfo(
+        "Mean |actuator torque|", "N.m", "Per joint mean |tau_robot|.", "-", per_joint=True),
+}
+
+# canonical sample name -> accepted keys (first found wins)
+SAMPLE_KEYS: dict[str, tuple[str, ...]] = {
+    "t_s": ("t_s", "t", "time_s"),
+    "q": ("q", "q_rad"),
+    "q_ref": ("q_ref", "q_d", "q_ref_rad", "q_d_rad"),
+    "qdot": ("qdot", "qdot_rad_s"),
+    "x_ee": ("x_ee", "x_ee_m", "x"),
+    "x0": ("x0", "x0_m", "X0"),
+    "s_m": ("s_m", "s", "arc_length_m"),
+    "tau_h": ("tau_h", "tau_h_nm", "tau_h_raw"),
+    "tau_robot": ("tau_robot", "tau_act", "tau_actuator", "tau_robot_nm", "tau_act_nm"),
+}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# primitive metrics (each takes arrays, returns floats; no NaN handling beyond what is documented)
+# ---------------------------------------------------------------------------------------------------------
+
+def rmse(x: np.ndarray, ref: np.ndarray | None = None) -> np.ndarray:
+    """Root-mean-square of x - ref along axis 0. x, ref: (N, ...) -> (...). Same unit as x."""
+    x = np.asarray(x, dtype=float)
+    e = x if ref is None else x - np.asarray(ref, dtype=float)
+    return np.sqrt(np.mean(e * e, axis=0))
+
+
+def path_length(x: np.ndarray) -> float:
+    """Length of a polyline x: (N, 3) m -> m."""
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(x, axis=0), axis=1)))
+
+
+def path_length_ratio(x: np.ndarray, reference_length_m: float | None = None) -> float | None:
+    """Path length of x (N, 3) m over `reference_length_m` (default: straight distance from x[0] to x[-1]).
+
+    1 for a straight movement. None when the reference length is (numerically) zero.
+    """
+    x = np.asarray(x, dtype=float)
+    ref = float(np.linalg.norm(x[-1] - x[0])) if reference_length_m is None else float(reference_length_m)
+    if len(x) < 2 or ref < 1e-6:
+        return None
+    return path_length(x) / ref
+
+
+def sparc(speed: np.ndarray, fs_hz: float, pad_level: int = 4, fc_max_hz: float = 10.0,
+          amp_threshold: float = 0.05) -> float:
+    """Spectral arc length of a speed profile (Balasubramanian et al. 2015, adaptive cut-off).
+
+    speed: (N,) m/s (any unit: the spectrum is normalised) sampled at fs_hz. The profile is zero-padded to
+    2^(ceil(log2 N) + pad_level) points; the magnitude spectrum |V(f)| is normalised by its maximum (at 0 Hz for a
+    non-negative speed); the cut-off is the highest frequency <= fc_max_hz
+    at which the normalised magnitude is still >= amp_threshold, and the band starts at the first such
+    frequency. SPARC = -sum sqrt((df / f_c)^2 + dM^2) over that band. Dimensionless, <= 0; closer to 0 is
+    smoother. Raises ValueError for fewer than 3 samples or an all-zero profile.
+    """
+    v = np.asarray(speed, dtype=float).ravel()
+    if v.size < 3:
+        raise ValueError(f"sparc needs at least 3 samples, got {v.size}")
+    nfft = int(2 ** (math.ceil(math.log2(v.size)) + pad_level))
+    nfft = min(nfft, 2 ** 22)
+    mag = np.abs(np.fft.rfft(v, nfft))
+    peak = mag.max()
+    if not np.isfinite(peak) or peak <= 0.0:
+        raise ValueError("sparc needs a speed profile that is not all zero")
+    mag = mag / peak
+    f = np.arange(mag.size) * (fs_hz / nfft)
+    keep = f <= fc_max_hz
+    f, mag = f[keep], mag[keep]
+    above = np.nonzero(mag >= amp_threshold)[0]
+    f, mag = f[above[0]:above[-1] + 1], mag[above[0]:above[-1] + 1]
+    if f.size < 2:
+        return 0.0
+    span = f[-1] - f[0]
+    return float(-np.sum(np.sqrt((np.diff(f) / span) ** 2 + np.diff(mag) ** 2)))
+
+
+def ldlj(velocity: np.ndarray, fs_hz: float) -> float:
+    """Log dimensionless jerk, velocity form (Hogan & Sternad 2009; Balasubramanian et al. 2015).
+
+    velocity: (N,) or (N, k) m/s sampled at fs_hz (a 1-D speed profile is accepted too).
+    LDLJ = -ln( (T^3 / v_peak^2) * integral |d^2 v / dt^2|^2 dt ), T = (N - 1) / fs_hz, v_peak = max |v|.
+    Dimensionless; closer to 0 is smoother; -5.32 for a minimum-jerk reach. Raises ValueError for fewer than
+    5 samples or zero velocity.
+    """
+    v = np.asarray(velocity, dtype=float)
+    if v.ndim == 1:
+        v = v[:, None]
+    if v.shape[0] < 5:
+        raise ValueError(f"ldlj needs at least 5 samples, got {v.shape[0]}")
+    dt = 1.0 / fs_hz
+    duration = (v.shape[0] - 1) * dt
+    v_peak = float(np.max(np.linalg.norm(v, axis=1)))
+    if v_peak <= 0.0:
+        raise ValueError("ldlj needs a velocity that is not all zero")
+    jerk = np.diff(v, n=2, axis=0) / dt ** 2
+    integral = float(np.sum(jerk * jerk) * dt)
+    dlj = duration ** 3 / v_peak ** 2 * integral
+    if dlj <= 0.0:
+        raise ValueError("ldlj of a profile without jerk is undefined")
+    return -math.log(dlj)
+
+
+def count_speed_peaks(speed: np.ndarray, prominence_fraction: float = PEAK_PROMINENCE) -> int:
+    """Number of peaks of a speed profile (N,) standing `prominence_fraction` * max above their valleys.
+
+    Hysteresis peak detector (the classic 'peakdet'): a maximum counts once the signal has fallen
+    delta = prominence_fraction * max(speed) below it, and a new one can only start after a rise of delta
+    above the following minimum. A maximum at the end counts when it stands delta above the last valley.
+    """
+    s = np.asarray(speed, dtype=float).ravel()
+    if s.size == 0:
+        return 0
+    delta = prominence_fraction * float(np.max(s))
+    if delta <= 0.0:
+        return 0
+    peaks = 0
+    lo = s[0]
+    hi = -np.inf
+    seeking_max = True
+    rising_enough = s[0] >= delta  # a profile that starts high counts its first maximum
+    for v in s:
+        if seeking_max:
+            if v > hi:
+                hi = v
+            if v - lo >= delta:
+                rising_enough = True
+            if rising_enough and hi - v >= delta:
+                peaks += 1
+                seeking_max, lo = False, v
+        else:
+            if v < lo:
+                lo = v
+            if v - lo >= delta:
+                seeking_max, hi, rising_enough = True, v, True
+    if seeking_max and rising_enough and hi - lo >= delta:
+        peaks += 1
+    return peaks
+
+
+def lowpass(x: np.ndarray, fs_hz: float, cutoff_hz: float, order: int = 2) -> np.ndarray:
+    """Zero-phase low-pass along axis 0: |H(f)|^2 = 1 / (1 + (f / fc)^(2 order)) applied in the frequency
+    domain (the magnitude of a forward-backward Butterworth filter of that order). The signal is extended by
+    odd reflection at both ends so that the edges do not ring. x: (N, ...) -> same shape and unit.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    if n < 4 or cutoff_hz >= fs_hz / 2:
+        return x.copy()
+    pad = min(n - 1, int(3 * fs_hz / cutoff_hz))
+    head = 2 * x[0] - x[pad:0:-1]
+    tail = 2 * x[-1] - x[-2:-pad - 2:-1]
+    ext = np.concatenate([head, x, tail], axis=0)
+    spec = np.fft.rfft(ext, axis=0)
+    f = np.fft.rfftfreq(ext.shape[0], 1.0 / fs_hz)
+    gain = 1.0 / (1.0 + (f / cutoff_hz) ** (2 * order))
+    spec *= gain.reshape((-1,) + (1,) * (x.ndim - 1))
+    return np.fft.irfft(spec, n=ext.shape[0], axis=0)[pad:pad + n]
+
+
+def movement_onset(t_s: np.ndarray, approach_speed: np.ndarray, t_from_s: float,
+                   fraction: float = ONSET_FRACTION, floor_m_s: float = ONSET_FLOOR_M_S) -> float | None:
+    """First time >= t_from_s at which approach_speed (N,) m/s exceeds max(fraction * its peak, floor).
+
+    t_s: (N,) s. Returns None when it never does.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    v = np.asarray(approach_speed, dtype=float)
+    sel = t_s >= t_from_s
+    if not np.any(sel):
+        return None
+    vs = v[sel]
+    threshold = max(fraction * float(np.max(vs)), floor_m_s)
+    above = np.nonzero(vs > threshold)[0]
+    if above.size == 0:
+        return None
+    return float(t_s[sel][above[0]])
+
+
+def positive_work(tau: np.ndarray, qdot: np.ndarray, dt: float) -> float:
+    """Integral of max(tau . qdot, 0) dt. tau: (N, dof) N m, qdot: (N, dof) rad/s -> J."""
+    power = np.sum(np.asarray(tau, float) * np.asarray(qdot, float), axis=1)
+    return float(np.sum(np.clip(power, 0.0, None)) * dt)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# session entry point
+# ---------------------------------------------------------------------------------------------------------
+
+def _signal(samples: Mapping[str, Any], name: str) -> np.ndarray | None:
+    """Canonical signal `name` from samples (aliases, or columns name_0, name_1, ...) as float array."""
+    for key in SAMPLE_KEYS.get(name, (name,)):
+        if key in samples and samples[key] is not None:
+            return np.asarray(samples[key], dtype=float)
+    for key in SAMPLE_KEYS.get(name, (name,)):
+        cols = []
+        i = 0
+        while True:
+            for fmt in (f"{key}_{i}", f"{key}[{i}]", f"{key}.{i}"):
+                if fmt in samples:
+                    cols.append(np.asarray(samples[fmt], dtype=float))
+                    break
+            else:
+                break
+            i += 1
+        if cols:
+            return np.stack(cols, axis=1)
+    return None
+
+
+def _finite_or_none(value: Any) -> Any:
+    """JSON-safe copy: floats that are NaN/Inf become None; numpy scalars/arrays become Python."""
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _finite_or_none(value.tolist())
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value
+
+
+def _event_kind(ev: Mapping[str, Any]) -> str:
+    return str(ev.get("kind") or ev.get("type") or ev.get("event") or "").lower()
+
+
+def _event_time(ev: Mapping[str, Any]) -> float | None:
+    for key in ("t_s", "t", "time_s", "session_t_s"):
+        if ev.get(key) is not None:
+            return float(ev[key])
+    data = ev.get("data") or {}
+    if isinstance(data, Mapping):
+        for key in ("t_s", "t"):
+            if data.get(key) is not None:
+                return float(data[key])
+    return None
+
+
+def _event_data(ev: Mapping[str, Any]) -> Mapping[str, Any]:
+    data = ev.get("data")
+    if isinstance(data, Mapping):
+        return data
+    data = ev.get("payload")
+    return data if isinstance(data, Mapping) else {}
+
+
+def _ball_id(ev: Mapping[str, Any]) -> Any:
+    data = _event_data(ev)
+    for src in (data, ev):
+        for key in ("ball", "ball_id", "ball_index", "index"):
+            if src.get(key) is not None:
+                return src[key]
+    return None
+
+
+def _ball_position(ev: Mapping[str, Any]) -> np.ndarray | None:
+    data = _event_data(ev)
+    for key in ("position_m", "pos_m", "ball_m", "target_m", "x_m", "position", "x_ball_m"):
+        if data.get(key) is not None:
+            p = np.asarray(data[key], dtype=float).ravel()
+            if p.size == 3 and np.all(np.isfinite(p)):
+                return p
+    return None
+
+
+def pair_ball_events(events: Iterable[Mapping[str, Any]]) -> list[dict]:
+    """Balls of the game from the event list, in spawn order.
+
+    Each: {"ball": id or index, "spawn_t_s", "touch_t_s" (or None), "outcome": "touched" | "missed" |
+    "pending", "position_m" (3,) or None}. A touch/miss names its ball by id, else applies to the oldest
+    open ball; a spawn while a ball is open replaces it (missed).
+    """
+    balls: list[dict] = []
+    open_balls: list[dict] = []
+    for ev in sorted((e for e in events if _event_time(e) is not None), key=_event_time):
+        kind, t = _event_kind(ev), _event_time(ev)
+        is_spawn = "spawn" in kind
+        is_touch = "touch" in kind or "hit" in kind
+        is_miss = any(w in kind for w in ("miss", "expire", "timeout"))
+        if not (is_spawn or is_touch or is_miss):
+            continue
+        bid = _ball_id(ev)
+        if is_spawn:
+            # the game shows one ball at a time: an open ball without a touch is replaced, i.e. missed
+            for b in open_balls:
+                b["outcome"] = "missed"
+            open_balls = []
+            ball = {"ball": bid if bid is not None else len(balls), "spawn_t_s": t, "touch_t_s": None,
+                    "outcome": "pending", "position_m": _ball_position(ev)}
+            balls.append(ball)
+            open_balls.append(ball)
+            continue
+        target = None
+        if bid is not None:
+            target = next((b for b in open_balls if b["ball"] == bid), None)
+        if target is None and open_balls:
+            target = open_balls[0]
+        if target is None:
+            continue
+        open_balls.remove(target)
+        if is_touch:
+            target["outcome"], target["touch_t_s"] = "touched", t
+        else:
+            target["outcome"] = "missed"
+    return balls
+
+
+def _segment_smoothness(t: np.ndarray, vel: np.ndarray, fs: float) -> dict:
+    """SPARC, LDLJ, peaks of one segment of low-passed hand velocity (N, 3) resampled at fs."""
+    out: dict[str, Any] = {"sparc": None, "ldlj": None, "speed_peaks": None}
+    speed = np.linalg.norm(vel, axis=1)
+    if speed.size < 5 or float(np.max(speed)) < ONSET_FLOOR_M_S:
+        return out
+    # rest before the first and after the last movement is not part of the movement: it would inflate T in
+    # LDLJ (T^3) and add nothing to SPARC
+    moving = np.nonzero(speed > REST_FRACTION * float(np.max(speed)))[0]
+    lo, hi = max(0, moving[0] - 1), min(speed.size, moving[-1] + 2)
+    if hi - lo < 5:
+        return out
+    speed, vel = speed[lo:hi], vel[lo:hi]
+    out["sparc"] = sparc(speed, fs)
+    out["ldlj"] = ldlj(vel, fs)
+    out["speed_peaks"] = count_speed_peaks(speed)
+    return out
+
+
+def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping[str, Any]] | None = None,
+                            dt: float = 0.001, joint_names: Sequence[str] | None = None) -> dict:
+    """All outcome metrics of one session (or offline run), JSON-safe.
+
+    samples: dict of arrays (see module docstring; missing signals make their metrics None with a reason in
+    `unavailable`); events: list of event dicts; dt: sample period, s. Returns a flat dict whose keys are in
+    `METRICS` plus `metrics_version`, `n_samples`, `joint_names`, `balls` (per-ball detail),
+    `safety_events` (kinds and times) and `unavailable` ({metric: reason}).
+    """
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    events = list(events or [])
+    unavailable: dict[str, str] = {}
+    m: dict[str, Any] = {"metrics_version": METRICS_VERSION}
+
+    def missing(names: Iterable[str], reason: str) -> None:
+        for name in names:
+            m[name] = None
+            unavailable[name] = reason
+
+    q = _signal(samples, "q")
+    x = _signal(samples, "x_ee")
+    n = 0
+    for arr in (q, x, _signal(samples, "t_s")):
+        if arr is not None:
+            n = max(n, len(arr))
+    t = _signal(samples, "t_s")
+    if t is None or len(t) != n:
+        t = np.arange(n) * dt + (float(t[0]) if t is not None and len(t) else 0.0)
+    m["n_samples"] = int(n)
+    m["dt_s"] = float(dt)
+    m["duration_s"] = float(t[-1] - t[0]) if n > 1 else 0.0
+    if q is not None and q.ndim == 1:
+        q = q[:, None]
+    dof = q.shape[1] if q is not None else 0
+    m["joint_names"] = list(joint_names) if joint_names is not None else [f"joint_{i}" for i in range(dof)]
+
+    def usable(arr: np.ndarray | None, cols: int | None = None) -> bool:
+        if arr is None or len(arr) != n or n == 0:
+            return False
+        if cols is not None and (arr.ndim != 2 or arr.shape[1] != cols):
+            return False
+        return bool(np.all(np.isfinite(arr)))
+
+    # --- joints ---------------------------------------------------------------------------------------
+    joint_metrics = ("rmse_deg", "max_abs_error_deg")
+    if not usable(q, dof) or dof == 0:
+        missing(joint_metrics + ("rom_deg",), "no finite joint angles (q) on record")
+    else:
+        m["rom_deg"] = np.degrees(q.max(axis=0) - q.min(axis=0))
+        m["q_min_deg"], m["q_max_deg"] = np.degrees(q.min(axis=0)), np.degrees(q.max(axis=0))
+        q_ref = _signal(samples, "q_ref")
+        if q_ref is not None and q_ref.ndim == 1:
+            q_ref = q_ref[:, None]
+        if not usable(q_ref, dof):
+            missing(joint_metrics, "no finite joint reference (q_ref) of the same shape as q")
+        else:
+            err = q - q_ref
+            m["rmse_deg"] = np.degrees(rmse(err))
+            m["max_abs_error_deg"] = np.degrees(np.max(np.abs(err), axis=0))
+
+    # --- path ---------------------------------------------------------------------------------------
+    hand_metrics = ("hand_path_length_m", "path_length_ratio", "sparc", "ldlj", "speed_peaks",
+                    "peak_speed_m_s", "mean_speed_m_s")
+    x0 = _signal(samples, "x0")
+    have_x = usable(x, 3) and n >= 5
+    have_x0 = usable(x0, 3)
+    if have_x and have_x0:
+        dev = np.linalg.norm(x - x0, axis=1)
+        m["path_rmse_m"] = float(np.sqrt(np.mean(dev * dev)))
+        m["max_path_deviation_m"] = float(np.max(dev))
+    else:
+        missing(("path_rmse_m", "max_path_deviation_m"),
+                "no hand position (x_ee) and nearest reference point (x0) on record")
+    s = _signal(samples, "s_m")
+    if usable(s) and s.ndim == 1:
+        m["progress_m"] = float(s[-1] - s[0])
+    else:
+        missing(("progress_m",), "no arc length along the reference path (s_m) on record")
+
+    t_slow = vel_slow = x_slow = None
+    fs = 1.0 / dt
+    fs_slow = fs
+    if not have_x:
+        missing(hand_metrics, "no finite hand position (x_ee) on record (at least 5 samples)")
+    else:
+        x_f = lowpass(x, fs, SMOOTH_CUTOFF_HZ)
+        vel = np.gradient(x_f, dt, axis=0)
+        vel = lowpass(vel, fs, SMOOTH_CUTOFF_HZ)
+        step = max(1, int(round(fs / SMOOTH_RATE_HZ)))
+        fs_slow = fs / step
+        t_slow, vel_slow, x_slow = t[::step], vel[::step], x_f[::step]
+        speed_slow = np.linalg.norm(vel_slow, axis=1)
+        m["hand_path_length_m"] = path_length(x_slow)
+        m["peak_speed_m_s"] = float(np.max(speed_slow))
+        m["mean_speed_m_s"] = float(np.mean(speed_slow))
+        if have_x0:
+            ref_len = path_length(lowpass(x0, fs, SMOOTH_CUTOFF_HZ)[::step])
+            if ref_len > 1e-3:
+                m["path_length_ratio"] = m["hand_path_length_m"] / ref_len
+            else:
+                missing(("path_length_ratio",), "X0 did not move along the reference path (< 1 mm)")
+        else:
+            ratio = path_length_ratio(x_slow)
+            if ratio is None:
+                missing(("path_length_ratio",), "the hand ended where it started (no straight distance)")
+            else:
+                m["path_length_ratio"] = ratio
+        seg = _segment_smoothness(t_slow, vel_slow, fs_slow)
+        for k, v in seg.items():
+            if v is None:
+                missing((k,), "the hand did not move (peak speed below 5 mm/s)")
+            else:
+                m[k] = v
+
+    # --- game ---------------------------------------------------------------------------------------
+    balls = pair_ball_events(events)
+    m["balls_spawned"] = len(balls)
+    m["balls_touched"] = sum(b["outcome"] == "touched" for b in balls)
+    m["balls_missed"] = sum(b["outcome"] == "missed" for b in balls)
+    m["balls_pending"] = sum(b["outcome"] == "pending" for b in balls)
+    ball_rows = []
+    for b in balls:
+        row: dict[str, Any] = {k: b[k] for k in ("ball", "spawn_t_s", "touch_t_s", "outcome")}
+        row["position_m"] = None if b["position_m"] is None else b["position_m"].tolist()
+        row["time_to_target_s"] = (b["touch_t_s"] - b["spawn_t_s"]) if b["touch_t_s"] is not None else None
+        row["reaction_time_s"] = None
+        row["path_length_ratio"] = row["sparc"] = row["ldlj"] = row["speed_peaks"] = None
+        if vel_slow is not None:
+            end = b["touch_t_s"] if b["touch_t_s"] is not None else float(t[-1])
+            sel = (t_slow >= b["spawn_t_s"]) & (t_slow <= end)
+            if np.count_nonzero(sel) >= 2:
+                if b["position_m"] is not None:
+                    # speed towards the ball: -d|x - p|/dt = v . (p - x) / |p - x|
+                    to_ball = b["position_m"][None, :] - x_slow[sel]
+                    dist = np.maximum(np.linalg.norm(to_ball, axis=1), 1e-9)
+                    approach = np.sum(vel_slow[sel] * to_ball, axis=1) / dist
+                else:
+                    approach = np.linalg.norm(vel_slow[sel], axis=1)
+                onset = movement_onset(t_slow[sel], approach, b["spawn_t_s"])
+                row["reaction_time_s"] = None if onset is None else onset - b["spawn_t_s"]
+                if b["touch_t_s"] is not None:
+                    row["path_length_ratio"] = path_length_ratio(x_slow[sel])
+                    row.update(_segment_smoothness(t_slow[sel], vel_slow[sel], fs_slow))
+        ball_rows.append(row)
+    m["balls"] = ball_rows
+    rts = [r["reaction_time_s"] for r in ball_rows if r["reaction_time_s"] is not None]
+    ttts = [r["time_to_target_s"] for r in ball_rows if r["time_to_target_s"] is not None]
+    if rts:
+        m["reaction_time_s"] = float(np.median(rts))
+    else:
+        missing(("reaction_time_s",), "no ball with a detectable movement onset (no game events or no x_ee)")
+    if ttts:
+        m["time_to_target_s"] = float(np.median(ttts))
+    else:
+        missing(("time_to_target_s",), "no ball touched")
+
+    # --- work ---------------------------------------------------------------------------------------
+    work_metrics = ("human_work_pos_j", "robot_work_pos_j", "patient_work_share_pct")
+    tau_h = _signal(samples, "tau_h")
+    tau_r = _signal(samples, "tau_robot")
+    qdot = _signal(samples, "qdot")
+    if usable(q, dof) and not usable(qdot, dof):
+        qdot = np.gradient(q, dt, axis=0) if n >= 2 else None
+    have_qdot = usable(qdot, dof)
+    have_h, have_r = usable(tau_h, dof), usable(tau_r, dof)
+    if have_h:
+        m["mean_abs_tau_h_nm"] = np.mean(np.abs(tau_h), axis=0)
+    else:
+        missing(("mean_abs_tau_h_nm",), "no finite interaction torque (tau_h) on record")
+    if have_r:
+        m["mean_abs_tau_robot_nm"] = np.mean(np.abs(tau_r), axis=0)
+    else:
+        missing(("mean_abs_tau_robot_nm",), "no actuator joint torque (tau_robot) on record")
+    if not have_qdot:
+        missing(work_metrics, "no joint speeds (qdot or q) on record")
+    else:
+        if have_h:
+            m["human_work_pos_j"] = positive_work(tau_h, qdot, dt)
+        else:
+            missing(("human_work_pos_j",), "no finite interaction torque (tau_h) on record")
+        if have_r:
+            m["robot_work_pos_j"] = positive_work(tau_r, qdot, dt)
+        else:
+            missing(("robot_work_pos_j",), "no actuator joint torque (tau_robot) on record")
+        if have_h and have_r:
+            total = m["human_work_pos_j"] + m["robot_work_pos_j"]
+            if total > 1e-9:
+                m["patient_work_share_pct"] = 100.0 * m["human_work_pos_j"] / total
+            else:
+                missing(("patient_work_share_pct",), "no positive work done by either side")
+        else:
+            missing(("patient_work_share_pct",), "needs both tau_h and tau_robot")
+
+    # --- safety ------------------------------------------------------------------------------------
+    m["safety_events"] = [
+        {"kind": _event_kind(ev), "t_s": _event_time(ev)}
+        for ev in events if _event_kind(ev).startswith("safety")
+    ]
+    m["unavailable"] = unavailable
+    return _finite_or_none(m)
+
+
+def metric_value_summary(metrics: Mapping[str, Any]) -> list[tuple[str, MetricInfo, Any]]:
+    """(name, info, value) for every documented metric present in `metrics`, in `METRICS` order."""
+    return [(name, info, metrics.get(name)) for name, info in METRICS.items() if name in metrics]
