@@ -54,7 +54,7 @@ class MetricInfo:
     """What one metric means. `unit` is a UCUM code (http://unitsofmeasure.org)."""
 
     label: str
-    unit: str
+    unit: str                        # UCUM: "deg", "m", "s", "1" (dimensionless), "{count}", "J", "N.m", "%"
     definition: str
     source: str
     per_joint: bool = False
@@ -96,7 +96,7 @@ METRICS: dict[str, MetricInfo] = {
         "velocity, v_peak max |v|. Closer to 0 = smoother (minimum-jerk reach: -ln(720/1.875^2) = -5.32).",
         "Hogan & Sternad 2009, J Mot Behav 41:529; Balasubramanian et al. 2015 (velocity-based form)"),
     "speed_peaks": MetricInfo(
-        "Number of speed peaks", "1",
+        "Number of speed peaks", "{count}",
         "Local maxima of the hand speed standing at least 5 % of the peak speed above the valleys on both "
         "sides (a minimum-jerk reach has 1; submovements and hesitations add peaks).",
         "Rohrer et al. 2002; Balasubramanian et al. 2012 IEEE TBME 59:2126"),
@@ -104,10 +104,10 @@ METRICS: dict[str, MetricInfo] = {
     "mean_speed_m_s": MetricInfo("Mean hand speed", "m/s", "mean |v| of the low-passed hand velocity.", "-"),
     "rom_deg": MetricInfo(
         "Range of motion", "deg", "Per joint max(q) - min(q) over the session.", "-", per_joint=True),
-    "balls_spawned": MetricInfo("Balls shown", "1", "Number of ball spawn events.", "Seed 001 section 3 game"),
-    "balls_touched": MetricInfo("Balls touched", "1", "Number of balls touched.", "Seed 001 section 3 game"),
+    "balls_spawned": MetricInfo("Balls shown", "{count}", "Number of ball spawn events.", "Seed 001 section 3 game"),
+    "balls_touched": MetricInfo("Balls touched", "{count}", "Number of balls touched.", "Seed 001 section 3 game"),
     "balls_missed": MetricInfo(
-        "Balls missed", "1",
+        "Balls missed", "{count}",
         "Balls given up (miss/timeout event) or replaced by a new ball without a touch. A ball still shown when "
         "the session stops is pending, not missed.", "Seed 001 section 3 game"),
     "reaction_time_s": MetricInfo(
