@@ -21,7 +21,8 @@ from __future__ import annotations
 import datetime as dt
 import math
 import uuid
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from sim.metrics import METRICS
 
@@ -60,10 +61,10 @@ def _instant(value: Any) -> str | None:
     if value is None:
         return None
     if isinstance(value, str):
-        value = dt.datetime.fromisoformat(value.replace("Z", "+00:00"))
+        value = dt.datetime.fromisoformat(value)
     if value.tzinfo is None:
-        value = value.replace(tzinfo=dt.timezone.utc)
-    return value.astimezone(dt.timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
+        value = value.replace(tzinfo=dt.UTC)
+    return value.astimezone(dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
 
 
 def _date(value: Any) -> str | None:
@@ -230,7 +231,7 @@ def session_bundle(patient: Any, therapist: Any, session: Any, metrics: Mapping[
 
     return {"resourceType": "Bundle", "id": f"exorehab-session-{sid}", "type": "collection",
             "timestamp": _instant(_get(session, "ended_at") or _get(session, "created_at")
-                                  or dt.datetime.now(dt.timezone.utc)),
+                                  or dt.datetime.now(dt.UTC)),
             "entry": entries}
 
 

@@ -19,11 +19,12 @@ also come as columns `name_0, name_1, ...`):
     tau_h      (N, dof)  N m     interaction torque as measured (the patient's torque on the robot)
     tau_robot  (N, dof)  N m     joint torque the actuators apply (alias tau_act)
 
-Events: a list of dicts with a kind (`kind`/`type`), a time in plant seconds (`t_s`) and optional `data`.
-Game events are recognised by kind: a kind containing "spawn" (a ball appears; `data.position_m` (3,) m if
-known), "touch" (the ball was touched), "miss"/"expire"/"timeout" (the ball was given up); a ball is
-identified by `data.ball` / `ball_id` / `index` when present, else they pair in order. Kinds starting with
-"safety" are listed in `safety_events`.
+Events: a list of dicts with a kind (`kind`/`type`), a time in plant seconds (`t_s`) and optional `data`
+(or `values`, as `backend.game` emits them).
+Game events are recognised by kind: a kind containing "spawn" (a ball appears; its position `position_m` or
+`ball_m` (3,) m if known), "touch" (the ball was touched), "miss"/"expire"/"timeout" (the ball was given up);
+a ball is identified by `ball` / `ball_id` / `index` when present, else they pair in order. Kinds starting
+with "safety" are listed in `safety_events`.
 
 Smoothness is computed on the hand speed profile |v(t)|, v the derivative of x_ee low-passed with a zero-phase
 2nd-order Butterworth response (|H|^2, i.e. the 4th-order forward-backward filter) at `SMOOTH_CUTOFF_HZ`, then
@@ -34,8 +35,9 @@ session-level values cover the whole session; `balls[i]` holds them per reach (s
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -256,16 +258,14 @@ def count_speed_peaks(speed: np.ndarray, prominence_fraction: float = PEAK_PROMI
     rising_enough = s[0] >= delta  # a profile that starts high counts its first maximum
     for v in s:
         if seeking_max:
-            if v > hi:
-                hi = v
+            hi = max(hi, v)
             if v - lo >= delta:
                 rising_enough = True
             if rising_enough and hi - v >= delta:
                 peaks += 1
                 seeking_max, lo = False, v
         else:
-            if v < lo:
-                lo = v
+            lo = min(lo, v)
             if v - lo >= delta:
                 seeking_max, hi, rising_enough = True, v, True
     if seeking_max and rising_enough and hi - lo >= delta:
@@ -376,11 +376,11 @@ def _event_time(ev: Mapping[str, Any]) -> float | None:
 
 
 def _event_data(ev: Mapping[str, Any]) -> Mapping[str, Any]:
-    data = ev.get("data")
-    if isinstance(data, Mapping):
-        return data
-    data = ev.get("payload")
-    return data if isinstance(data, Mapping) else {}
+    for key in ("data", "values", "payload"):
+        data = ev.get(key)
+        if isinstance(data, Mapping):
+            return data
+    return {}
 
 
 def _ball_id(ev: Mapping[str, Any]) -> Any:
@@ -552,7 +552,7 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
         x_f = lowpass(x, fs, SMOOTH_CUTOFF_HZ)
         vel = np.gradient(x_f, dt, axis=0)
         vel = lowpass(vel, fs, SMOOTH_CUTOFF_HZ)
-        step = max(1, int(round(fs / SMOOTH_RATE_HZ)))
+        step = max(1, round(fs / SMOOTH_RATE_HZ))
         fs_slow = fs / step
         t_slow, vel_slow, x_slow = t[::step], vel[::step], x_f[::step]
         speed_slow = np.linalg.norm(vel_slow, axis=1)
