@@ -63,7 +63,7 @@ class MetricInfo:
 
 
 METRICS: dict[str, MetricInfo] = {
-    "duration_s": MetricInfo("Duration", "s", "t_s[-1] - t_s[0] of the samples on record.", "-"),
+    "duration_s": MetricInfo("Training time", "s", "Samples while running (not paused) times the period.", "-"),
     "rmse_deg": MetricInfo(
         "Joint tracking RMSE", "deg",
         "Per joint sqrt(mean((q - q_ref)^2)) over all samples, q_ref the joint reference the controller tracks.",
@@ -464,15 +464,19 @@ def _segment_smoothness(t: np.ndarray, vel: np.ndarray, fs: float) -> dict:
 
 
 def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping[str, Any]] | None = None,
-                            dt: float = 0.001, joint_names: Sequence[str] | None = None) -> dict:
+                            dt: float = 0.001, joint_names: Sequence[str] | None = None,
+                            actuator_kind: str | None = None) -> dict:
     """All outcome metrics of one session (or offline run), JSON-safe.
 
     samples: dict of arrays (see module docstring; missing signals make their metrics None with a reason in
-    `unavailable`); events: list of event dicts; dt: sample period, s. Returns a flat dict whose keys are in
-    `METRICS` plus `metrics_version`, `n_samples`, `joint_names`, `balls` (per-ball detail),
-    `safety_events` (kinds and times) and `unavailable` ({metric: reason}).
+    `unavailable`); events: list of event dicts; dt: sample period, s; actuator_kind: the plant's
+    (`"motor_torque"` lets the `actuator` column, the applied motor torque, stand in for tau_robot).
+    When samples carry a `state` column (the session runtime's: 0 = running), only running rows count:
+    paused and stopping rows hold the device in its safe state, not training.
+    Returns a flat dict whose keys are in `METRICS` plus `metrics_version`, `n_samples`, `joint_names`,
+    `balls` (per-ball detail), `safety_events` (kinds and times) and `unavailable` ({metric: reason}).
     """
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+    if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
     events = list(events or [])
     unavailable: dict[str, str] = {}
@@ -483,18 +487,23 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
             m[name] = None
             unavailable[name] = reason
 
-    q = _signal(samples, "q")
-    x = _signal(samples, "x_ee")
-    n = 0
-    for arr in (q, x, _signal(samples, "t_s")):
-        if arr is not None:
-            n = max(n, len(arr))
-    t = _signal(samples, "t_s")
+    sig = {name: _signal(samples, name) for name in SAMPLE_KEYS}
+    if sig["tau_robot"] is None and actuator_kind == "motor_torque":
+        sig["tau_robot"] = _signal(samples, "actuator")
+    n_total = max((len(a) for a in sig.values() if a is not None and a.ndim >= 1), default=0)
+    state = samples.get("state") if isinstance(samples, Mapping) else None
+    if state is not None and len(state) == n_total:
+        keep = np.asarray(state, dtype=float) == 0
+        sig = {k: (a[keep] if a is not None and a.ndim >= 1 and len(a) == n_total else a)
+               for k, a in sig.items()}
+    m["n_samples_on_record"] = int(n_total)
+    q, x, t = sig["q"], sig["x_ee"], sig["t_s"]
+    n = max((len(a) for a in (q, x, t) if a is not None and a.ndim >= 1), default=0)
     if t is None or len(t) != n:
         t = np.arange(n) * dt + (float(t[0]) if t is not None and len(t) else 0.0)
     m["n_samples"] = int(n)
     m["dt_s"] = float(dt)
-    m["duration_s"] = float(t[-1] - t[0]) if n > 1 else 0.0
+    m["duration_s"] = float(n * dt)
     if q is not None and q.ndim == 1:
         q = q[:, None]
     dof = q.shape[1] if q is not None else 0
@@ -514,7 +523,7 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
     else:
         m["rom_deg"] = np.degrees(q.max(axis=0) - q.min(axis=0))
         m["q_min_deg"], m["q_max_deg"] = np.degrees(q.min(axis=0)), np.degrees(q.max(axis=0))
-        q_ref = _signal(samples, "q_ref")
+        q_ref = sig["q_ref"]
         if q_ref is not None and q_ref.ndim == 1:
             q_ref = q_ref[:, None]
         if not usable(q_ref, dof):
@@ -527,7 +536,7 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
     # --- path ---------------------------------------------------------------------------------------
     hand_metrics = ("hand_path_length_m", "path_length_ratio", "sparc", "ldlj", "speed_peaks",
                     "peak_speed_m_s", "mean_speed_m_s")
-    x0 = _signal(samples, "x0")
+    x0 = sig["x0"]
     have_x = usable(x, 3) and n >= 5
     have_x0 = usable(x0, 3)
     if have_x and have_x0:
@@ -537,7 +546,7 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
     else:
         missing(("path_rmse_m", "max_path_deviation_m"),
                 "no hand position (x_ee) and nearest reference point (x0) on record")
-    s = _signal(samples, "s_m")
+    s = sig["s_m"]
     if usable(s) and s.ndim == 1:
         m["progress_m"] = float(s[-1] - s[0])
     else:
@@ -622,9 +631,9 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
 
     # --- work ---------------------------------------------------------------------------------------
     work_metrics = ("human_work_pos_j", "robot_work_pos_j", "patient_work_share_pct")
-    tau_h = _signal(samples, "tau_h")
-    tau_r = _signal(samples, "tau_robot")
-    qdot = _signal(samples, "qdot")
+    tau_h = sig["tau_h"]
+    tau_r = sig["tau_robot"]
+    qdot = sig["qdot"]
     if usable(q, dof) and not usable(qdot, dof):
         qdot = np.gradient(q, dt, axis=0) if n >= 2 else None
     have_qdot = usable(qdot, dof)

@@ -180,3 +180,18 @@ def test_columns_are_accepted_as_vectors():
     m = M.compute_session_metrics(cols, [], 0.001, joint_names=["a", "b", "c"])
     assert m["rmse_deg"] == pytest.approx(np.degrees([0.0, 0.1, 0.2]).tolist())
     assert m["joint_names"] == ["a", "b", "c"]
+
+
+def test_only_running_rows_count_and_motor_actuator_is_robot_torque():
+    n = 2000
+    q = np.zeros((n, 1))
+    q[1000:] = np.radians(10.0)          # error only while paused: must not count
+    state = np.zeros(n)
+    state[1000:] = 1
+    cols = {"q_0": q[:, 0], "q_d_0": np.zeros(n), "state": state, "qdot_0": np.ones(n),
+            "tau_h_0": np.ones(n), "actuator_0": np.full(n, 3.0)}
+    m = M.compute_session_metrics(cols, [], 0.001, actuator_kind="motor_torque")
+    assert m["rmse_deg"] == [0.0] and m["n_samples"] == 1000 and m["n_samples_on_record"] == n
+    assert m["duration_s"] == pytest.approx(1.0)
+    assert m["patient_work_share_pct"] == pytest.approx(25.0)
+    assert M.compute_session_metrics(cols, [], 0.001)["patient_work_share_pct"] is None   # PAM: MPa, not N m
