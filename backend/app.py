@@ -1,0 +1,123 @@
+"""The FastAPI application: `create_app(settings) -> FastAPI`.
+
+- `/api/v1/...`: the REST API (`backend.api.api_router`); OpenAPI at `/openapi.json`, docs at `/docs`.
+- `GET /healthz`: the database answers and is at the migration head (200), else 503.
+- `/`: the built web app from `backend/static/` (or `settings.static_dir`) when it exists; paths that are
+  not files fall back to `index.html` so the web app's own routes load.
+
+`app.state` holds `settings`, `engine` and `sessionmaker` for the dependencies in `backend.deps`. Database
+errors that slip past validation become 409 (constraint), 422 (a value the database cannot store) or 503
+(database unreachable), never 500.
+
+`uvicorn --factory backend.app:create_app` serves it with settings from the environment.
+"""
+from __future__ import annotations
+
+import logging
+from contextlib import AsyncExitStack, asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, Request, status
+from fastapi.responses import FileResponse, JSONResponse
+from sqlalchemy import text
+from sqlalchemy.exc import DataError, IntegrityError, OperationalError
+
+from backend import db as dbmod
+from backend.api import api_router, router_lifespans
+from backend.config import Settings, get_settings
+
+log = logging.getLogger("exorehab")
+
+API_PREFIX = "/api/v1"
+DEFAULT_STATIC_DIR = Path(__file__).resolve().parent / "static"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """A new app with its own engine for `settings` (default: from the environment)."""
+    settings = settings or get_settings()
+    engine = dbmod.engine_from_settings(settings)
+    head = dbmod.head_revision()
+    static_dir = Path(settings.static_dir) if settings.static_dir else DEFAULT_STATIC_DIR
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        current = _safe_revision(engine)
+        if current != head:
+            log.warning("database at revision %s, migrations head is %s: run `exo db upgrade`", current, head)
+        async with AsyncExitStack() as stack:
+            for hook in router_lifespans:
+                await stack.enter_async_context(hook(app))
+            yield
+        engine.dispose()
+
+    app = FastAPI(
+        title="ExoRehab",
+        version="0.1.0",
+        description="Upper-limb exoskeleton rehabilitation: patient records, training plans and live sessions.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = dbmod.make_sessionmaker(engine)
+    app.state.migration_head = head
+    app.include_router(api_router, prefix=API_PREFIX)
+
+    @app.exception_handler(IntegrityError)
+    async def _integrity(request: Request, exc: IntegrityError) -> JSONResponse:
+        log.info("integrity error on %s %s: %s", request.method, request.url.path, exc.orig)
+        return JSONResponse({"detail": "conflicts with an existing record"}, status.HTTP_409_CONFLICT)
+
+    @app.exception_handler(DataError)
+    async def _data(request: Request, exc: DataError) -> JSONResponse:
+        log.info("data error on %s %s: %s", request.method, request.url.path, exc.orig)
+        return JSONResponse({"detail": [{"loc": ["body"], "msg": "a value the database cannot store",
+                                         "type": "value_error"}]}, status.HTTP_422_UNPROCESSABLE_CONTENT)
+
+    @app.exception_handler(OperationalError)
+    async def _operational(request: Request, exc: OperationalError) -> JSONResponse:
+        log.error("database unavailable on %s %s: %s", request.method, request.url.path, exc.orig)
+        return JSONResponse({"detail": "database unavailable"}, status.HTTP_503_SERVICE_UNAVAILABLE)
+
+    @app.get("/healthz", tags=["health"], responses={503: {"description": "database down or not migrated"}})
+    def healthz() -> JSONResponse:
+        """The database is reachable and at the migration head."""
+        try:
+            with engine.connect() as conn:
+                conn.execute(text("SELECT 1"))
+            current = dbmod.current_revision(engine)
+        except Exception as exc:  # noqa: BLE001 - any failure to reach the database is "down"
+            return JSONResponse({"status": "error", "database": "unreachable", "error": type(exc).__name__,
+                                 "revision": None, "head": head}, status.HTTP_503_SERVICE_UNAVAILABLE)
+        ok = current == head
+        body = {"status": "ok" if ok else "error", "database": "ok", "revision": current, "head": head}
+        if not ok:
+            body["detail"] = "database is not at the migration head: run `exo db upgrade`"
+        return JSONResponse(body, status.HTTP_200_OK if ok else status.HTTP_503_SERVICE_UNAVAILABLE)
+
+    @app.get("/{path:path}", include_in_schema=False)
+    def web_app(path: str):
+        if path == "api" or path.startswith("api/"):
+            return JSONResponse({"detail": "not found"}, status.HTTP_404_NOT_FOUND)
+        index = static_dir / "index.html"
+        if not index.is_file():
+            if path == "":
+                return JSONResponse({"name": "ExoRehab", "api": API_PREFIX, "docs": "/docs",
+                                     "detail": "the web app is not built (make install builds it)"})
+            return JSONResponse({"detail": "not found"}, status.HTTP_404_NOT_FOUND)
+        root = static_dir.resolve()
+        target = (root / path).resolve()
+        if path and target.is_file() and target.is_relative_to(root):
+            return FileResponse(target)
+        if Path(path).suffix and not path.endswith(".html"):
+            # A missing asset (script, image) is a 404, not the page: a broken build should show as one.
+            return JSONResponse({"detail": "not found"}, status.HTTP_404_NOT_FOUND)
+        return FileResponse(index, headers={"Cache-Control": "no-cache"})
+
+    return app
+
+
+def _safe_revision(engine) -> str | None:
+    try:
+        return dbmod.current_revision(engine)
+    except Exception:  # noqa: BLE001 - reported by /healthz; the app still starts
+        return None

@@ -1,0 +1,228 @@
+"""`exo serve`, `exo db upgrade|downgrade|current`, `exo user create`, `exo demo`: running the service.
+
+Options that the server processes need (database URL, plant, bridge address) are passed on through the
+`EXO_*` environment, so that uvicorn's app factory (and its worker processes) build the same `Settings`.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import getpass
+import os
+import sys
+
+DEMO_USERNAME = "demo"
+DEMO_PASSWORD = "exorehab-demo"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("serve", help="serve the API and the web app (uvicorn)")
+    p.add_argument("--host", default=None, help="address to listen on (default 127.0.0.1, EXO_HOST)")
+    p.add_argument("--port", type=int, default=None, help="port (default 8000, EXO_PORT)")
+    p.add_argument("--database-url", default=None, help="SQLAlchemy URL (default EXO_DATABASE_URL or SQLite "
+                                                        "under var/)")
+    p.add_argument("--plant", choices=["sim", "bridge"], default=None,
+                   help="drive the MuJoCo simulation (default) or the device behind the hardware bridge")
+    p.add_argument("--bridge", metavar="ADDR", default=None, help="host:port of the hardware bridge")
+    p.add_argument("--workers", type=int, default=1,
+                   help="uvicorn worker processes (live sessions need 1; more is for API load only)")
+    p.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    p.set_defaults(func=cmd_serve)
+
+    p = subparsers.add_parser("db", help="database migrations")
+    dbsub = p.add_subparsers(dest="db_command", metavar="ACTION", required=True)
+    up = dbsub.add_parser("upgrade", help="migrate the configured database to the head revision")
+    up.add_argument("--database-url", default=None)
+    up.add_argument("revision", nargs="?", default="head")
+    up.set_defaults(func=cmd_db_upgrade)
+    down = dbsub.add_parser("downgrade", help="migrate down to REVISION ('base' empties the database)")
+    down.add_argument("--database-url", default=None)
+    down.add_argument("revision")
+    down.set_defaults(func=cmd_db_downgrade)
+    cur = dbsub.add_parser("current", help="print the database's revision and the head")
+    cur.add_argument("--database-url", default=None)
+    cur.set_defaults(func=cmd_db_current)
+
+    p = subparsers.add_parser("user", help="manage user accounts")
+    usub = p.add_subparsers(dest="user_command", metavar="ACTION", required=True)
+    c = usub.add_parser("create", help="create a therapist or admin account")
+    c.add_argument("username")
+    c.add_argument("--role", choices=["therapist", "admin"], default="therapist")
+    c.add_argument("--full-name", default=None)
+    c.add_argument("--password-stdin", action="store_true", help="read the password from standard input")
+    c.add_argument("--database-url", default=None)
+    c.set_defaults(func=cmd_user_create)
+
+    p = subparsers.add_parser("demo", help="seed a demo therapist and patient when there are no users; "
+                                           "print the login")
+    p.add_argument("--database-url", default=None)
+    p.set_defaults(func=cmd_demo)
+
+
+def _settings(args: argparse.Namespace):
+    from pydantic import ValidationError
+
+    from backend.config import Settings, get_settings
+
+    overrides = {}
+    if getattr(args, "database_url", None):
+        overrides["database_url"] = args.database_url
+    try:
+        return Settings(**overrides) if overrides else get_settings()
+    except ValidationError as exc:
+        msgs = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg']}" for e in exc.errors())
+        raise SystemExit(f"exo: invalid configuration: {msgs}") from None
+
+
+def _redact(url: str) -> str:
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)
+
+
+def cmd_db_upgrade(args: argparse.Namespace) -> int:
+    from backend import db
+
+    settings = _settings(args)
+    db.upgrade(settings.database_url, args.revision)
+    engine = db.engine_from_settings(settings)
+    try:
+        print(f"database {_redact(settings.database_url)} at revision {db.current_revision(engine)}")
+    finally:
+        engine.dispose()
+    return 0
+
+
+def cmd_db_downgrade(args: argparse.Namespace) -> int:
+    from backend import db
+
+    settings = _settings(args)
+    db.downgrade(settings.database_url, args.revision)
+    print(f"database {_redact(settings.database_url)} downgraded to {args.revision}")
+    return 0
+
+
+def cmd_db_current(args: argparse.Namespace) -> int:
+    from backend import db
+
+    settings = _settings(args)
+    engine = db.engine_from_settings(settings)
+    try:
+        current = db.current_revision(engine)
+    finally:
+        engine.dispose()
+    head = db.head_revision()
+    print(f"current {current} head {head}")
+    return 0 if current == head else 1
+
+
+def _read_password(args: argparse.Namespace) -> str:
+    if args.password_stdin:
+        return sys.stdin.readline().rstrip("\r\n")
+    first = getpass.getpass("Password: ")
+    if getpass.getpass("Repeat password: ") != first:
+        raise SystemExit("exo: the passwords differ")
+    return first
+
+
+def cmd_user_create(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+    from sqlalchemy import select
+
+    from backend import audit, db
+    from backend.models import User
+    from backend.schemas import UserCreate
+    from backend.security import hash_password
+
+    settings = _settings(args)
+    try:
+        body = UserCreate(username=args.username, password=_read_password(args), role=args.role,
+                          full_name=args.full_name)
+    except ValidationError as exc:
+        msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        print(f"exo: {msgs}", file=sys.stderr)
+        return 2
+    engine = db.engine_from_settings(settings)
+    try:
+        with db.session_scope(db.make_sessionmaker(engine)) as s:
+            if s.scalar(select(User.id).where(User.username == body.username)) is not None:
+                print(f"exo: user {body.username!r} already exists", file=sys.stderr)
+                return 1
+            user = User(username=body.username, role=body.role, full_name=body.full_name,
+                        password_hash=hash_password(body.password))
+            s.add(user)
+            s.flush()
+            audit.record(s, None, "user.create", "user", user.id, username=user.username, role=user.role,
+                         via="cli")
+            print(f"created {body.role} {body.username!r} (id {user.id})")
+    finally:
+        engine.dispose()
+    return 0
+
+
+def seed_demo(settings) -> tuple[bool, str]:
+    """Seed the demo therapist and one demo patient with a training plan when the database has no users.
+    Returns (seeded, message)."""
+    from sqlalchemy import func, select
+
+    from backend import audit, db
+    from backend.models import Patient, TrainingPlan, User
+    from backend.security import hash_password, verify_password
+
+    if not settings.may_seed_demo:
+        return False, "production: demo data is never seeded"
+    engine = db.engine_from_settings(settings)
+    try:
+        with db.session_scope(db.make_sessionmaker(engine)) as s:
+            if (s.scalar(select(func.count()).select_from(User)) or 0) > 0:
+                demo = s.scalar(select(User).where(User.username == DEMO_USERNAME))
+                if demo is not None and verify_password(demo.password_hash, DEMO_PASSWORD):
+                    return False, f"Demo login: {DEMO_USERNAME} / {DEMO_PASSWORD} (seeded earlier)"
+                return False, "users exist already; no demo data seeded"
+            user = User(username=DEMO_USERNAME, role="therapist", full_name="Demo Therapist",
+                        password_hash=hash_password(DEMO_PASSWORD))
+            s.add(user)
+            s.flush()
+            patient = Patient(
+                name="Demo Patient", record_number="DEMO-0001", birth_date=dt.date(1961, 5, 14), sex="male",
+                affected_side="left", diagnosis="Left hemiparesis after ischaemic stroke (demo record)",
+                body_mass_kg=72.0, upper_arm_length_mm=310.0, forearm_length_mm=265.0, chest_depth_mm=230.0,
+                shoulder_width_mm=200.0, notes="Seeded by `exo demo`.", owner_id=user.id,
+            )
+            s.add(patient)
+            s.flush()
+            s.add(TrainingPlan(patient_id=patient.id, device="motor5", mode="active", controller="mfasmc",
+                               params={"K1": 200, "K2": 2, "F_g": [0, 0, 0]}, trajectory={"kind": "line"},
+                               sessions_prescribed=10, notes="Active reach training (seed 001 defaults).",
+                               created_by_id=user.id))
+            audit.record(s, None, "demo.seed", "user", user.id, patient_id=patient.id)
+        return True, f"Demo login: {DEMO_USERNAME} / {DEMO_PASSWORD}"
+    finally:
+        engine.dispose()
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    settings = _settings(args)
+    seeded, message = seed_demo(settings)
+    print(message)
+    return 1 if not settings.may_seed_demo else 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    for name, value in (("EXO_DATABASE_URL", args.database_url), ("EXO_PLANT", args.plant),
+                        ("EXO_BRIDGE_ADDR", args.bridge)):
+        if value:
+            os.environ[name] = value
+    from backend.config import get_settings
+
+    get_settings.cache_clear()
+    settings = _settings(argparse.Namespace())
+    host = args.host or settings.host
+    port = args.port or settings.port
+    print(f"ExoRehab on http://{host}:{port}  (database {_redact(settings.database_url)}, plant "
+          f"{settings.plant}{' ' + settings.bridge_addr if settings.bridge_addr else ''})", flush=True)
+    uvicorn.run("backend.app:create_app", factory=True, host=host, port=port, workers=max(1, args.workers),
+                log_level=args.log_level, proxy_headers=False)
+    return 0

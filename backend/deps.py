@@ -1,0 +1,72 @@
+"""FastAPI dependencies as `Annotated` aliases, so that a route reads like its signature:
+
+    def read_patient(patient_id: int, db: SessionDep, user: CurrentUser) -> PatientPublic: ...
+
+- `SettingsDep`: the app's `Settings` (`app.state.settings`).
+- `SessionDep`: a SQLAlchemy session for the request (closed afterwards; routes commit what they change).
+- `CurrentUser`: the active user of the bearer token (401 for a missing, malformed or expired token).
+- `AdminUser`: the same, and 403 unless the user is an admin.
+
+Imports config, db, models and security; never the routers.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import OAuth2PasswordBearer
+from sqlalchemy.orm import Session
+
+from backend.config import Settings
+from backend.models import User
+from backend.security import InvalidToken, decode_access_token
+
+TOKEN_URL = "/api/v1/auth/token"
+oauth2_scheme = OAuth2PasswordBearer(tokenUrl=TOKEN_URL, auto_error=False)
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    session = request.app.state.sessionmaker()
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+SessionDep = Annotated[Session, Depends(get_db)]
+
+
+def _unauthorized(detail: str) -> HTTPException:
+    return HTTPException(status.HTTP_401_UNAUTHORIZED, detail=detail, headers={"WWW-Authenticate": "Bearer"})
+
+
+def get_current_user(token: Annotated[str | None, Depends(oauth2_scheme)], db: SessionDep,
+                     settings: SettingsDep) -> User:
+    if not token:
+        raise _unauthorized("not authenticated")
+    try:
+        payload = decode_access_token(token, settings)
+    except InvalidToken as exc:
+        raise _unauthorized(str(exc)) from exc
+    user = db.get(User, payload.user_id)
+    if user is None or not user.is_active:
+        raise _unauthorized("user unknown or inactive")
+    return user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def get_admin_user(user: CurrentUser) -> User:
+    if not user.is_admin:
+        raise HTTPException(status.HTTP_403_FORBIDDEN, detail="admin role required")
+    return user
+
+
+AdminUser = Annotated[User, Depends(get_admin_user)]

@@ -1,0 +1,73 @@
+"""Building blocks of the API schemas: a strict base model and string/number types that refuse what the
+databases cannot store (NUL characters, lone surrogates, NaN/Inf), so bad input is a 422 naming the field,
+never a 500 from the driver.
+
+Imports pydantic only.
+"""
+from __future__ import annotations
+
+import datetime as dt
+import re
+from typing import Annotated, Any
+
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, StrictStr, StringConstraints
+
+#: Largest id / offset the API accepts (PostgreSQL `integer`).
+MAX_ID = 2**31 - 1
+
+
+def storable(v: str) -> str:
+    if "\x00" in v:
+        raise ValueError("must not contain NUL characters")
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise ValueError("must be valid Unicode text") from exc
+    return v
+
+
+def _strip(v: str) -> str:
+    return v.strip()
+
+
+#: Any text the database can store.
+Text = Annotated[StrictStr, AfterValidator(storable)]
+
+
+def text(min_length: int = 0, max_length: int = 10_000, *, strip: bool = True):
+    """A storable string, stripped of surrounding whitespace, with a length range (after stripping)."""
+    return Annotated[str, StringConstraints(strict=True, strip_whitespace=strip, min_length=min_length,
+                                            max_length=max_length), AfterValidator(storable)]
+
+
+_ISO_DATE = re.compile(r"^\d{4}-\d{2}-\d{2}$")
+
+
+def _iso_date_only(v: Any) -> Any:
+    # pydantic would also take unix timestamps and datetimes; a date of birth is written YYYY-MM-DD.
+    if isinstance(v, str) and not _ISO_DATE.match(v):
+        raise ValueError("must be a date written YYYY-MM-DD")
+    if not isinstance(v, (str, dt.date)) or isinstance(v, dt.datetime):
+        raise ValueError("must be a date written YYYY-MM-DD")
+    return v
+
+
+IsoDate = Annotated[dt.date, BeforeValidator(_iso_date_only)]
+
+
+class StrictModel(BaseModel):
+    """Request bodies: unknown fields are an error, NaN/Inf are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class PublicModel(BaseModel):
+    """Responses, built from ORM objects."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+
+class ErrorResponse(BaseModel):
+    """Every 4xx other than 422 (which lists the fields at fault) answers `{"detail": "..."}`."""
+
+    detail: str

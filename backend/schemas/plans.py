@@ -1,0 +1,122 @@
+"""Training plan schemas: what a therapist prescribes (device, mode, controller, gains, trajectory).
+
+`params` takes the seeds' symbols as DESIGN section 4 names them; `trajectory` is the scenario file's
+`[trajectory]` table (its `kind` is checked here; its numbers are checked against the device when a session
+is created from the plan).
+
+Imports pydantic and `backend.schemas.common`.
+"""
+from __future__ import annotations
+
+import datetime as dt
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, StrictBool, StrictFloat, StrictInt, field_validator, model_validator
+
+from backend.schemas.common import PublicModel, StrictModel, text
+
+Device = Literal["pam3", "motor5", "motor3"]
+Mode = Literal["passive", "active", "resistance"]
+Controller = Literal["pid", "dim_ap", "mfasmc"]
+TRAJECTORY_KINDS = ("decaying_sine", "sine", "triangle", "multisine", "hold", "line", "arc", "figure8",
+                    "waypoints")
+#: Gains by the seeds' names (DESIGN section 4 `[params]`).
+PARAM_NAMES = ("kp", "ki", "kd", "gamma", "n_operators", "sigma", "K1", "K2", "F_g", "mu", "eta", "lambda",
+               "rho", "q", "epsilon", "Gamma", "resistance_n")
+#: Controllers each mode may use: passive tracking is PID or DIM+AP (DIM+AP is for the PAM device only);
+#: active and resistance run the MFA filter -> admittance -> MFASMC chain.
+MODE_CONTROLLERS: dict[str, tuple[str, ...]] = {
+    "passive": ("pid", "dim_ap"),
+    "active": ("mfasmc",),
+    "resistance": ("mfasmc",),
+}
+
+Number = StrictInt | StrictFloat
+ParamValue = Number | Annotated[list[Number], Field(min_length=1, max_length=16)]
+TrajectoryValue = (
+    Number
+    | text(0, 64)
+    | Annotated[list[Number | Annotated[list[Number], Field(max_length=16)]], Field(max_length=256)]
+)
+TrajectoryKey = Annotated[str, Field(pattern=r"^[a-z_][a-z0-9_]{0,63}$")]
+
+
+def check_combination(device: str | None, mode: str | None, controller: str | None) -> None:
+    """Raise ValueError when `controller` does not fit `mode` / `device`."""
+    if controller is None or mode is None:
+        return
+    allowed = MODE_CONTROLLERS[mode]
+    if controller not in allowed:
+        raise ValueError(f"controller {controller!r} does not run {mode} mode; choose one of {list(allowed)}")
+    if controller == "dim_ap" and device != "pam3":
+        raise ValueError("controller 'dim_ap' compensates PAM hysteresis: device 'pam3' only")
+
+
+ParamName = Literal[PARAM_NAMES]
+
+
+class _PlanFields(StrictModel):
+    @field_validator("trajectory", check_fields=False)
+    @classmethod
+    def _known_kind(cls, v: dict[str, Any] | None) -> dict[str, Any] | None:
+        if v is None:
+            return v
+        kind = v.get("kind")
+        if kind not in TRAJECTORY_KINDS:
+            raise ValueError(f"trajectory.kind must be one of {', '.join(TRAJECTORY_KINDS)}")
+        return v
+
+
+class TrainingPlanCreate(_PlanFields):
+    device: Device
+    mode: Mode
+    controller: Controller | None = None
+    params: dict[ParamName, ParamValue] = Field(default_factory=dict, max_length=32)
+    trajectory: dict[TrajectoryKey, TrajectoryValue] = Field(
+        default_factory=lambda: {"kind": "line"}, max_length=32,
+        description="the scenario file's [trajectory] table; `kind` is required")
+    sessions_prescribed: Annotated[StrictInt, Field(ge=1, le=500)] = 10
+    notes: text(0, 10_000) | None = None
+
+    @model_validator(mode="after")
+    def _fits(self) -> "TrainingPlanCreate":
+        try:
+            check_combination(self.device, self.mode, self.controller)
+        except ValueError as exc:
+            # Reported on the controller field, where the fix is.
+            raise ValueError(f"controller: {exc}") from None
+        return self
+
+
+class TrainingPlanUpdate(_PlanFields):
+    """A partial update of a plan; the result must still be a valid plan."""
+
+    device: Device = Field(default=None)
+    mode: Mode = Field(default=None)
+    controller: Controller | None = None
+    params: dict[ParamName, ParamValue] = Field(default=None, max_length=32)
+    trajectory: dict[TrajectoryKey, TrajectoryValue] = Field(default=None, max_length=32)
+    sessions_prescribed: Annotated[StrictInt, Field(ge=1, le=500)] = Field(default=None)
+    notes: text(0, 10_000) | None = None
+    archived: StrictBool = Field(default=None)
+
+
+class TrainingPlanPublic(PublicModel):
+    id: int
+    patient_id: int
+    device: Device
+    mode: Mode
+    controller: Controller | None
+    params: dict[str, Any]
+    trajectory: dict[str, Any]
+    sessions_prescribed: int
+    notes: str | None
+    archived: bool
+    created_by_id: int | None
+    created_at: dt.datetime
+    updated_at: dt.datetime
+
+
+class TrainingPlansPublic(PublicModel):
+    items: list[TrainingPlanPublic]
+    total: int
