@@ -1,0 +1,733 @@
+/**
+ * English and Simplified Chinese, switchable at run time, and the way clinicians write dates, numbers and units.
+ *
+ * - Dates: "12 Mar 2024" (day month year, never the ambiguous 03/12) in English; "2024-03-12" in Chinese
+ *   (GB/T 7408, as Chinese clinical records write them). 24-hour clock in both.
+ * - Numbers carry their unit after a thin space ("72.5 kg", "310 mm", "15.2°").
+ * - API errors become plain sentences (`describeError`), 422 issues per field (`describeIssue`).
+ *
+ * Imports only the store and the API types.
+ */
+import { createStore, useStore } from "./store";
+import type { ApiError, ValidationIssue } from "./api";
+
+export type Lang = "en" | "zh";
+
+const en = {
+  app_name: "ExoRehab",
+  app_tagline: "Upper-limb exoskeleton rehabilitation",
+  skip_to_content: "Skip to content",
+  language: "Language",
+  lang_en: "English",
+  lang_zh: "中文",
+  sign_in: "Sign in",
+  sign_out: "Sign out",
+  signed_in_as: "Signed in as {name}",
+  username: "Username",
+  password: "Password",
+  signing_in: "Signing in…",
+  demo_login_hint: "A fresh installation prints its demo login when it starts (`exo demo`).",
+  wrong_login: "Wrong username or password.",
+  locked_login: "Too many failed attempts: this account is locked for a while. {detail}",
+  session_expired: "Your sign-in has expired. Please sign in again.",
+  nav_patients: "Patients",
+  nav_main: "Main",
+  patients: "Patients",
+  search_patients: "Search by name or record number",
+  search: "Search",
+  new_patient: "New patient",
+  no_patients: "No patients yet. Add the first one with “New patient”.",
+  no_match: "No patient matches “{q}”.",
+  n_patients: "{n} patients",
+  showing: "Showing {from}–{to} of {total}",
+  previous: "Previous",
+  next: "Next",
+  loading: "Loading…",
+  saving: "Saving…",
+  save: "Save",
+  saved: "Saved.",
+  cancel: "Cancel",
+  edit: "Edit",
+  delete: "Delete",
+  archive: "Archive",
+  archived: "Archived",
+  confirm_archive: "Archive the record of {name}? Archived records are kept but hidden from the list.",
+  unsaved_leave: "You have unsaved changes. Leave this page and lose them?",
+  back_to_list: "All patients",
+  open: "Open",
+  required: "required",
+  optional: "optional",
+  valid_range: "valid {range}",
+  exo_range: "exoskeleton adjusts {range}",
+  // patient fields
+  f_name: "Name",
+  f_record_number: "Record number",
+  f_birth_date: "Date of birth",
+  f_age: "Age",
+  f_sex: "Sex",
+  f_affected_side: "Affected side",
+  f_diagnosis: "Diagnosis",
+  f_body_mass_kg: "Body mass",
+  f_upper_arm_length_mm: "Upper-arm length",
+  f_forearm_length_mm: "Forearm length",
+  f_shoulder_width_mm: "Shoulder width (exo L1)",
+  f_chest_depth_mm: "Chest depth",
+  f_notes: "Notes",
+  f_updated_at: "Last changed",
+  f_created_at: "Created",
+  sex_female: "Female",
+  sex_male: "Male",
+  sex_other: "Other",
+  sex_unknown: "Unknown",
+  side_left: "Left",
+  side_right: "Right",
+  side_both: "Both",
+  not_set: "—",
+  choose: "Choose…",
+  years: "{n} y",
+  record: "Record",
+  identity: "Identity",
+  measurements: "Exoskeleton sizing",
+  clinical: "Clinical",
+  // patient tabs
+  tab_record: "Record",
+  tab_plans: "Training plans",
+  tab_sessions: "Sessions",
+  tab_progress: "Progress",
+  // plans
+  plans: "Training plans",
+  new_plan: "New plan",
+  no_plans: "No training plan yet.",
+  plan: "Plan",
+  f_device: "Device",
+  f_mode: "Mode",
+  f_controller: "Controller",
+  f_sessions_prescribed: "Sessions prescribed",
+  f_trajectory: "Trajectory",
+  f_trajectory_kind: "Path",
+  f_params: "Gains",
+  device_pam3: "PAM 3-DOF (pneumatic)",
+  device_motor5: "Motor 5-DOF",
+  device_motor3: "Motor 3-DOF (wrist locked)",
+  mode_passive: "Passive",
+  mode_active: "Active",
+  mode_resistance: "Resistance",
+  mode_passive_help: "The robot carries the arm along the path.",
+  mode_active_help: "The patient moves; the robot follows and guides back to the path.",
+  mode_resistance_help: "The patient works against a set load.",
+  controller_default: "Default for the mode",
+  controller_pid: "PID",
+  controller_dim_ap: "DIM+AP (hysteresis compensation)",
+  controller_mfasmc: "MFASMC",
+  start_session_from_plan: "Start a session with this plan",
+  plan_saved: "Plan saved.",
+  // sessions
+  sessions: "Sessions",
+  new_session: "New session",
+  no_sessions: "No session yet.",
+  session: "Session",
+  session_n: "Session {id}",
+  f_state: "State",
+  f_started_at: "Started",
+  f_duration: "Duration",
+  virtual_patient: "Virtual patient (simulation)",
+  vp_profile: "Profile",
+  vp_strength: "Strength",
+  vp_none: "None: I play the patient (keyboard or 3D drag)",
+  create_and_open: "Create and open the live page",
+  state_created: "Ready",
+  state_running: "Running",
+  state_paused: "Paused",
+  state_stopped: "Stopped",
+  state_estopped: "Emergency-stopped",
+  state_faulted: "Faulted",
+  state_interrupted: "Interrupted",
+  live: "Live",
+  review: "Review",
+  report: "Printable report",
+  // metrics
+  m_rmse_deg: "Joint RMSE",
+  m_max_abs_error_deg: "Max joint error",
+  m_path_rmse_m: "Path RMSE",
+  m_max_path_deviation_m: "Max path deviation",
+  m_progress_m: "Progress along path",
+  m_balls_touched: "Balls touched",
+  m_balls_missed: "Balls missed",
+  m_mean_time_to_target_s: "Mean time per ball",
+  m_sparc: "SPARC (smoothness)",
+  m_ldlj: "LDLJ (jerk)",
+  m_speed_peaks: "Speed peaks",
+  m_path_length_ratio: "Path length ratio",
+  m_patient_work_share: "Patient share of work",
+  m_duration_s: "Duration",
+  m_realtime_factor: "Real-time factor",
+  m_safety_events: "Safety events",
+  m_rom_deg: "Range of motion",
+  metrics: "Outcome metrics",
+  no_metrics: "Metrics appear when the session has ended.",
+  // live page
+  live_session: "Live session",
+  estop: "EMERGENCY STOP",
+  estop_hint: "Key: Esc or Space",
+  estop_sent: "Emergency stop sent.",
+  start: "Start",
+  pause: "Pause",
+  resume: "Resume",
+  stop: "Stop",
+  confirm_stop: "End this session? It cannot be resumed afterwards.",
+  view3d: "3D view",
+  view3d_unavailable: "The 3D view is not running (viewer port {port}).",
+  controls: "Controls",
+  gains: "Gains",
+  apply: "Apply",
+  applying: "Applying…",
+  reset: "Reset",
+  applied: "Applied.",
+  range_hint: "{min} to {max}",
+  joint_angles: "Joint angles vs reference",
+  interaction_torque: "Interaction torque τh (raw and filtered)",
+  command: "Command (asked and applied)",
+  hud_score: "Score",
+  hud_touched: "Balls touched",
+  hud_time_ball: "Time on this ball",
+  hud_mean_time: "Mean time per ball",
+  hud_missed: "Missed",
+  hand_force: "Hand force (you play the patient)",
+  hand_force_keys: "Arrow keys: forward/back and left/right · Page Up/Page Down: up/down · hold Shift for more force",
+  hand_force_now: "Force now: {f}",
+  hand_force_off: "Keyboard hand force is off while a virtual patient is driving.",
+  hand_force_focus: "Click here or press H to give the keyboard to the hand force",
+  keyboard: "Keyboard",
+  shortcuts: "Keyboard shortcuts",
+  sc_estop: "Emergency stop",
+  sc_start_pause: "Start / pause / resume",
+  sc_hand: "Move the hand (simulation)",
+  stream_connecting: "Connecting to the session…",
+  stream_connected: "Live",
+  stream_lost: "Connection to the session lost; reconnecting…",
+  stream_closed: "The session stream has closed.",
+  safety_ok: "Safety: all clear",
+  safety_fired: "Safety stop: {what}",
+  safety_why: "Why: {why}",
+  safety_reset_hint: "The safe state holds until the session is resumed or stopped.",
+  fault: "Fault",
+  elapsed: "Elapsed",
+  t_s: "Time (s)",
+  deg: "deg",
+  joint_n: "Joint {n}",
+  ref_n: "Reference {n}",
+  raw_n: "Raw {n}",
+  filt_n: "Filtered {n}",
+  cmd_n: "Asked {n}",
+  applied_n: "Applied {n}",
+  go_review: "Open the review",
+  // review
+  session_review: "Session review",
+  joint_tracking: "Joint tracking",
+  hand_path: "Hand path vs reference path",
+  hand_path_xy: "Top view (x–y)",
+  hand_path_xz: "Side view (x–z)",
+  events: "Events",
+  no_events: "No events.",
+  downloads: "Downloads",
+  download_csv: "Samples (CSV)",
+  download_json: "Samples (JSON)",
+  download_fhir: "FHIR R4 bundle",
+  download_events: "Events (JSON)",
+  settings: "Settings",
+  commands: "Commands",
+  tau_h: "Interaction torque τh",
+  no_samples: "No samples were recorded.",
+  // progress
+  progress: "Progress across sessions",
+  no_progress: "Progress appears after the first finished session.",
+  // errors
+  e_network: "Cannot reach the ExoRehab server. Check that it is running and the network is up.",
+  e_unauthorized: "Your sign-in has expired. Please sign in again.",
+  e_forbidden: "Your account is not allowed to do this.",
+  e_not_found: "Not found: it may have been archived, or belong to another therapist.",
+  e_conflict: "Not possible right now: {detail}",
+  e_validation: "Please correct the fields marked below.",
+  e_rate_limited: "Too many attempts. Wait a moment and try again. {detail}",
+  e_server: "The server had a problem ({status}). Your change was not saved; try again.",
+  e_other: "The request failed ({status}). {detail}",
+  e_field_unknown: "{field}: {msg}",
+  // validation issues
+  v_missing: "Required.",
+  v_ge: "Must be at least {v}.",
+  v_gt: "Must be more than {v}.",
+  v_le: "Must be at most {v}.",
+  v_lt: "Must be less than {v}.",
+  v_empty: "Must not be empty.",
+  v_too_long: "At most {v} characters.",
+  v_number: "Must be a number.",
+  v_integer: "Must be a whole number.",
+  v_date: "Not a valid date (use the date picker).",
+  v_future: "Cannot be in the future.",
+  v_choice: "Must be one of: {v}.",
+  v_extra: "Not a field the server knows.",
+  v_unique: "Already used by another record.",
+  v_out_of_range: "Outside {range}.",
+  page_not_found: "This page does not exist.",
+  go_home: "Go to the patient list",
+} as const;
+
+export type Key = keyof typeof en;
+
+const zh: Record<Key, string> = {
+  app_name: "ExoRehab",
+  app_tagline: "上肢外骨骼康复训练",
+  skip_to_content: "跳到正文",
+  language: "语言",
+  lang_en: "English",
+  lang_zh: "中文",
+  sign_in: "登录",
+  sign_out: "退出登录",
+  signed_in_as: "当前用户：{name}",
+  username: "用户名",
+  password: "密码",
+  signing_in: "正在登录…",
+  demo_login_hint: "新安装的系统启动时会打印演示账号（`exo demo`）。",
+  wrong_login: "用户名或密码错误。",
+  locked_login: "失败次数过多，该账号已暂时锁定。{detail}",
+  session_expired: "登录已过期，请重新登录。",
+  nav_patients: "患者",
+  nav_main: "主导航",
+  patients: "患者",
+  search_patients: "按姓名或病历号搜索",
+  search: "搜索",
+  new_patient: "新建患者",
+  no_patients: "还没有患者。点击“新建患者”添加第一位。",
+  no_match: "没有与“{q}”匹配的患者。",
+  n_patients: "共 {n} 位患者",
+  showing: "第 {from}–{to} 条，共 {total} 条",
+  previous: "上一页",
+  next: "下一页",
+  loading: "加载中…",
+  saving: "正在保存…",
+  save: "保存",
+  saved: "已保存。",
+  cancel: "取消",
+  edit: "编辑",
+  delete: "删除",
+  archive: "归档",
+  archived: "已归档",
+  confirm_archive: "归档 {name} 的病历？归档后记录保留，但不再显示在列表中。",
+  unsaved_leave: "有未保存的修改。离开此页将丢失这些修改，确定吗？",
+  back_to_list: "全部患者",
+  open: "打开",
+  required: "必填",
+  optional: "选填",
+  valid_range: "有效范围 {range}",
+  exo_range: "外骨骼可调 {range}",
+  f_name: "姓名",
+  f_record_number: "病历号",
+  f_birth_date: "出生日期",
+  f_age: "年龄",
+  f_sex: "性别",
+  f_affected_side: "患侧",
+  f_diagnosis: "诊断",
+  f_body_mass_kg: "体重",
+  f_upper_arm_length_mm: "上臂长",
+  f_forearm_length_mm: "前臂长",
+  f_shoulder_width_mm: "肩宽（外骨骼 L1）",
+  f_chest_depth_mm: "胸厚",
+  f_notes: "备注",
+  f_updated_at: "最近修改",
+  f_created_at: "建档时间",
+  sex_female: "女",
+  sex_male: "男",
+  sex_other: "其他",
+  sex_unknown: "未知",
+  side_left: "左侧",
+  side_right: "右侧",
+  side_both: "双侧",
+  not_set: "—",
+  choose: "请选择…",
+  years: "{n} 岁",
+  record: "病历",
+  identity: "基本信息",
+  measurements: "外骨骼适配尺寸",
+  clinical: "临床信息",
+  tab_record: "病历",
+  tab_plans: "训练方案",
+  tab_sessions: "训练记录",
+  tab_progress: "康复进展",
+  plans: "训练方案",
+  new_plan: "新建方案",
+  no_plans: "还没有训练方案。",
+  plan: "方案",
+  f_device: "设备",
+  f_mode: "训练模式",
+  f_controller: "控制器",
+  f_sessions_prescribed: "处方次数",
+  f_trajectory: "轨迹",
+  f_trajectory_kind: "路径",
+  f_params: "参数",
+  device_pam3: "气动肌肉 3 自由度",
+  device_motor5: "电机驱动 5 自由度",
+  device_motor3: "电机驱动 3 自由度（腕部锁定）",
+  mode_passive: "被动训练",
+  mode_active: "主动训练",
+  mode_resistance: "抗阻训练",
+  mode_passive_help: "机器人带动手臂沿路径运动。",
+  mode_active_help: "患者主动运动，机器人跟随并引导回路径。",
+  mode_resistance_help: "患者克服设定的阻力运动。",
+  controller_default: "该模式的默认控制器",
+  controller_pid: "PID",
+  controller_dim_ap: "DIM+AP（迟滞补偿）",
+  controller_mfasmc: "MFASMC（无模型自适应滑模）",
+  start_session_from_plan: "按此方案开始训练",
+  plan_saved: "方案已保存。",
+  sessions: "训练记录",
+  new_session: "新建训练",
+  no_sessions: "还没有训练记录。",
+  session: "训练",
+  session_n: "第 {id} 号训练",
+  f_state: "状态",
+  f_started_at: "开始时间",
+  f_duration: "时长",
+  virtual_patient: "虚拟患者（仿真）",
+  vp_profile: "类型",
+  vp_strength: "力量",
+  vp_none: "无：由我扮演患者（键盘或三维拖动）",
+  create_and_open: "创建并打开实时页面",
+  state_created: "就绪",
+  state_running: "进行中",
+  state_paused: "已暂停",
+  state_stopped: "已结束",
+  state_estopped: "已急停",
+  state_faulted: "故障",
+  state_interrupted: "已中断",
+  live: "实时",
+  review: "回顾",
+  report: "打印报告",
+  m_rmse_deg: "关节均方根误差",
+  m_max_abs_error_deg: "最大关节误差",
+  m_path_rmse_m: "路径均方根误差",
+  m_max_path_deviation_m: "最大路径偏离",
+  m_progress_m: "沿路径进程",
+  m_balls_touched: "触球数",
+  m_balls_missed: "漏球数",
+  m_mean_time_to_target_s: "平均每球用时",
+  m_sparc: "SPARC（平滑度）",
+  m_ldlj: "LDLJ（加加速度）",
+  m_speed_peaks: "速度峰数",
+  m_path_length_ratio: "路径长度比",
+  m_patient_work_share: "患者做功占比",
+  m_duration_s: "时长",
+  m_realtime_factor: "实时倍率",
+  m_safety_events: "安全事件",
+  m_rom_deg: "关节活动度",
+  metrics: "疗效指标",
+  no_metrics: "训练结束后显示指标。",
+  live_session: "实时训练",
+  estop: "紧急停止",
+  estop_hint: "快捷键：Esc 或空格",
+  estop_sent: "已发送紧急停止。",
+  start: "开始",
+  pause: "暂停",
+  resume: "继续",
+  stop: "结束",
+  confirm_stop: "结束本次训练？结束后不能继续。",
+  view3d: "三维视图",
+  view3d_unavailable: "三维视图未运行（端口 {port}）。",
+  controls: "控制",
+  gains: "参数",
+  apply: "应用",
+  applying: "正在应用…",
+  reset: "还原",
+  applied: "已应用。",
+  range_hint: "{min} 至 {max}",
+  joint_angles: "关节角度与参考",
+  interaction_torque: "交互力矩 τh（原始与滤波）",
+  command: "控制指令（请求与实际）",
+  hud_score: "得分",
+  hud_touched: "已触球",
+  hud_time_ball: "当前球用时",
+  hud_mean_time: "平均每球用时",
+  hud_missed: "漏球",
+  hand_force: "手部力（由您扮演患者）",
+  hand_force_keys: "方向键：前后、左右 · Page Up/Page Down：上下 · 按住 Shift 加大力",
+  hand_force_now: "当前力：{f}",
+  hand_force_off: "虚拟患者驱动时，键盘手部力不可用。",
+  hand_force_focus: "点击此处或按 H，将键盘交给手部力控制",
+  keyboard: "键盘",
+  shortcuts: "快捷键",
+  sc_estop: "紧急停止",
+  sc_start_pause: "开始 / 暂停 / 继续",
+  sc_hand: "移动手部（仿真）",
+  stream_connecting: "正在连接训练…",
+  stream_connected: "实时",
+  stream_lost: "与训练的连接中断，正在重连…",
+  stream_closed: "训练数据流已关闭。",
+  safety_ok: "安全：正常",
+  safety_fired: "安全停止：{what}",
+  safety_why: "原因：{why}",
+  safety_reset_hint: "安全状态将保持，直到继续或结束本次训练。",
+  fault: "故障",
+  elapsed: "已用时",
+  t_s: "时间（秒）",
+  deg: "度",
+  joint_n: "关节 {n}",
+  ref_n: "参考 {n}",
+  raw_n: "原始 {n}",
+  filt_n: "滤波 {n}",
+  cmd_n: "请求 {n}",
+  applied_n: "实际 {n}",
+  go_review: "打开回顾",
+  session_review: "训练回顾",
+  joint_tracking: "关节跟踪",
+  hand_path: "手部路径与参考路径",
+  hand_path_xy: "俯视（x–y）",
+  hand_path_xz: "侧视（x–z）",
+  events: "事件",
+  no_events: "无事件。",
+  downloads: "下载",
+  download_csv: "采样数据（CSV）",
+  download_json: "采样数据（JSON）",
+  download_fhir: "FHIR R4 数据包",
+  download_events: "事件（JSON）",
+  settings: "设置",
+  commands: "控制指令",
+  tau_h: "交互力矩 τh",
+  no_samples: "没有记录到采样数据。",
+  progress: "历次训练进展",
+  no_progress: "完成第一次训练后显示进展。",
+  e_network: "无法连接 ExoRehab 服务器。请检查服务器是否运行、网络是否正常。",
+  e_unauthorized: "登录已过期，请重新登录。",
+  e_forbidden: "您的账号无权执行此操作。",
+  e_not_found: "未找到：可能已归档，或属于其他治疗师。",
+  e_conflict: "当前无法执行：{detail}",
+  e_validation: "请修改下方标出的字段。",
+  e_rate_limited: "尝试次数过多，请稍后再试。{detail}",
+  e_server: "服务器出错（{status}），修改未保存，请重试。",
+  e_other: "请求失败（{status}）。{detail}",
+  e_field_unknown: "{field}：{msg}",
+  v_missing: "必填。",
+  v_ge: "不能小于 {v}。",
+  v_gt: "必须大于 {v}。",
+  v_le: "不能大于 {v}。",
+  v_lt: "必须小于 {v}。",
+  v_empty: "不能为空。",
+  v_too_long: "最多 {v} 个字符。",
+  v_number: "必须是数字。",
+  v_integer: "必须是整数。",
+  v_date: "日期无效（请用日期选择器）。",
+  v_future: "不能晚于今天。",
+  v_choice: "必须是以下之一：{v}。",
+  v_extra: "服务器不认识此字段。",
+  v_unique: "已被其他记录使用。",
+  v_out_of_range: "超出 {range}。",
+  page_not_found: "页面不存在。",
+  go_home: "返回患者列表",
+};
+
+const dictionaries: Record<Lang, Record<Key, string>> = { en, zh };
+
+function initialLang(): Lang {
+  try {
+    const saved = localStorage.getItem("exo.lang");
+    if (saved === "en" || saved === "zh") return saved;
+  } catch {
+    /* storage disabled */
+  }
+  const nav = typeof navigator !== "undefined" ? navigator.language : "en";
+  return nav.toLowerCase().startsWith("zh") ? "zh" : "en";
+}
+
+export const lang = createStore<Lang>(initialLang());
+
+export function setLang(l: Lang): void {
+  lang.set(l);
+  try {
+    localStorage.setItem("exo.lang", l);
+  } catch {
+    /* storage disabled */
+  }
+  if (typeof document !== "undefined") document.documentElement.lang = l === "zh" ? "zh-CN" : "en";
+}
+
+/** Translate `key` in the current language, filling {placeholders}. */
+export function t(key: Key, vars?: Record<string, string | number>, l: Lang = lang.get()): string {
+  let s: string = dictionaries[l][key] ?? en[key] ?? key;
+  if (vars) s = s.replace(/\{(\w+)\}/g, (m, k: string) => (k in vars ? String(vars[k]) : m));
+  return s;
+}
+
+/** Re-renders the component when the language changes; returns `t`. */
+export function useT(): typeof t {
+  useStore(lang);
+  return t;
+}
+
+export function hasKey(k: string): k is Key {
+  return k in en;
+}
+
+// ---- formatting ----
+
+/** "12 Mar 2024" / "2024-03-12". Accepts "YYYY-MM-DD" (taken as a calendar date, no time zone) or ISO date-time. */
+export function formatDate(v: string | Date | null | undefined, l: Lang = lang.get()): string {
+  if (!v) return t("not_set", undefined, l);
+  let d: Date;
+  if (typeof v === "string" && /^\d{4}-\d{2}-\d{2}$/.test(v)) {
+    const [y, m, day] = v.split("-").map(Number);
+    d = new Date(Date.UTC(y, m - 1, day));
+    return fmtYMD(d, l, "UTC");
+  }
+  d = typeof v === "string" ? parseServerTime(v) : v;
+  if (isNaN(d.getTime())) return String(v);
+  return fmtYMD(d, l);
+}
+
+function fmtYMD(d: Date, l: Lang, timeZone?: string): string {
+  if (l === "zh") {
+    const p = new Intl.DateTimeFormat("en-CA", { year: "numeric", month: "2-digit", day: "2-digit", timeZone }).format(d);
+    return p; // en-CA gives YYYY-MM-DD
+  }
+  return new Intl.DateTimeFormat("en-GB", { day: "numeric", month: "short", year: "numeric", timeZone }).format(d);
+}
+
+/** Server timestamps are UTC; some arrive without an offset: read those as UTC, not local time. */
+export function parseServerTime(s: string): Date {
+  const hasZone = /[zZ]|[+-]\d{2}:?\d{2}$/.test(s);
+  return new Date(hasZone || !s.includes("T") ? s : s + "Z");
+}
+
+/** "12 Mar 2024, 14:05" / "2024-03-12 14:05" in the browser's time zone. */
+export function formatDateTime(v: string | Date | null | undefined, l: Lang = lang.get()): string {
+  if (!v) return t("not_set", undefined, l);
+  const d = typeof v === "string" ? parseServerTime(v) : v;
+  if (isNaN(d.getTime())) return String(v);
+  const hm = new Intl.DateTimeFormat("en-GB", { hour: "2-digit", minute: "2-digit", hour12: false }).format(d);
+  return l === "zh" ? `${fmtYMD(d, l)} ${hm}` : `${fmtYMD(d, l)}, ${hm}`;
+}
+
+/** Whole years between a birth date ("YYYY-MM-DD") and `today`. */
+export function ageYears(birth: string | null | undefined, today: Date = new Date()): number | null {
+  if (!birth || !/^\d{4}-\d{2}-\d{2}/.test(birth)) return null;
+  const [y, m, d] = birth.slice(0, 10).split("-").map(Number);
+  let age = today.getFullYear() - y;
+  if (today.getMonth() + 1 < m || (today.getMonth() + 1 === m && today.getDate() < d)) age--;
+  return age >= 0 ? age : null;
+}
+
+const THIN = "\u2009";
+
+/** A number with its unit: formatNumber(72.456, "kg", 1) -> "72.5 kg"; degrees as "15.2°". */
+export function formatQuantity(v: number | null | undefined, unit: string, digits = 1, l: Lang = lang.get()): string {
+  if (v === null || v === undefined || !Number.isFinite(v)) return t("not_set", undefined, l);
+  const n = formatNumber(v, digits);
+  if (unit === "°" || unit === "deg") return `${n}°`;
+  if (unit === "%") return `${n}${THIN}%`;
+  return unit ? `${n}${THIN}${unit}` : n;
+}
+
+export function formatNumber(v: number, digits = 1): string {
+  if (!Number.isFinite(v)) return String(v);
+  // no thousands separators: clinicians read 1500 N, not 1,500 N; minus sign as a real minus
+  const s = v.toFixed(digits);
+  return s.startsWith("-") ? "\u2212" + s.slice(1) : s;
+}
+
+/** "2 min 05 s" / "2 分 05 秒" for durations. */
+export function formatDuration(seconds: number | null | undefined, l: Lang = lang.get()): string {
+  if (seconds === null || seconds === undefined || !Number.isFinite(seconds)) return t("not_set", undefined, l);
+  const s = Math.max(0, Math.round(seconds));
+  const m = Math.floor(s / 60);
+  const r = s % 60;
+  if (l === "zh") return m ? `${m} 分 ${String(r).padStart(2, "0")} 秒` : `${r} 秒`;
+  return m ? `${m} min ${String(r).padStart(2, "0")} s` : `${r} s`;
+}
+
+/** A range as clinicians write it: "290–350 mm". */
+export function formatRange(min: number | undefined, max: number | undefined, unit: string): string {
+  const u = unit ? `${THIN}${unit}` : "";
+  if (min !== undefined && max !== undefined) return `${trimNum(min)}–${trimNum(max)}${u}`;
+  if (min !== undefined) return `≥${THIN}${trimNum(min)}${u}`;
+  if (max !== undefined) return `≤${THIN}${trimNum(max)}${u}`;
+  return "";
+}
+
+export function trimNum(v: number): string {
+  return String(Math.round(v * 1e6) / 1e6).replace("-", "\u2212");
+}
+
+// ---- errors in words ----
+
+/** One validation issue as a sentence, in the current language. */
+export function describeIssue(issue: ValidationIssue, l: Lang = lang.get()): string {
+  const c = issue.ctx ?? {};
+  const tt = (k: Key, v?: Record<string, string | number>) => t(k, v, l);
+  switch (issue.type) {
+    case "missing":
+      return tt("v_missing");
+    case "greater_than_equal":
+      return tt("v_ge", { v: String(c.ge) });
+    case "greater_than":
+      return tt("v_gt", { v: String(c.gt) });
+    case "less_than_equal":
+      return tt("v_le", { v: String(c.le) });
+    case "less_than":
+      return tt("v_lt", { v: String(c.lt) });
+    case "string_too_short":
+      return tt("v_empty");
+    case "string_too_long":
+      return tt("v_too_long", { v: String(c.max_length) });
+    case "float_parsing":
+    case "float_type":
+    case "finite_number":
+      return tt("v_number");
+    case "int_parsing":
+    case "int_type":
+    case "int_from_float":
+      return tt("v_integer");
+    case "date_parsing":
+    case "date_from_datetime_parsing":
+    case "date_type":
+      return tt("v_date");
+    case "date_past":
+    case "date_past_or_today":
+      return tt("v_future");
+    case "literal_error":
+    case "enum":
+      return tt("v_choice", { v: String(c.expected ?? "").replace(/'/g, "") });
+    case "extra_forbidden":
+      return tt("v_extra");
+    default: {
+      // value_error & co: the server's own sentence ("Value error, birth_date is in the future")
+      const msg = issue.msg.replace(/^(Value error|Assertion failed),\s*/i, "");
+      return msg ? msg.charAt(0).toUpperCase() + msg.slice(1) : issue.type;
+    }
+  }
+}
+
+/** The error as one plain sentence for a banner next to the button or form that caused it. */
+export function describeError(err: unknown, l: Lang = lang.get()): string {
+  const e = err as Partial<ApiError> | null;
+  if (!e || typeof e !== "object" || !("kind" in e)) {
+    return err instanceof Error ? err.message : String(err);
+  }
+  const detail = (e as ApiError).serverText ?? "";
+  switch (e.kind) {
+    case "network":
+      return t("e_network", undefined, l);
+    case "unauthorized":
+      return t("e_unauthorized", undefined, l);
+    case "forbidden":
+      return t("e_forbidden", undefined, l);
+    case "not_found":
+      return t("e_not_found", undefined, l);
+    case "conflict":
+      return t("e_conflict", { detail }, l);
+    case "validation":
+      return detail ? detail : t("e_validation", undefined, l);
+    case "rate_limited":
+      return t("e_rate_limited", { detail }, l);
+    case "server":
+      return t("e_server", { status: e.status ?? 500 }, l);
+    default:
+      return t("e_other", { status: e.status ?? "?", detail }, l);
+  }
+}

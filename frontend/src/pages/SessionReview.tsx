@@ -1,0 +1,3 @@
+export function SessionReview() {
+  return <p>review</p>;
+}

@@ -1,0 +1,227 @@
+/** Session history of a patient with each session's key metrics, and the form that starts a new session. */
+import { useEffect, useState } from "preact/hooks";
+import type { Patient, Plan, SessionInfo } from "../api";
+import { api } from "../auth";
+import { ErrorBanner, Field, Link, serverIssues, Spinner, StateBadge } from "../components";
+import { defaultParams } from "../gains";
+import { formatDateTime, formatDuration, formatRange, lang, useT, type Key } from "../i18n";
+import { formatMetric, KEY_METRICS, metricLabel } from "../metricsView";
+import { navigate, queryParam } from "../router";
+import { useStore } from "../store";
+import { controllersFor, DEVICES, MODES } from "./PlansTab";
+
+/** Virtual patient profiles of sim/patient.py (the server names the valid ones in its 422 if this drifts). */
+export const VP_PROFILES: { value: string; label: { en: string; zh: string } }[] = [
+  { value: "healthy", label: { en: "Healthy, follows the path", zh: "健康，沿路径运动" } },
+  { value: "weak", label: { en: "Weak (low strength)", zh: "力弱" } },
+  { value: "spastic", label: { en: "Spastic (resists fast motion)", zh: "痉挛（抵抗快速运动）" } },
+  { value: "tremor", label: { en: "Tremor", zh: "震颤" } },
+];
+
+const LIVE_STATES = ["created", "running", "paused"];
+
+export function sessionDuration(s: SessionInfo): number | null {
+  const m = s.metrics as Record<string, unknown> | null | undefined;
+  if (m && typeof m.duration_s === "number") return m.duration_s;
+  if (typeof s.duration_s === "number") return s.duration_s;
+  const a = s.started_at ? Date.parse(s.started_at) : NaN;
+  const b = s.ended_at ? Date.parse(String(s.ended_at)) : NaN;
+  return Number.isFinite(a) && Number.isFinite(b) ? (b - a) / 1000 : null;
+}
+
+export function SessionsTab({ patient }: { patient: Patient }) {
+  const tt = useT();
+  const l = useStore(lang);
+  const [sessions, setSessions] = useState<SessionInfo[] | null>(null);
+  const [plans, setPlans] = useState<Plan[]>([]);
+  const [error, setError] = useState<unknown>(null);
+  const planParam = queryParam("plan");
+  const [showForm, setShowForm] = useState(!!planParam);
+
+  useEffect(() => {
+    api
+      .listSessions(patient.id, { limit: 200 })
+      .then((p) => setSessions(p.items))
+      .catch(setError);
+    api
+      .listPlans(patient.id)
+      .then(setPlans)
+      .catch(() => setPlans([]));
+  }, [patient.id]);
+
+  return (
+    <div class="sessions">
+      <div class="actions">
+        <button type="button" class="btn btn-primary" onClick={() => setShowForm(true)} disabled={showForm}>
+          {tt("new_session")}
+        </button>
+      </div>
+      {showForm ? <NewSession patient={patient} plans={plans} initialPlan={planParam} onCancel={() => setShowForm(false)} /> : null}
+      <ErrorBanner error={error} />
+      {!sessions && !error ? <Spinner /> : null}
+      {sessions && sessions.length === 0 ? <p class="empty">{tt("no_sessions")}</p> : null}
+      {sessions && sessions.length > 0 ? (
+        <div class="table-wrap">
+          <table class="table sessions-table">
+            <thead>
+              <tr>
+                <th scope="col">{tt("session")}</th>
+                <th scope="col">{tt("f_started_at")}</th>
+                <th scope="col">{tt("f_mode")}</th>
+                <th scope="col">{tt("f_device")}</th>
+                <th scope="col">{tt("f_state")}</th>
+                <th scope="col">{tt("f_duration")}</th>
+                {KEY_METRICS.filter((k) => k !== "duration_s").map((k) => (
+                  <th scope="col" class="num">
+                    {metricLabel(k, l)}
+                  </th>
+                ))}
+                <th scope="col">
+                  <span class="sr-only">{tt("open")}</span>
+                </th>
+              </tr>
+            </thead>
+            <tbody>
+              {sessions.map((s) => {
+                const m = (s.metrics ?? {}) as Record<string, unknown>;
+                const live = LIVE_STATES.includes(s.state as string);
+                return (
+                  <tr key={s.id}>
+                    <td class="mono">#{s.id}</td>
+                    <td>{formatDateTime((s.started_at as string) ?? s.created_at)}</td>
+                    <td>{tt(`mode_${s.mode}` as Key)}</td>
+                    <td>{s.device}</td>
+                    <td>
+                      <StateBadge state={String(s.state)} />
+                    </td>
+                    <td>{formatDuration(sessionDuration(s))}</td>
+                    {KEY_METRICS.filter((k) => k !== "duration_s").map((k) => (
+                      <td class="num">{formatMetric(k, m[k], l)}</td>
+                    ))}
+                    <td class="row-actions">
+                      {live ? (
+                        <Link href={`/sessions/${s.id}/live`} class="btn btn-small btn-primary">
+                          {tt("live")}
+                        </Link>
+                      ) : (
+                        <Link href={`/sessions/${s.id}/review`} class="btn btn-small">
+                          {tt("review")}
+                        </Link>
+                      )}
+                    </td>
+                  </tr>
+                );
+              })}
+            </tbody>
+          </table>
+        </div>
+      ) : null}
+    </div>
+  );
+}
+
+function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patient; plans: Plan[]; initialPlan: string | null; onCancel: () => void }) {
+  const tt = useT();
+  const l = useStore(lang);
+  const [planId, setPlanId] = useState(initialPlan ?? "");
+  const plan = plans.find((p) => String(p.id) === planId) ?? null;
+  const [device, setDevice] = useState("motor3");
+  const [mode, setMode] = useState("active");
+  const [vp, setVp] = useState("healthy");
+  const [strength, setStrength] = useState("1");
+  const [error, setError] = useState<unknown>(null);
+  const [busy, setBusy] = useState(false);
+
+  useEffect(() => {
+    if (plan) {
+      setDevice(plan.device);
+      setMode(plan.mode);
+    }
+  }, [plan?.id]);
+
+  async function submit(e: Event) {
+    e.preventDefault();
+    setBusy(true);
+    setError(null);
+    try {
+      const s = Number(strength.replace(",", "."));
+      const body = {
+        patient_id: patient.id,
+        device,
+        mode,
+        ...(plan
+          ? { plan_id: plan.id, controller: plan.controller ?? undefined, params: plan.params, trajectory: plan.trajectory }
+          : { controller: controllersFor(mode, device)[0], params: defaultParams(mode), trajectory: { kind: mode === "passive" ? "decaying_sine" : "line" } }),
+        virtual_patient: vp ? { profile: vp, ...(Number.isFinite(s) ? { strength: s } : {}) } : null,
+      };
+      const session = await api.createSession(body);
+      navigate(`/sessions/${session.id}/live`);
+    } catch (err) {
+      setError(err);
+    } finally {
+      setBusy(false);
+    }
+  }
+
+  return (
+    <form class="card new-session" onSubmit={submit} noValidate aria-labelledby="new-session-title">
+      <h2 id="new-session-title">{tt("new_session")}</h2>
+      <ErrorBanner error={error} fieldLabels={{ plan_id: "", device: "", mode: "", "virtual_patient.profile": "", "virtual_patient.strength": "" }} />
+      <div class="grid3">
+        <Field label={tt("plan")} name="plan_id" errors={serverIssues(error, "plan_id")}>
+          {({ id, describedBy }) => (
+            <select id={id} aria-describedby={describedBy} value={planId} onChange={(e) => setPlanId(e.currentTarget.value)}>
+              <option value="">{tt("not_set")}</option>
+              {plans.map((p) => (
+                <option value={String(p.id)}>
+                  {tt("plan")} {p.id}: {tt(`mode_${p.mode}` as Key)} · {p.device}
+                </option>
+              ))}
+            </select>
+          )}
+        </Field>
+        <Field label={tt("f_device")} name="device" errors={serverIssues(error, "device")}>
+          {({ id, describedBy }) => (
+            <select id={id} aria-describedby={describedBy} value={device} disabled={!!plan} onChange={(e) => setDevice(e.currentTarget.value)}>
+              {DEVICES.map((d) => (
+                <option value={d}>{tt(`device_${d}` as Key)}</option>
+              ))}
+            </select>
+          )}
+        </Field>
+        <Field label={tt("f_mode")} name="mode" errors={serverIssues(error, "mode")} hint={tt(`mode_${mode}_help` as Key)}>
+          {({ id, describedBy }) => (
+            <select id={id} aria-describedby={describedBy} value={mode} disabled={!!plan} onChange={(e) => setMode(e.currentTarget.value)}>
+              {MODES.map((m) => (
+                <option value={m}>{tt(`mode_${m}` as Key)}</option>
+              ))}
+            </select>
+          )}
+        </Field>
+        <Field label={tt("virtual_patient")} name="virtual_patient.profile" errors={serverIssues(error, "virtual_patient.profile").concat(serverIssues(error, "virtual_patient"))}>
+          {({ id, describedBy }) => (
+            <select id={id} aria-describedby={describedBy} value={vp} onChange={(e) => setVp(e.currentTarget.value)}>
+              {VP_PROFILES.map((p) => (
+                <option value={p.value}>{p.label[l]}</option>
+              ))}
+              <option value="">{tt("vp_none")}</option>
+            </select>
+          )}
+        </Field>
+        {vp ? (
+          <Field label={tt("vp_strength")} name="virtual_patient.strength" errors={serverIssues(error, "virtual_patient.strength")} hint={formatRange(0, 2, "")}>
+            {({ id, describedBy, invalid }) => <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" value={strength} onInput={(e) => setStrength(e.currentTarget.value)} />}
+          </Field>
+        ) : null}
+      </div>
+      <div class="actions">
+        <button type="submit" class="btn btn-primary" disabled={busy}>
+          {busy ? tt("saving") : tt("create_and_open")}
+        </button>
+        <button type="button" class="btn" onClick={onCancel}>
+          {tt("cancel")}
+        </button>
+      </div>
+    </form>
+  );
+}
