@@ -20,6 +20,7 @@ router_lifespans: list[Callable[[Any], AbstractAsyncContextManager]] = []
 api_router.include_router(auth.router)
 api_router.include_router(users.router)
 api_router.include_router(patients.router)
+api_router.include_router(__import__("backend.outcomes_api").outcomes_api.router)  # fhir, report, progress
 
 try:
     import backend.api.sessions as _sessions
