@@ -177,6 +177,15 @@ class DHChain:
         self._q = np.zeros(self.dof)
         self.fk_jac_into(self._q, self._x, self._J)   # compile (or load the cache) now, not in the loop
 
+    @property
+    def folded(self) -> np.ndarray:
+        """(dof+1, 4, 4) constants C_k of T = C_0 Rz(q_1) C_1 ... Rz(q_n) C_n (copy).
+
+        C_0 is the first joint frame in the world, C_k (0 < k < n) joint k+1's frame in joint k's rotated frame,
+        C_n the end point in the last joint's frame: exactly a MuJoCo body tree's pos/quat.
+        """
+        return self._C.copy()
+
     def fk_jac_into(self, q: np.ndarray, x_out: np.ndarray, J_out: np.ndarray) -> None:
         """Write the end point (3,) m and the positional Jacobian (3, dof) m/rad; allocates nothing.
 

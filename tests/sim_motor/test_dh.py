@@ -53,7 +53,7 @@ def test_arm_hangs_down_at_zero_and_rises_with_flexion():
     chain = motor_chain()
     x0 = chain.fk(np.zeros(5))
     x1 = chain.fk(np.radians([0, 90, 0, 0, 0]))
-    assert x0[2] < -0.45                      # hand about upper arm + forearm below the shoulder
+    assert x0[2] < 1.2 - 0.45                 # hand about upper arm + forearm below the shoulder (O at 1.2 m)
     assert x1[2] > x0[2] + 0.4 and x1[0] > x0[0] + 0.2   # 90 deg flexion: forward and up
 
 

@@ -6,9 +6,15 @@ from sim.devices.motor5 import motor_chain
 from sim.trajectories import CARTESIAN_KINDS, TrajectoryError, make_trajectory
 
 
-@pytest.fixture(scope="module", params=[5, 3], ids=["motor5", "motor3"])
+@pytest.fixture(scope="module", params=[(5, None), (3, None), (5, "default"), (3, "large")],
+                ids=["motor5-seed", "motor3-seed", "motor5-default", "motor3-large"])
 def kin(request):
-    return motor_chain(dof=request.param)
+    from sim.devices import Sizing
+
+    dof, sz = request.param
+    sizing = {None: None, "default": Sizing(),
+              "large": Sizing(upper_arm_length_mm=350, forearm_length_mm=300)}[sz]
+    return motor_chain(sizing, dof=dof)
 
 
 def _name(kin):
