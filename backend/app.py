@@ -24,6 +24,7 @@ from sqlalchemy.exc import DataError, IntegrityError, OperationalError
 
 from backend import db as dbmod
 from backend.api import api_router, router_lifespans
+from backend.api.common import COMMON_RESPONSES
 from backend.config import Settings, get_settings
 
 log = logging.getLogger("exorehab")
@@ -60,7 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.engine = engine
     app.state.sessionmaker = dbmod.make_sessionmaker(engine)
     app.state.migration_head = head
-    app.include_router(api_router, prefix=API_PREFIX)
+    app.include_router(api_router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
 
     @app.exception_handler(IntegrityError)
     async def _integrity(request: Request, exc: IntegrityError) -> JSONResponse:

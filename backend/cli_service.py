@@ -39,6 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     down.add_argument("--database-url", default=None)
     down.add_argument("revision")
     down.set_defaults(func=cmd_db_downgrade)
+    wait = dbsub.add_parser("wait", help="wait until the database accepts connections")
+    wait.add_argument("--database-url", default=None)
+    wait.add_argument("--timeout-s", type=float, default=60.0)
+    wait.set_defaults(func=cmd_db_wait)
     cur = dbsub.add_parser("current", help="print the database's revision and the head")
     cur.add_argument("--database-url", default=None)
     cur.set_defaults(func=cmd_db_current)
@@ -100,6 +104,33 @@ def cmd_db_downgrade(args: argparse.Namespace) -> int:
     db.downgrade(settings.database_url, args.revision)
     print(f"database {_redact(settings.database_url)} downgraded to {args.revision}")
     return 0
+
+
+def cmd_db_wait(args: argparse.Namespace) -> int:
+    import time
+
+    from sqlalchemy import text
+
+    from backend import db
+
+    settings = _settings(args)
+    engine = db.engine_from_settings(settings)
+    deadline = time.monotonic() + args.timeout_s
+    try:
+        while True:
+            try:
+                with engine.connect() as conn:
+                    conn.execute(text("SELECT 1"))
+                print(f"database {_redact(settings.database_url)} is up")
+                return 0
+            except Exception as exc:  # noqa: BLE001 - any failure means "not yet"
+                if time.monotonic() >= deadline:
+                    print(f"exo: database {_redact(settings.database_url)} not reachable after "
+                          f"{args.timeout_s:g} s: {type(exc).__name__}", file=sys.stderr)
+                    return 1
+                time.sleep(0.5)
+    finally:
+        engine.dispose()
 
 
 def cmd_db_current(args: argparse.Namespace) -> int:

@@ -1,0 +1,116 @@
+"""The deployment start path: scripts/start.sh run natively against the local PostgreSQL (the same sequence
+the docker-compose app container runs), and the compose file itself."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+import yaml
+
+from backend.cli_service import DEMO_PASSWORD, DEMO_USERNAME
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start(env_overrides: dict, tmp_path: Path) -> tuple[subprocess.Popen, str, Path]:
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("EXO_")}
+    env.update({"EXO_HOST": "127.0.0.1", "EXO_PORT": str(port), "EXO_BIN": str(REPO / ".venv/bin/exo"),
+                **env_overrides})
+    log = tmp_path / "server.log"
+    proc = subprocess.Popen(["bash", str(REPO / "scripts/start.sh")], cwd=tmp_path, env=env,
+                            stdout=log.open("w"), stderr=subprocess.STDOUT, start_new_session=True)
+    return proc, f"http://127.0.0.1:{port}", log
+
+
+def wait_healthy(proc, base: str, log: Path, timeout_s: float = 60.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"start.sh exited with {proc.returncode}:\n{log.read_text()}")
+        try:
+            r = httpx.get(base + "/healthz", timeout=2)
+            if r.status_code == 200:
+                return r.json()
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    pytest.fail(f"no healthy /healthz within {timeout_s} s:\n{log.read_text()}")
+
+
+def stop(proc) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+@pytest.mark.postgres
+def test_start_script_migrates_seeds_and_serves_on_postgres(tmp_path, create_pg_database):
+    url = create_pg_database("exo_test_start")
+    proc, base, log = start({"EXO_DATABASE_URL": url, "EXO_ENVIRONMENT": "development"}, tmp_path)
+    try:
+        health = wait_healthy(proc, base, log)
+        assert health["status"] == "ok" and health["database"] == "ok" and health["revision"] == health["head"]
+        r = httpx.post(base + "/api/v1/auth/token", data={"username": DEMO_USERNAME, "password": DEMO_PASSWORD})
+        assert r.status_code == 200, r.text
+        token = r.json()["access_token"]
+        patients = httpx.get(base + "/api/v1/patients", headers={"Authorization": f"Bearer {token}"}).json()
+        assert patients["total"] == 1 and patients["items"][0]["record_number"] == "DEMO-0001"
+    finally:
+        stop(proc)
+    out = log.read_text()
+    assert "is up" in out and f"Demo login: {DEMO_USERNAME} / {DEMO_PASSWORD}" in out
+
+
+def test_start_script_in_production_never_seeds(tmp_path):
+    url = f"sqlite:///{tmp_path / 'prod.db'}"
+    proc, base, log = start({"EXO_DATABASE_URL": url, "EXO_ENVIRONMENT": "production",
+                             "EXO_SECRET_KEY": "p" * 16 + "roduction-secret-0123456789"}, tmp_path)
+    try:
+        wait_healthy(proc, base, log)
+        r = httpx.post(base + "/api/v1/auth/token", data={"username": DEMO_USERNAME, "password": DEMO_PASSWORD})
+        assert r.status_code == 401
+    finally:
+        stop(proc)
+    assert "production: no demo data seeded" in log.read_text()
+
+
+def test_start_script_refuses_production_without_a_secret(tmp_path):
+    url = f"sqlite:///{tmp_path / 'prod.db'}"
+    proc, _, log = start({"EXO_DATABASE_URL": url, "EXO_ENVIRONMENT": "production"}, tmp_path)
+    assert proc.wait(timeout=60) != 0
+    assert "EXO_SECRET_KEY" in log.read_text()
+
+
+def test_compose_file_runs_app_after_healthy_postgres():
+    compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
+    services = compose["services"]
+    db, app = services["db"], services["app"]
+    assert db["image"].startswith("postgres:15")
+    assert "pg_isready" in " ".join(db["healthcheck"]["test"])
+    assert app["depends_on"]["db"]["condition"] == "service_healthy"
+    assert "scripts/start.sh" in " ".join(app["command"])
+    env = app["environment"]
+    assert env["EXO_DATABASE_URL"].startswith("postgresql+psycopg://") and "@db:5432/" in env["EXO_DATABASE_URL"]
+    # Secrets are taken from the environment, never written into the file.
+    assert env["EXO_SECRET_KEY"].startswith("${EXO_SECRET_KEY")
+    assert db["environment"]["POSTGRES_PASSWORD"].startswith("${POSTGRES_PASSWORD")
+    assert env["EXO_ENVIRONMENT"].startswith("${EXO_ENVIRONMENT:-production")
+    assert "8000:8000" in app["ports"]
+    assert (REPO / "scripts/start.sh").stat().st_mode & 0o111
