@@ -10,6 +10,7 @@ COMMAND_MODULES = [
     "backend.cli_service",   # serve, db upgrade, user create, demo
     "sim.cli",               # simulate
     "benchmarks.cli",        # bench
+    "backend.cli_client",    # client (headless client)
 ]
 
 

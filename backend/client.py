@@ -1,0 +1,493 @@
+"""The headless ExoRehab client: drive whole sessions over the REST API and the stream, without a browser.
+
+    from backend.client import ExoClient
+    with ExoClient("http://127.0.0.1:8000") as exo:
+        exo.login("therapist", "password")
+        patient = exo.find_or_create_patient("MRN-0042", name="Ana Li", upper_arm_length_mm=310)
+        run = exo.run_session(patient["id"], {"device": "motor3", "mode": "active",
+                                               "trajectory": {"kind": "line"}},
+                              duration_s=5.0, act_as_patient={"profile": "active"},
+                              param_changes=[(2.0, {"K1": 800})])
+        run.metrics, run.samples["q_0"], run.session["state"]
+
+Errors are `ExoClientError` subclasses with a message for people and an `exit_code` for the command line:
+`AuthError` (wrong password, expired token: 3), `ServerUnavailable` (nothing listening, timeouts: 4),
+`SessionFailed` (the session faulted, was e-stopped or interrupted: 5), `ApiError` (any other refusal,
+with the server's detail: 1).
+
+Acting as the patient: the client runs a `sim.patient.VirtualPatient` on the frames it receives (50 Hz)
+and sends its effort as a hand force, f = pinv(J^T) tau_h (J the device's hand Jacobian at the streamed
+q), which the session holds until the next one. Only simulated sessions accept hand forces.
+
+Imports httpx, websockets, numpy; `sim` only when acting as the patient. Nothing from the server side.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Self
+
+import httpx
+import numpy as np
+
+API = "/api/v1"
+FINAL_STATES = ("stopped", "estopped", "faulted", "interrupted")
+FAILED_STATES = ("estopped", "faulted", "interrupted")
+DEVICE_DOF = {"pam3": 3, "motor5": 5, "motor3": 3}
+
+
+class ExoClientError(Exception):
+    """Something the client could not do; `str()` is a message for people."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, status: int | None = None, detail: Any = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.detail = detail
+
+
+class ApiError(ExoClientError):
+    exit_code = 1
+
+
+class AuthError(ExoClientError):
+    exit_code = 3
+
+
+class ServerUnavailable(ExoClientError):
+    exit_code = 4
+
+
+class SessionFailed(ExoClientError):
+    exit_code = 5
+
+    def __init__(self, message: str, session: dict | None = None) -> None:
+        super().__init__(message)
+        self.session = session
+
+
+def _detail_text(detail: Any) -> str:
+    """FastAPI's detail (a string, or a list of {loc, msg}) as one line."""
+    if isinstance(detail, list):
+        parts = []
+        for d in detail:
+            if isinstance(d, Mapping):
+                loc = ".".join(str(x) for x in d.get("loc", []) if x not in ("body", "query", "path"))
+                parts.append(f"{loc}: {d.get('msg')}" if loc else str(d.get("msg")))
+            else:
+                parts.append(str(d))
+        return "; ".join(parts)
+    return str(detail)
+
+
+@dataclass
+class Samples:
+    """Samples of a session: {column: (N,) float64} with units {column: unit}."""
+
+    columns: list[str]
+    units: dict[str, str]
+    data: dict[str, np.ndarray]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    def __len__(self) -> int:
+        return len(next(iter(self.data.values()))) if self.data else 0
+
+    def to_csv(self) -> str:
+        """The same CSV the server writes: header `name [unit]`, empty cells for NaN, repr() floats."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow([f"{c} [{self.units.get(c, '1')}]" for c in self.columns])
+        rows = np.stack([self.data[c] for c in self.columns], axis=1) if self.columns else np.zeros((0, 0))
+        for r in rows.tolist():
+            w.writerow(["" if not math.isfinite(v) else repr(v) for v in r])
+        return buf.getvalue()
+
+
+def parse_samples_csv(text: str) -> Samples:
+    """Parse the server's samples CSV (header cells `name [unit]`; empty cells are NaN)."""
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise ValueError("empty samples CSV: no header row") from None
+    columns, units = [], {}
+    for cell in header:
+        name, _, rest = cell.partition(" [")
+        if not rest.endswith("]"):
+            raise ValueError(f"samples CSV header cell {cell!r} is not 'name [unit]'")
+        columns.append(name)
+        units[name] = rest[:-1]
+    rows = [[float(v) if v != "" else math.nan for v in r] for r in reader if r]
+    for i, r in enumerate(rows):
+        if len(r) != len(columns):
+            raise ValueError(f"samples CSV row {i + 2} has {len(r)} cells, the header {len(columns)}")
+    arr = np.asarray(rows, dtype=float).reshape(len(rows), len(columns))
+    return Samples(columns, units, {c: arr[:, j].copy() for j, c in enumerate(columns)})
+
+
+@dataclass
+class RunResult:
+    """What `run_session` did and brought back."""
+
+    session: dict
+    metrics: dict | None
+    samples: Samples | None
+    events: list[dict]
+    frames: int = 0
+    hand_forces_sent: int = 0
+    param_acks: list[dict] = field(default_factory=list)
+    last_frame: dict | None = None
+
+
+class PatientActor:
+    """A `sim.patient.VirtualPatient` turned into hand forces from stream frames.
+
+    spec: the `[patient]` table (`profile`, `strength`, ...); session: the session (device, config with
+    trajectory and facts); sizing: `sim.devices.Sizing` fields from the patient record.
+    """
+
+    def __init__(self, spec: Mapping[str, Any], session: Mapping[str, Any], patient: Mapping[str, Any] | None = None,
+                 seed: int = 0) -> None:
+        from sim import devices
+        from sim.patient import VirtualPatient
+        from sim.trajectories import make_trajectory
+
+        device = session["device"]
+        sizing_fields = {k: patient[k] for k in ("body_mass_kg", "upper_arm_length_mm", "forearm_length_mm",
+                                                  "shoulder_width_mm") if patient and patient.get(k) is not None}
+        try:
+            sizing = devices.Sizing(**sizing_fields)
+        except (TypeError, ValueError):
+            sizing = devices.Sizing()
+        self.kin = devices.kinematics(device, sizing)
+        config = session.get("config") or {}
+        trajectory = make_trajectory(dict(config.get("trajectory") or {"kind": "line"}), device, self.kin)
+        spec = dict(spec)
+        profile = spec.pop("profile", "moderate")
+        dof = int((config.get("facts") or {}).get("dof") or DEVICE_DOF.get(device, 3))
+        self.patient = VirtualPatient(profile, dof, trajectory, seed, **spec)
+
+    def force(self, frame: Mapping[str, Any]) -> np.ndarray:
+        """(3,) N at the hand, world frame, for one stream frame."""
+        q = np.asarray(frame["q_rad"], dtype=float)
+        qdot = np.asarray(frame.get("qdot_rad_s") or np.zeros_like(q), dtype=float)
+        x = np.asarray(frame.get("x_ee_m") or self.kin.fk(q), dtype=float)
+        jac = np.asarray(self.kin.jacobian(q), dtype=float)
+        tau = np.asarray(self.patient.torque(float(frame.get("ref_t_s", frame["t_s"])), q, qdot, x, jac), float)
+        f, *_ = np.linalg.lstsq(jac.T, tau, rcond=None)
+        return np.where(np.isfinite(f), f, 0.0)
+
+
+class Stream:
+    """The session's live stream (`WS /sessions/{id}/stream`). Iterate for messages (dicts)."""
+
+    def __init__(self, url: str, token: str, open_timeout_s: float = 10.0) -> None:
+        from websockets.exceptions import InvalidStatus, WebSocketException
+        from websockets.sync.client import connect
+
+        try:
+            self._ws = connect(url, open_timeout=open_timeout_s, max_size=2**24)
+        except (OSError, TimeoutError) as exc:
+            raise ServerUnavailable(f"cannot open the session stream {url.split('?')[0]}: {exc}") from exc
+        except (InvalidStatus, WebSocketException) as exc:
+            raise ApiError(f"the server refused the session stream: {exc}") from exc
+        self._ws.send(json.dumps({"type": "auth", "token": token}))
+        self._next_id = 0
+
+    def recv(self, timeout_s: float | None = 5.0) -> dict | None:
+        """The next message, or None after timeout_s without one. Raises ServerUnavailable when the socket
+        closes before an `end` message."""
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            raw = self._ws.recv(timeout=timeout_s)
+        except TimeoutError:
+            return None
+        except ConnectionClosed as exc:
+            raise ServerUnavailable(f"the session stream closed: {exc}") from exc
+        return json.loads(raw)
+
+    def send(self, message: Mapping[str, Any]) -> int:
+        self._next_id += 1
+        self._ws.send(json.dumps({"id": self._next_id, **message}))
+        return self._next_id
+
+    def hand_force(self, force_n: Iterable[float]) -> None:
+        self.send({"type": "hand_force", "force_n": [float(v) for v in force_n]})
+
+    def params(self, params: Mapping[str, Any]) -> int:
+        return self.send({"type": "params", "params": dict(params)})
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):   # closing is best effort
+            self._ws.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __iter__(self) -> Iterator[dict]:
+        while True:
+            msg = self.recv(timeout_s=None)
+            if msg is None:
+                return
+            yield msg
+            if msg.get("type") == "end":
+                return
+
+
+class ExoClient:
+    """A signed-in connection to one ExoRehab server. Methods return the API's JSON (dicts)."""
+
+    def __init__(self, base_url: str = "http://127.0.0.1:8000", token: str | None = None,
+                 timeout_s: float = 30.0) -> None:
+        self.base_url = base_url.rstrip("/")
+        self.token = token
+        self._http = httpx.Client(base_url=self.base_url, timeout=timeout_s)
+
+    # ---------------------------------------------------------------------------------------- plumbing
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _headers(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.token}"} if self.token else {}
+
+    def request(self, method: str, path: str, *, expect: tuple[int, ...] = (200,), **kw) -> httpx.Response:
+        """One API call; raises the ExoClientError that fits when the answer is not in `expect`."""
+        url = path if path == "/healthz" or path.startswith(API) else API + path
+        try:
+            r = self._http.request(method, url, headers={**self._headers(), **kw.pop("headers", {})}, **kw)
+        except httpx.ConnectError as exc:
+            raise ServerUnavailable(f"cannot reach the ExoRehab server at {self.base_url}: {exc} "
+                                    "(is `exo serve` running there?)") from exc
+        except httpx.TimeoutException as exc:
+            raise ServerUnavailable(f"the ExoRehab server at {self.base_url} did not answer in time "
+                                    f"({method} {url})") from exc
+        except httpx.TransportError as exc:
+            raise ServerUnavailable(f"connection to {self.base_url} failed: {exc}") from exc
+        if r.status_code in expect:
+            return r
+        try:
+            detail = r.json().get("detail", r.text)
+        except (ValueError, AttributeError):
+            detail = r.text
+        text = _detail_text(detail)
+        if r.status_code == 401:
+            raise AuthError(f"not signed in or the sign-in expired ({text}): run `exo client login` again",
+                            401, detail)
+        if r.status_code >= 500:
+            raise ServerUnavailable(f"the server failed on {method} {url}: {r.status_code} {text}",
+                                    r.status_code, detail)
+        raise ApiError(f"{method} {url} refused ({r.status_code}): {text}", r.status_code, detail)
+
+    def _json(self, method: str, path: str, expect: tuple[int, ...] = (200,), **kw) -> Any:
+        return self.request(method, path, expect=expect, **kw).json()
+
+    # ---------------------------------------------------------------------------------------- auth
+    def health(self) -> dict:
+        return self._json("GET", "/healthz", expect=(200, 503))
+
+    def login(self, username: str, password: str) -> str:
+        """Sign in (OAuth2 password flow); keeps and returns the access token."""
+        try:
+            r = self._http.post(API + "/auth/token", data={"username": username, "password": password})
+        except httpx.TransportError as exc:
+            raise ServerUnavailable(f"cannot reach the ExoRehab server at {self.base_url}: {exc} "
+                                    "(is `exo serve` running there?)") from exc
+        if r.status_code == 401:
+            raise AuthError(f"sign-in failed for {username!r}: wrong username or password", 401)
+        if r.status_code == 429:
+            raise AuthError(f"sign-in for {username!r} is locked for now after repeated failures: "
+                            f"{_detail_text(r.json().get('detail'))}", 429)
+        if r.status_code != 200:
+            raise ApiError(f"sign-in failed ({r.status_code}): {r.text[:200]}", r.status_code)
+        self.token = r.json()["access_token"]
+        return self.token
+
+    def me(self) -> dict:
+        return self._json("GET", "/users/me")
+
+    # ---------------------------------------------------------------------------------------- patients
+    def patients(self, search: str | None = None, limit: int = 50, offset: int = 0) -> dict:
+        params = {"limit": limit, "offset": offset, **({"q": search} if search else {})}
+        return self._json("GET", "/patients", params=params)
+
+    def patient(self, patient_id: int) -> dict:
+        return self._json("GET", f"/patients/{patient_id}")
+
+    def find_patient(self, record_number: str) -> dict | None:
+        """The patient with exactly this record number, or None."""
+        for p in self.patients(search=record_number, limit=200)["items"]:
+            if p.get("record_number") == record_number:
+                return p
+        return None
+
+    def find_or_create_patient(self, record_number: str, **fields: Any) -> dict:
+        """The patient with `record_number`, created with `fields` (name, arm lengths, ...) if missing."""
+        found = self.find_patient(record_number)
+        if found is not None:
+            return found
+        body = {"record_number": record_number, "name": fields.pop("name", record_number), **fields}
+        return self._json("POST", "/patients", expect=(201,), json=body)
+
+    # ---------------------------------------------------------------------------------------- sessions
+    def create_session(self, patient_id: int, spec: Mapping[str, Any]) -> dict:
+        """A new session for the patient; spec: device, mode, controller, trajectory, params, ..."""
+        return self._json("POST", "/sessions", expect=(201,), json={"patient_id": patient_id, **spec})
+
+    def session(self, session_id: int) -> dict:
+        return self._json("GET", f"/sessions/{session_id}")
+
+    def command(self, session_id: int, op: str) -> dict:
+        """start | pause | resume | stop | estop."""
+        return self._json("POST", f"/sessions/{session_id}/{op}")
+
+    def start(self, session_id: int) -> dict:
+        return self.command(session_id, "start")
+
+    def stop(self, session_id: int) -> dict:
+        return self.command(session_id, "stop")
+
+    def set_params(self, session_id: int, params: Mapping[str, Any]) -> dict:
+        return self._json("PATCH", f"/sessions/{session_id}/params", json=dict(params))
+
+    def events(self, session_id: int) -> list[dict]:
+        items: list[dict] = []
+        while True:
+            page = self._json("GET", f"/sessions/{session_id}/events",
+                              params={"limit": 1000, "offset": len(items)})
+            items += page["items"]
+            if not page["items"] or len(items) >= page["total"]:
+                return items
+
+    def samples(self, session_id: int, *, decimate: int = 1, t0_s: float | None = None,
+                t1_s: float | None = None) -> Samples:
+        """All (or a window of) the session's samples, downloaded as CSV and parsed."""
+        params: dict[str, Any] = {"format": "csv", "decimate": decimate}
+        if t0_s is not None:
+            params["t0_s"] = t0_s
+        if t1_s is not None:
+            params["t1_s"] = t1_s
+        return parse_samples_csv(self.request("GET", f"/sessions/{session_id}/samples", params=params).text)
+
+    def samples_csv(self, session_id: int) -> str:
+        return self.request("GET", f"/sessions/{session_id}/samples", params={"format": "csv"}).text
+
+    def metrics(self, session_id: int) -> dict | None:
+        return self._json("GET", f"/sessions/{session_id}/metrics")["metrics"]
+
+    def fhir(self, session_id: int) -> dict:
+        return self._json("GET", f"/sessions/{session_id}/fhir")
+
+    def report_html(self, session_id: int) -> str:
+        return self.request("GET", f"/sessions/{session_id}/report").text
+
+    def progress(self, patient_id: int) -> dict:
+        return self._json("GET", f"/patients/{patient_id}/progress")
+
+    def stream(self, session_id: int) -> Stream:
+        if not self.token:
+            raise AuthError("sign in before opening a session stream")
+        ws_url = ("wss://" if self.base_url.startswith("https") else "ws://") + self.base_url.split("://", 1)[1]
+        return Stream(f"{ws_url}{API}/sessions/{session_id}/stream", self.token)
+
+    def wait_ended(self, session_id: int, timeout_s: float = 30.0) -> dict:
+        """Poll until the session is in a final state; returns it."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            s = self.session(session_id)
+            if s["state"] in FINAL_STATES:
+                return s
+            if time.monotonic() > deadline:
+                raise ApiError(f"session {session_id} still {s['state']} after {timeout_s:.0f} s")
+            time.sleep(0.1)
+
+    # ---------------------------------------------------------------------------------------- a whole run
+    def run_session(self, patient_id: int, spec: Mapping[str, Any], *, duration_s: float,
+                    act_as_patient: Mapping[str, Any] | None = None,
+                    param_changes: Iterable[tuple[float, Mapping[str, Any]]] = (),
+                    on_message: Callable[[dict], None] | None = None, download: bool = True,
+                    frame_timeout_s: float = 10.0) -> RunResult:
+        """Create, start and watch a session for `duration_s` of session time, act as the patient (hand
+        forces from a virtual patient with the `act_as_patient` table), apply `param_changes` [(t_s,
+        {name: value})] over the stream as their time comes, stop, then download samples, events and
+        metrics. Raises SessionFailed when the session faults, is e-stopped or interrupted."""
+        if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
+        changes = sorted(((float(t), dict(p)) for t, p in param_changes), key=lambda c: c[0])
+        session = self.create_session(patient_id, spec)
+        sid = session["id"]
+        actor = None
+        if act_as_patient is not None:
+            actor = PatientActor(act_as_patient, session, self.patient(patient_id), seed=int(spec.get("seed", 0)))
+        result = RunResult(session=session, metrics=None, samples=None, events=[])
+        ended_state = None
+        with self.stream(sid) as stream:
+            self.start(sid)
+            while True:
+                msg = stream.recv(timeout_s=frame_timeout_s)
+                if msg is None:
+                    raise ServerUnavailable(f"no frame from session {sid} for {frame_timeout_s:.0f} s")
+                if on_message is not None:
+                    on_message(msg)
+                kind = msg.get("type")
+                if kind == "error":
+                    if msg.get("status") == 401:
+                        raise AuthError(f"the stream refused the sign-in: {msg.get('detail')}")
+                    if msg.get("id") is None:
+                        raise ApiError(f"session {sid} stream: {msg.get('detail')}", msg.get("status"))
+                    raise ApiError(f"session {sid} refused a message: {msg.get('detail')}", msg.get("status"),
+                                   msg)
+                if kind == "ack" and msg.get("op") == "params":
+                    result.param_acks.append(msg)
+                if kind == "state" and msg.get("state") in FINAL_STATES:
+                    ended_state = msg.get("state")
+                if kind == "end":
+                    break
+                if kind != "frame":
+                    continue
+                result.frames += 1
+                result.last_frame = msg
+                if msg.get("state") in FINAL_STATES:
+                    ended_state = msg["state"]
+                    continue
+                t = float(msg.get("t_s", 0.0))
+                while changes and changes[0][0] <= t:
+                    stream.params(changes.pop(0)[1])
+                if actor is not None and msg.get("state") == "running":
+                    stream.hand_force(actor.force(msg))
+                    result.hand_forces_sent += 1
+                if t >= duration_s and ended_state is None:
+                    ended_state = "stopping"
+                    try:
+                        self.stop(sid)
+                    except ApiError as exc:
+                        if exc.status != 409:      # 409: it ended on its own meanwhile (safety stop, fault)
+                            raise
+        final = self.wait_ended(sid)
+        result.session = final
+        if download:
+            result.events = self.events(sid)
+            result.samples = self.samples(sid)
+            result.metrics = final.get("metrics") or self.metrics(sid)
+        if final["state"] in FAILED_STATES:
+            raise SessionFailed(f"session {sid} {final['state']}: {final.get('fault_reason') or 'no reason given'}",
+                                final)
+        return result
