@@ -107,13 +107,15 @@ def joint_names(device: str | None, dof: int | None = None) -> list[str]:
 def compute_for(db: Session, row: TrainingSession) -> dict[str, Any]:
     """Outcome metrics of a session from what is stored (samples and events)."""
     samples = load_samples(db, row.id)
-    dt = float((row.config or {}).get("dt_s") or CONTROL_PERIOD_S)
-    names = JOINT_LABELS.get(row.device)
+    config = row.config or {}
+    facts = config.get("facts") or {}          # what the session API learnt when it built the session
+    dt = float(config.get("dt_s") or CONTROL_PERIOD_S)
     dof = sum(1 for c in samples if c.startswith("q_") and c[2:].isdigit())
+    names = facts.get("joint_names") or JOINT_LABELS.get(row.device)
     if names is not None and dof and len(names) != dof:
         names = None
     return compute_session_metrics(samples, event_dicts(db, row.id), dt, joint_names=names,
-                                   actuator_kind=ACTUATOR_KIND.get(row.device))
+                                   actuator_kind=facts.get("actuator_kind") or ACTUATOR_KIND.get(row.device))
 
 
 def ensure_metrics(db: Session, row: TrainingSession) -> dict[str, Any] | None:
