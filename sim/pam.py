@@ -404,3 +404,60 @@ class PamActuation:
             if not (0.0 <= hysteresis_scale <= 10.0):
                 raise ValueError(f"hysteresis_scale must be in [0, 10], got {hysteresis_scale}")
             self._hscale = float(hysteresis_scale)
+
+
+# --------------------------------------------------------------------------------------- open-loop analysis
+def eq30_voltage(t_s: float, f_hz: float, amplitude_v: float = 2.5, offset_v: float = 2.6) -> float:
+    """Seed 000 eq. 30: u = 2.5 sin(2 pi f t - pi/2) + 2.6 V (0.1-5.1 V, starting at the bottom)."""
+    return amplitude_v * math.sin(2.0 * math.pi * f_hz * t_s - 0.5 * math.pi) + offset_v
+
+
+def hysteresis_loop(plant, joint: int, f_hz: float, *, cycles: int = 3, others_v: float = 0.0):
+    """Drive `joint` of a PAM plant open loop with eq. 30 (other valves at `others_v`) and return the last
+    cycle: (u (n,) V, angle (n,) deg)."""
+    desc = plant.describe()
+    plant.reset()
+    dt = desc.control_period_s
+    n_cycle = int(round(1.0 / (f_hz * dt)))
+    cmd = np.full(desc.dof, float(others_v))
+    u = np.empty(n_cycle)
+    y = np.empty(n_cycle)
+    for k in range(cycles * n_cycle):
+        cmd[joint] = eq30_voltage(k * dt, f_hz)
+        plant.write(cmd)
+        plant.step()
+        j = k - (cycles - 1) * n_cycle
+        if j >= 0:
+            u[j] = cmd[joint]
+            y[j] = math.degrees(plant.read().q[joint])
+    return u, y
+
+
+def loop_metrics(u: np.ndarray, y: np.ndarray, levels: int = 21) -> dict:
+    """Width and asymmetry of one input-output loop (u rising then falling).
+
+    width: descending minus ascending branch at the same input, on `levels` inputs inside the loop.
+    `width_max` (unit of y), `width_pct` (% of the output range), `asymmetry`: mean distance between the
+    loop and its 180-degree rotation about the loop's centre, in % of the output range (0 for a loop with the
+    odd symmetry of a classical PI model)."""
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    k = int(np.argmax(u))
+    ua, ya = u[:k + 1], y[:k + 1]
+    ud, yd = u[k:][::-1], y[k:][::-1]
+    oa, od = np.argsort(ua, kind="stable"), np.argsort(ud, kind="stable")
+    lo, hi = float(u.min()), float(u.max())
+    pad = 0.05 * (hi - lo)
+    lv = np.linspace(lo + pad, hi - pad, levels)
+    up = np.interp(lv, ua[oa], ya[oa])
+    dn = np.interp(lv, ud[od], yd[od])
+    width = dn - up
+    rng = float(y.max() - y.min()) or 1.0
+    uc = 0.5 * (lo + hi)
+    yc = 0.5 * (float(y.max()) + float(y.min()))
+    # rotated loop: ascending branch of the rotation is the descending branch mapped through the centre
+    up_rot = 2 * yc - np.interp(2 * uc - lv, ud[od], yd[od])
+    asym = float(np.mean(np.abs(up - up_rot))) / rng * 100.0
+    return {"levels_v": lv, "width": width, "width_max": float(width.max()),
+            "width_pct": float(width.max()) / rng * 100.0, "asymmetry_pct": asym,
+            "y_min": float(y.min()), "y_max": float(y.max())}

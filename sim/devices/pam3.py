@@ -39,14 +39,17 @@ L2_RANGE_MM = (290.0, 350.0)                     # seed 000: elbow (upper-arm) a
 # seed 000's measured pivot-to-pivot length ranges (m) and Phi angles
 PAM2_LENGTHS_M = (0.245, 0.215)
 PAM3_LENGTHS_M = (0.262, 0.234)
-PHI2_RAD = math.radians(20.0)
-PHI3_RAD = math.radians(15.0)
+PHI2_RAD = math.radians(35.0)
+PHI3_RAD = math.radians(35.0)
 # PAM1 cable and pulley (seed eq. 1-3 are missing: our design, README section "PAM1")
 PULLEY_B_M = 0.090
 PULLEY_R_M = 0.012
 PULLEY_PSI0_RAD = math.radians(10.0)
 PAM1_STROKE_M = 0.040                            # 20 % of the DMSP-20-200N's nominal length over [0, 47.7) deg
 
+# passive joint viscosity, N m s/rad: the relaxed human arm (shoulder ~0.5-1, elbow ~0.2-0.4 in the
+# literature on passive joint impedance) plus the exoskeleton's bearings (README "Damping")
+JOINT_DAMPING_NMS = (0.6, 0.6, 0.3)
 # exoskeleton links (our estimates: aluminium links, cuffs, valves' fittings; README "Masses")
 EXO_LINK1_KG = 1.2
 EXO_LINK2_KG = 0.9
@@ -251,6 +254,8 @@ def build_spec(sizing: Sizing, payload_kg: float = 0.0) -> tuple[mujoco.MjSpec, 
     spec.geom("forearm_skin").fromto = [0, 0, c_fh, 0, 0, c_fh - L3]
 
     spec.site("hand").pos = [0.0, 0.0, -L3]
+    for name, damping in zip(JOINT_NAMES, JOINT_DAMPING_NMS):
+        spec.joint(name).damping = [damping, 0.0, 0.0]
     if payload_kg > 0:
         pl = link3.add_body(name="payload", pos=[0.0, 0.0, -L3])
         pl.explicitinertial = True
