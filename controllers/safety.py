@@ -22,8 +22,9 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
      spring-damper that opposes the motion (`wall_stiffness_nm_per_rad`, `wall_damping_nms_per_rad`).
    A joint found beyond its hard limit by more than `range_trip_rad` trips ``fault``.
 4. Joint speed: above `speed_soft_fraction * qdot_max` a command that would accelerate the joint
-   further in its direction of motion is cut (motors: capped at a braking torque; PAMs: held at
-   the last applied value); above `overspeed_trip_factor * qdot_max` the supervisor trips ``fault``.
+   further in its direction of motion is cut (motors: capped at a braking torque; a PAM pulling the
+   way the joint moves: its valve bled down by 5 % a period, since its pressure lags the command;
+   a PAM whose joint falls against its pull: not vented faster than it already is); above `overspeed_trip_factor * qdot_max` the supervisor trips ``fault``.
 5. Deviation stop (seed 001 section 3.2: "偏离过多时应该停止训练并重新评价患者病情", when the end point
    leaves the path too far, stop the training and reassess): if the distance between the end point
    X and the nearest point of the reference path X0 exceeds `deviation_max_m` the supervisor trips
@@ -60,6 +61,9 @@ EVENT_KINDS = (
 )
 
 DEFAULT_QDOT_MAX_RAD_S = 3.0
+# Above the soft speed limit a PAM pulling in its direction of motion has its valve command multiplied by
+# this every period (time constant about 20 ms at 1 kHz).
+PAM_SPEED_BLEED = 0.95
 
 
 def _check_range(name: str, value: Any, lo: float, hi: float, *, allow_none: bool = False) -> None:
@@ -403,10 +407,12 @@ class SafetySupervisor:
         if fast.any():
             before = u.copy()
             if self.is_pam:
-                # moving in the pull direction: do not pull harder; moving against it: do not vent faster
+                # moving in the pull direction: bleed the valve down (its pressure lags the command, so
+                # holding it would not stop the acceleration); moving against it: do not vent faster
                 with_pull = fast & (qdot * self.pull > 0)
                 against = fast & (qdot * self.pull < 0)
-                u = np.where(with_pull, np.minimum(u, self._last_applied), u)
+                bleed = self.u_min + PAM_SPEED_BLEED * (self._last_applied - self.u_min)
+                u = np.where(with_pull, np.minimum(u, bleed), u)
                 u = np.where(against, np.maximum(u, self._last_applied), u)
                 u = np.clip(u, self.u_min, self.u_max)
             else:

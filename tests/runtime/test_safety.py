@@ -185,7 +185,9 @@ def test_pam_speed_limit_holds_the_valve():
     sup = SafetySupervisor(pam_desc())
     sup.filter(0.0, obs(MID_PAM), [5.0, 5.0, 5.0], None)
     u, _ = sup.filter(0.001, obs(MID_PAM, (1.95, -1.95, 0)), [9.0, 1.0, 9.0], None)
-    assert u[0] == 5.0 and u[1] == 5.0 and u[2] == 9.0
+    assert u[0] == pytest.approx(4.75) and u[1] == 5.0 and u[2] == 9.0    # bled, held, untouched
+    u, _ = sup.filter(0.002, obs(MID_PAM, (1.95, -1.95, 0)), [9.0, 1.0, 9.0], None)
+    assert u[0] == pytest.approx(4.75 * 0.95)
 
 
 def test_overspeed_trips():

@@ -1,0 +1,591 @@
+"""One live session's control loop, without a clock or I/O: plant + mode + safety supervisor + game.
+
+`SessionLoop(spec)` builds everything a session needs from its spec (`backend.runtime.spec`): the device
+plant sized from the patient record, the reference trajectory, the mode controller, the virtual patient
+(simulation), the supervisor and the touch-the-ball game. The session process (`backend.runtime.worker`)
+paces `step()` to the wall clock and hands `apply(command)` everything the API and the stream send; the
+tests step it directly.
+
+Every control period `step()`:
+    obs = plant.read()
+    command, telemetry = mode.step(obs, ref, dt)            (only while running)
+    applied, events = supervisor.filter(t, obs, command, X0)
+    plant.write(applied); plant.step()
+    game.step(t, x_ee); one sample row
+Commands are applied between two steps (never inside one). Parameter changes go through the mode's own
+bumpless `update_params`; starting, resuming and switching the mode blend from the previous applied
+command to the controller's over `ramp_s`, so the actuators never jump. While paused, the plant keeps
+stepping on the supervisor's safe command (the real device keeps running too) and the reference clock
+stands still; samples are logged throughout (the `state` column tells paused rows apart).
+
+The parts come from factories named as "module:attribute" strings (`Factories`), so that a spawned
+process can rebuild them and tests can substitute a plant or a mode.
+
+Imports numpy, `controllers.safety` and `backend.game` / `backend.runtime.samples` only at module level;
+the simulation and the controllers are imported through the factories. Never imports the web app.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from backend.game import GameConfig, TouchBallGame
+from backend.runtime.samples import (CHUNK_MAX_SAMPLES, SAFETY_CODES, STATE_CODES, SampleBuffer,
+                                     columns_for)
+from controllers.safety import SafetyLimits, SafetySupervisor
+
+FINAL_STATES = ("stopped", "estopped", "faulted", "interrupted")
+LIVE_STATES = ("running", "paused")
+HAND_FORCE_MAX_N = 150.0          # a hand force from the stream above this is refused
+HAND_FORCE_HOLD_S = 0.5           # a hand force not refreshed for this long drops to zero
+RAMP_S_DEFAULT = 0.3              # bumpless blend at start, resume and mode switch
+SETTLE_S_DEFAULT = 0.25           # safe command held (and logged) after the session ends
+
+
+class SpecError(ValueError):
+    """A session spec that cannot be built; `field` names the part (e.g. "trajectory", "params")."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+class _Stage:
+    """Turns the ValueError/TypeError/KeyError of building one part into a SpecError naming it."""
+
+    def __init__(self, field: str) -> None:
+        self.field = field
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, et, ev, tb):
+        if et is not None and issubclass(et, (ValueError, TypeError, KeyError)) and not isinstance(ev, SpecError):
+            msg = str(ev).strip("'\"") if not isinstance(ev, KeyError) else f"missing or unknown key {ev}"
+            raise SpecError(self.field, msg) from ev
+        return False
+
+
+class CommandError(Exception):
+    """A command the loop refuses: `status` 409 (wrong state) or 422 (bad value), `field` names what."""
+
+    def __init__(self, status: int, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+        self.field = field
+
+
+def resolve(name: str):
+    """'package.module:attr' -> the object."""
+    mod, _, attr = name.partition(":")
+    obj = importlib.import_module(mod)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+@dataclass(frozen=True)
+class Factories:
+    """Where the parts of a session come from ("module:attribute")."""
+
+    make_plant: str = "sim.devices:make_plant"
+    sizing: str = "sim.devices:Sizing"
+    kinematics: str = "sim.devices:kinematics"
+    make_trajectory: str = "sim.trajectories:make_trajectory"
+    make_mode: str = "controllers.modes:make_mode"
+    make_patient: str = "backend.runtime.loop:make_virtual_patient"
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def make_virtual_patient(spec: dict | None, desc, trajectory, kin, seed: int):
+    """The seed-001 virtual patient for a `[patient]`-shaped table (None: nobody in the device)."""
+    if not spec:
+        return None
+    from sim.patient import VirtualPatient  # noqa: PLC0415 - simulation only
+
+    spec = dict(spec)
+    profile = spec.pop("profile", "passive")
+    return VirtualPatient(profile, desc.dof, trajectory, seed, **spec)
+
+
+@dataclass
+class Reference:
+    """What the mode is asked to follow at reference time `t_s` (joint and, when Cartesian, path)."""
+
+    t_s: float
+    q: np.ndarray                       # (dof,) rad
+    qdot: np.ndarray                    # (dof,) rad/s
+    trajectory: Any = None
+    x_ref: np.ndarray | None = None     # (3,) m, the paced target on a Cartesian path
+    extra: dict = field(default_factory=dict)
+
+
+class SessionLoop:
+    """See the module docstring. `spec` is a validated spec dict (`backend.runtime.spec.normalise_spec`)."""
+
+    def __init__(self, spec: dict, factories: Factories | dict | None = None) -> None:
+        if isinstance(factories, dict):
+            factories = Factories(**factories)
+        self.factories = factories or Factories()
+        f = self.factories
+        self.spec = spec
+        self.seed = int(spec.get("seed", 0))
+        with _Stage("sizing"):
+            cls = resolve(f.sizing)
+            self.sizing = cls.from_dict(spec.get("sizing")) if hasattr(cls, "from_dict") else cls(**(spec.get("sizing") or {}))
+        with _Stage("device"):
+            self.plant = resolve(f.make_plant)(spec["device"], sizing=self.sizing, seed=self.seed,
+                                               plant_overrides=spec.get("plant_overrides") or None)
+        self.estop_pending_t_mono: float | None = None
+        try:
+            self.desc = self.plant.describe()
+            self.dof = self.desc.dof
+            self.dt = float(self.desc.control_period_s)
+            with _Stage("device"):
+                self.kin = resolve(f.kinematics)(spec["device"], self.sizing)
+            with _Stage("trajectory"):
+                self.trajectory = resolve(f.make_trajectory)(dict(spec.get("trajectory") or {}), self.desc,
+                                                             self.kin)
+            self.cartesian = bool(getattr(self.trajectory, "cartesian", False))
+            self.mode_name = spec["mode"]
+            self.controller = spec.get("controller")
+            with _Stage("params"):
+                self.mode = resolve(f.make_mode)(self.mode_name, self.controller, self.desc,
+                                                 dict(spec.get("params") or {}))
+            with _Stage("virtual_patient"):
+                self.patient = resolve(f.make_patient)(spec.get("virtual_patient"), self.desc, self.trajectory,
+                                                       self.kin, self.seed)
+            if self.patient is not None and hasattr(self.plant, "set_patient"):
+                self.plant.set_patient(self.patient)
+            with _Stage("safety"):
+                self.supervisor = SafetySupervisor(self.desc, SafetyLimits.from_dict(spec.get("safety") or {}))
+            with _Stage("game"):
+                self.game_config = GameConfig.from_dict(spec.get("game") or {})
+                self.game = self._make_game()
+        except BaseException:
+            self.plant.close()
+            raise
+        self.ramp_s = float(spec.get("ramp_s", RAMP_S_DEFAULT))
+        self.settle_s = float(spec.get("settle_s", SETTLE_S_DEFAULT))
+        self.duration_s = spec.get("duration_s")
+        q0 = self.trajectory.q_start() if hasattr(self.trajectory, "q_start") else None
+        self.obs = self.plant.reset(q0)
+
+        self.columns = columns_for(self.dof, self.desc.actuator_kind)
+        self.buffer = SampleBuffer(self.columns, CHUNK_MAX_SAMPLES)
+        self.chunks: list[tuple[float, np.ndarray]] = []
+        self._chunk_t0 = 0.0
+        (self._sl_q, self._sl_qd, self._sl_qdes, self._sl_x, self._sl_x0, self._sl_th, self._sl_thf,
+         self._sl_uc, self._sl_ua, self._sl_act, self._sl_hf) = self.buffer.slices(
+            "q", "qdot", "q_d", "x_ee", "x0", "tau_h", "tau_h_f", "u_cmd", "u_applied", "actuator", "hand_force")
+        ix = self.buffer.index
+        self._i_t, self._i_rt, self._i_state, self._i_safety = ix["t_s"], ix["ref_t_s"], ix["state"], ix["safety"]
+        self._i_s, self._i_dev, self._i_score, self._i_late = (ix["s_m"], ix["deviation_m"], ix["game_score"],
+                                                               ix["lateness_ms"])
+
+        self.state = "created"
+        self.end_cause: str | None = None
+        self.steps = 0
+        self.t_s = 0.0               # session (plant) time of the next step, s
+        self.ref_t_s = 0.0           # reference time: advances only while running
+        self.settle_left = 0
+        self.done = False
+        self.hand_force = np.zeros(3)
+        self._hand_force_until = -1.0
+        self._ramp_from = self.supervisor.safe_command(self.obs)
+        self._ramp_t0 = 0.0
+        self.last_cmd = np.zeros(self.dof)
+        self.last_applied = self._ramp_from.copy()
+        self.last_telemetry: dict = {}
+        self.q_d = np.zeros(self.dof)
+        self.x0 = np.asarray(self.obs.x_ee, float).copy()
+        self.s_m = 0.0
+        self.deviation_m = float("nan")
+        self.tau_h_f = np.zeros(self.dof)
+        self.params_version = 0
+        self.estop_latency_ms: float | None = None
+        self._pending_events: list[dict] = []
+
+    # ------------------------------------------------------------------ construction helpers
+    def _make_game(self) -> TouchBallGame | None:
+        if not self.game_config.enabled:
+            return None
+        pts = None
+        if self.cartesian and getattr(self.trajectory, "P", None) is not None:
+            pts = np.asarray(self.trajectory.P, float)
+        else:
+            w = getattr(self.trajectory, "_w", None)
+            if w is not None and np.size(w) and np.max(w) > 0:
+                period = min(2 * math.pi / float(np.min(np.asarray(w)[np.asarray(w) > 0])), 60.0)
+                ts = np.linspace(0.0, period, 400)
+                pts = np.array([self.kin.fk(self.trajectory.q_ref(t)) for t in ts])
+        if pts is None:
+            return None
+        try:
+            return TouchBallGame(pts, self.game_config)
+        except ValueError:            # a path of one point (hold): no game
+            return None
+
+    # ------------------------------------------------------------------ events
+    def _event(self, kind: str, message: str, data: dict | None = None, user_id: int | None = None,
+               t_s: float | None = None) -> dict:
+        ev = {"t_s": self.t_s if t_s is None else float(t_s), "kind": kind, "message": message,
+              "data": data or {}, "user_id": user_id}
+        self._pending_events.append(ev)
+        return ev
+
+    def take_events(self) -> list[dict]:
+        out, self._pending_events = self._pending_events, []
+        return out
+
+    def _from_safety(self, evs: list[dict]) -> None:
+        for e in evs:
+            kind = e["kind"] if "." in e["kind"] else "safety." + e["kind"]
+            self._event(kind, e["cause"], e["values"], t_s=e["t_s"])
+
+    # ------------------------------------------------------------------ state machine
+    def start(self, user_id: int | None = None) -> None:
+        if self.state != "created":
+            raise CommandError(409, f"session is {self.state}: only a created session can start")
+        self.state = "running"
+        self.supervisor.reset(self.t_s)
+        self._begin_ramp()
+        self._event("state.running", "session started", {"previous": "created"}, user_id)
+        if self.game is not None:
+            for e in self.game.start(self.ref_t_s, self.obs.x_ee):
+                self._game_event(e)
+
+    def _begin_ramp(self) -> None:
+        self._ramp_from = self.last_applied.copy()
+        self._ramp_t0 = self.t_s
+
+    def _finish(self, state: str, cause: str, user_id: int | None = None, data: dict | None = None) -> None:
+        prev = self.state
+        self.state = state
+        self.end_cause = cause
+        self.settle_left = int(round(self.settle_s / self.dt))
+        if state != "stopped" and self.supervisor.state == "ok":
+            self.supervisor.trip(self.t_s, "fault" if state == "faulted" else "stopped", "session_end", cause)
+        self._event(f"state.{state}", cause, {"previous": prev, **(data or {})}, user_id)
+
+    def interrupt(self, cause: str) -> None:
+        """The server is gone (or the process is told to quit): end now, safely."""
+        if self.state in FINAL_STATES:
+            return
+        self.supervisor.trip(self.t_s, "stopped", "session_end", cause)
+        self._finish("interrupted", cause)
+
+    def apply(self, cmd: dict) -> dict:
+        """Apply one command between steps. Returns a JSON-ready result; raises CommandError (409/422).
+
+        cmd: {"op": "pause"|"resume"|"stop"|"estop"|"params"|"hand_force"|"heartbeat", "who": user id,
+              "t_mono": the time.monotonic() the server received the request, ...}
+        """
+        op = cmd.get("op")
+        who = cmd.get("who")
+        st = self.state
+        if op == "heartbeat":
+            self.supervisor.heartbeat(self.t_s)
+            return {"state": st}
+        if op == "estop":
+            if st in FINAL_STATES:
+                raise CommandError(409, f"session is already {st}")
+            self._from_safety(self.supervisor.estop(self.t_s, cmd.get("cause") or "e-stop requested",
+                                                    who=None if who is None else str(who)))
+            self.estop_pending_t_mono = cmd.get("t_mono")
+            self._finish("estopped", cmd.get("cause") or "e-stop requested", who,
+                         {"requested_t_mono": cmd.get("t_mono")})
+            return {"state": self.state}
+        if op == "pause":
+            if st != "running":
+                raise CommandError(409, f"session is {st}: only a running session can be paused")
+            self.state = "paused"
+            self.supervisor.trip(self.t_s, "paused", "pause", "paused by request")
+            self._event("state.paused", "paused by request", {"previous": st}, who)
+            return {"state": self.state}
+        if op == "resume":
+            if st != "paused":
+                raise CommandError(409, f"session is {st}: only a paused session can be resumed")
+            self.supervisor.reset(self.t_s, who=str(who))
+            self.state = "running"
+            self._begin_ramp()
+            self._event("state.running", "resumed", {"previous": st}, who)
+            return {"state": self.state}
+        if op == "stop":
+            if st not in LIVE_STATES:
+                raise CommandError(409, f"session is {st}: only a running or paused session can be stopped")
+            self._finish("stopped", cmd.get("cause") or "stopped by request", who)
+            return {"state": self.state}
+        if op == "params":
+            if st not in LIVE_STATES:
+                raise CommandError(409, f"session is {st}: parameters can change only while it runs or is paused")
+            return self._apply_params(dict(cmd.get("params") or {}), who)
+        if op == "hand_force":
+            if st in FINAL_STATES:
+                raise CommandError(409, f"session is {st}")
+            f = cmd.get("force_n")
+            try:
+                fa = np.asarray(f, dtype=float).reshape(3)
+            except (TypeError, ValueError):
+                raise CommandError(422, "force_n must be a list of three numbers (N, world frame)",
+                                   "force_n") from None
+            if not np.all(np.isfinite(fa)) or np.linalg.norm(fa) > HAND_FORCE_MAX_N:
+                raise CommandError(422, f"force_n must be finite with magnitude at most {HAND_FORCE_MAX_N} N",
+                                   "force_n")
+            was = bool(np.any(self.hand_force))
+            self.hand_force = fa
+            self._hand_force_until = self.t_s + HAND_FORCE_HOLD_S
+            self.supervisor.heartbeat(self.t_s)
+            if hasattr(self.plant, "set_hand_force"):
+                self.plant.set_hand_force(fa)
+            now = bool(np.any(fa))
+            if now != was:
+                self._event("hand_force.start" if now else "hand_force.end",
+                            "hand force applied" if now else "hand force released", {"force_n": fa.tolist()}, who)
+            return {"state": st}
+        raise CommandError(422, f"unknown command {op!r}", "op")
+
+    def _apply_params(self, params: dict, who) -> dict:
+        new_mode = params.pop("mode", None)
+        new_ctrl = params.pop("controller", None)
+        old = self.mode.params_dict()
+        if new_mode is not None or new_ctrl is not None:
+            mode_name = new_mode or self.mode_name
+            ctrl = new_ctrl if new_ctrl is not None else (self.controller if new_mode in (None, self.mode_name)
+                                                          else None)
+            merged = {**old, **params}
+            try:
+                mode = resolve(self.factories.make_mode)(mode_name, ctrl, self.desc, merged)
+            except (ValueError, TypeError, KeyError) as exc:
+                raise CommandError(422, str(exc).strip("'\""), _field_of(str(exc), merged)) from None
+            prev_mode = self.mode_name
+            self.mode, self.mode_name, self.controller = mode, mode_name, ctrl
+            self._begin_ramp()
+            self.params_version += 1
+            self._event("mode.changed", f"mode {prev_mode} -> {mode_name}",
+                        {"previous": prev_mode, "mode": mode_name, "controller": ctrl,
+                         "params": _jsonable(mode.params_dict())}, who)
+            return {"state": self.state, "mode": mode_name, "params": _jsonable(mode.params_dict()),
+                    "params_version": self.params_version}
+        if not params:
+            raise CommandError(422, "no parameter given", "params")
+        try:
+            self.mode.update_params(params)
+        except (ValueError, TypeError, KeyError) as exc:
+            raise CommandError(422, str(exc).strip("'\""), _field_of(str(exc), params)) from None
+        new = self.mode.params_dict()
+        changed = {k: {"from": _jsonable(old.get(k)), "to": _jsonable(new.get(k))} for k in params}
+        self.params_version += 1
+        self._event("params.changed", "changed " + ", ".join(sorted(params)), {"changed": changed}, who)
+        return {"state": self.state, "params": _jsonable(new), "params_version": self.params_version}
+
+    # ------------------------------------------------------------------ the step
+    def _reference(self) -> Reference:
+        t = self.ref_t_s
+        tr = self.trajectory
+        x_ref = tr.x_ref(t) if self.cartesian else None
+        return Reference(t_s=t, q=tr.q_ref(t), qdot=tr.qdot_ref(t), trajectory=tr, x_ref=x_ref)
+
+    def step(self, lateness_ms: float = 0.0) -> None:
+        """One control period. Raises nothing for plant errors: they fault the session."""
+        if self.done:
+            return
+        obs = self.obs
+        t = self.t_s
+        st = self.state
+        running = st == "running"
+        if self._hand_force_until >= 0 and t > self._hand_force_until:
+            self._hand_force_until = -1.0
+            self.hand_force = np.zeros(3)
+            if hasattr(self.plant, "set_hand_force"):
+                self.plant.set_hand_force(self.hand_force)
+            self._event("hand_force.end", "hand force expired (no update)", {})
+        x0 = None
+        if running:
+            ref = self._reference()
+            try:
+                cmd, tel = self.mode.step(obs, ref, self.dt)
+            except (ValueError, FloatingPointError, ArithmeticError) as exc:
+                cmd, tel = np.full(self.dof, np.nan), {"error": str(exc)}
+            self.last_telemetry = tel if isinstance(tel, dict) else {}
+            cmd = np.asarray(cmd, dtype=float)
+            qd = self.last_telemetry.get("q_d")
+            self.q_d = np.asarray(qd, float).reshape(self.dof) if qd is not None else ref.q
+            thf = self.last_telemetry.get("tau_h_f")
+            self.tau_h_f = np.asarray(thf, float) if thf is not None else np.asarray(obs.tau_h, float)
+            x0 = self._x0(obs, ref)
+            # bumpless: blend from the command before the start / resume / switch
+            a = (t - self._ramp_t0) / self.ramp_s if self.ramp_s > 0 else 1.0
+            if a < 1.0 and np.all(np.isfinite(cmd)):
+                cmd = self._ramp_from + max(a, 0.0) * (cmd - self._ramp_from)
+        else:
+            cmd = self.supervisor.safe_command(obs)
+        self.last_cmd = cmd
+        # The deviation stop guards the modes in which the patient moves the arm; in passive mode the
+        # robot drives the path itself (its tracking is the controller's business, its range the guards').
+        guard_x0 = x0 if (self.state == "running" and self.mode_name != "passive") else None
+        applied, sev = self.supervisor.filter(t, obs, cmd, guard_x0)
+        if sev:
+            self._from_safety(sev)
+            self._after_safety()
+        try:
+            self.last_applied = np.asarray(self.plant.write(applied), dtype=float)
+            self.plant.step()
+            new_obs = self.plant.read()
+        except Exception as exc:  # noqa: BLE001 - PlantError or a physics failure: fault, log, carry on safely
+            self._plant_failed(exc)
+            new_obs = obs
+        self._record(obs, t, st, lateness_ms)
+        self.steps += 1
+        self.obs = new_obs
+        self.t_s = t + self.dt
+        if running and self.state == "running":
+            self.ref_t_s += self.dt
+            if self.game is not None:
+                for e in self.game.step(self.ref_t_s, new_obs.x_ee):
+                    self._game_event(e)
+            if self.duration_s is not None and self.ref_t_s >= self.duration_s - 1e-9:
+                self._finish("stopped", f"planned duration {self.duration_s} s reached")
+        if self.state in FINAL_STATES:
+            if self.settle_left <= 0:
+                self.done = True
+            self.settle_left -= 1
+
+    def _x0(self, obs, ref: Reference) -> np.ndarray:
+        tel = self.last_telemetry
+        if tel.get("x0") is not None:
+            x0 = np.asarray(tel["x0"], float)
+            self.s_m = float(tel.get("s_m", self.s_m))
+        elif self.cartesian:
+            x0, s, _ = self.trajectory.nearest(obs.x_ee)
+            self.s_m = float(s)
+        else:
+            # joint trajectories: the reference point now (the joint path traced in space)
+            x0 = np.asarray(self.kin.fk(ref.q), float)
+            self.s_m = 0.0
+        self.x0 = x0
+        d = obs.x_ee - x0
+        self.deviation_m = math.sqrt(float(d @ d))
+        return x0
+
+    def _after_safety(self) -> None:
+        sup = self.supervisor.state
+        if self.state == "running":
+            if sup == "paused":
+                self.state = "paused"
+                self._event("state.paused", self.supervisor.cause or "paused by the supervisor",
+                            {"previous": "running", "by": "watchdog"})
+            elif sup == "stopped":
+                self._finish("stopped", self.supervisor.cause or "stopped by the supervisor", data={"by": "safety"})
+            elif sup == "fault":
+                self._finish("faulted", self.supervisor.cause or "fault", data={"by": "safety"})
+            elif sup == "estop":
+                self._finish("estopped", self.supervisor.cause or "e-stop")
+        elif self.state == "paused" and sup == "fault":
+            self._finish("faulted", self.supervisor.cause or "fault", data={"by": "safety"})
+
+    def _plant_failed(self, exc: Exception) -> None:
+        msg = f"plant error: {type(exc).__name__}: {exc}"
+        self.supervisor.trip(self.t_s, "fault", "plant_error", msg)
+        self._event("safety.plant_error", msg, {})
+        if self.state not in FINAL_STATES:
+            self._finish("faulted", msg)
+        self.settle_left = 0          # a broken plant cannot be stepped any more
+        self.done = True
+
+    def _game_event(self, e: dict) -> None:
+        data = dict(e["values"])
+        if "ball_m" in data:
+            data["position_m"] = data["ball_m"]
+        self._event(e["kind"], e["cause"], data, t_s=self.t_s)
+
+    def flush(self) -> None:
+        """Close the chunk being filled (if it holds any rows) and queue it in `chunks`."""
+        if self.buffer.n:
+            self.chunks.append((self._chunk_t0, self.buffer.take()))
+        self._chunk_t0 = self.t_s
+
+    def take_chunks(self) -> list[tuple[float, np.ndarray]]:
+        """Finished chunks (t0_s, rows (n, ncols)) since the last call, in order."""
+        out, self.chunks = self.chunks, []
+        return out
+
+    def _record(self, obs, t: float, st: str, lateness_ms: float) -> None:
+        if self.buffer.full:
+            self.chunks.append((self._chunk_t0, self.buffer.take()))
+            self._chunk_t0 = t
+        r = self.buffer.row()
+        r[self._i_t] = t
+        r[self._i_rt] = self.ref_t_s
+        r[self._i_state] = STATE_CODES.get(st, 2)
+        r[self._i_safety] = SAFETY_CODES[self.supervisor.state]
+        r[self._sl_q] = obs.q
+        r[self._sl_qd] = obs.qdot
+        r[self._sl_qdes] = self.q_d
+        r[self._sl_x] = obs.x_ee
+        r[self._sl_x0] = self.x0
+        r[self._i_s] = self.s_m
+        r[self._i_dev] = self.deviation_m
+        r[self._sl_th] = obs.tau_h
+        r[self._sl_thf] = self.tau_h_f
+        r[self._sl_uc] = np.where(np.isfinite(self.last_cmd), self.last_cmd, np.nan)
+        r[self._sl_ua] = self.last_applied
+        r[self._sl_act] = obs.actuator
+        r[self._sl_hf] = self.hand_force
+        r[self._i_score] = self.game.score if self.game is not None else 0
+        r[self._i_late] = lateness_ms
+
+    # ------------------------------------------------------------------ the stream
+    def frame(self) -> dict:
+        """A JSON-ready snapshot for the watchers (q, q_d, X, X0, tau_h raw/filtered, commands, states)."""
+        o = self.obs
+        return {
+            "type": "frame",
+            "t_s": round(self.t_s, 6), "ref_t_s": round(self.ref_t_s, 6), "step": self.steps,
+            "state": self.state, "mode": self.mode_name, "controller": self.controller,
+            "q_rad": _jsonable(o.q), "qdot_rad_s": _jsonable(o.qdot), "q_d_rad": _jsonable(self.q_d),
+            "x_ee_m": _jsonable(o.x_ee), "x0_m": _jsonable(self.x0), "s_m": self.s_m,
+            "deviation_m": _jsonable(self.deviation_m),
+            "tau_h_nm": _jsonable(o.tau_h), "tau_h_f_nm": _jsonable(self.tau_h_f),
+            "u_cmd": _jsonable(self.last_cmd), "u_applied": _jsonable(self.last_applied),
+            "actuator": _jsonable(o.actuator), "hand_force_n": _jsonable(self.hand_force),
+            "safety": self.supervisor.status(),
+            "game": self.game.state(self.ref_t_s) if self.game is not None else None,
+            "params": _jsonable(self.mode.params_dict()), "params_version": self.params_version,
+        }
+
+    def close(self) -> None:
+        try:
+            self.plant.close()
+        except Exception:  # noqa: BLE001 - closing is best effort
+            pass
+
+
+def _field_of(message: str, params: dict) -> str | None:
+    """The parameter a validation message is about (the first parameter name it mentions)."""
+    for k in sorted(params, key=len, reverse=True):
+        if k in message:
+            return k
+    return None
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return [float(x) if math.isfinite(x) else None for x in v.ravel().tolist()]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v

@@ -1,0 +1,124 @@
+"""Pacing a control loop to the wall clock: sleep until the next period, spin for the last fraction.
+
+`Pacer(period_s).wait()` returns when the next period starts. It sleeps until `spin_s` before the
+deadline and then spins on `time.perf_counter()`; the process's timer slack is lowered to 1 us (Linux
+`prctl(PR_SET_TIMERSLACK)`) so that the sleep itself wakes close to its time and the spin stays short
+(a long spin would burn the core that the other sessions share). Lateness, the time between a period's
+deadline and the moment the loop actually starts it, is kept in a histogram (0.01 ms bins up to 50 ms)
+for percentiles. A loop that falls more than `max_behind_s` behind skips ahead instead of bursting to
+catch up, and counts the skipped periods as overruns.
+
+Standard library and numpy only.
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+import time
+
+import numpy as np
+
+PR_SET_TIMERSLACK = 29
+BIN_MS = 0.01
+N_BINS = 5000
+
+
+def lower_timer_slack(ns: int = 1000) -> bool:
+    """Ask Linux for `ns` of timer slack for this thread's sleeps (default 50 us). False if not possible."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+class LatenessStats:
+    """Histogram of lateness in ms (0.01 ms bins, the last bin collects everything above 50 ms)."""
+
+    def __init__(self) -> None:
+        self.hist = np.zeros(N_BINS + 1, dtype=np.int64)
+        self.n = 0
+        self.max_ms = 0.0
+        self.sum_ms = 0.0
+
+    def add(self, ms: float) -> None:
+        i = int(ms / BIN_MS)
+        self.hist[i if 0 <= i < N_BINS else (N_BINS if i >= N_BINS else 0)] += 1
+        self.n += 1
+        self.sum_ms += ms
+        if ms > self.max_ms:
+            self.max_ms = ms
+
+    def merge(self, other: "LatenessStats") -> None:
+        self.hist += other.hist
+        self.n += other.n
+        self.sum_ms += other.sum_ms
+        self.max_ms = max(self.max_ms, other.max_ms)
+
+    def percentile(self, p: float) -> float:
+        if self.n == 0:
+            return 0.0
+        target = p / 100.0 * self.n
+        c = np.cumsum(self.hist)
+        i = int(np.searchsorted(c, target))
+        return min((i + 1) * BIN_MS, self.max_ms) if i < N_BINS else self.max_ms
+
+    def summary(self) -> dict:
+        return {"n": int(self.n), "p50_ms": round(self.percentile(50), 3), "p90_ms": round(self.percentile(90), 3),
+                "p99_ms": round(self.percentile(99), 3), "p999_ms": round(self.percentile(99.9), 3),
+                "max_ms": round(self.max_ms, 3), "mean_ms": round(self.sum_ms / self.n, 4) if self.n else 0.0}
+
+    def to_dict(self) -> dict:
+        nz = np.flatnonzero(self.hist)
+        return {"n": int(self.n), "max_ms": self.max_ms, "sum_ms": self.sum_ms,
+                "bins": {int(i): int(self.hist[i]) for i in nz}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LatenessStats":
+        s = cls()
+        s.n, s.max_ms, s.sum_ms = int(d["n"]), float(d["max_ms"]), float(d["sum_ms"])
+        for i, c in d["bins"].items():
+            s.hist[int(i)] = int(c)
+        return s
+
+
+class Pacer:
+    """Deadlines every `period_s` from the first `wait()`; see the module docstring."""
+
+    def __init__(self, period_s: float, *, spin_s: float = 100e-6, max_behind_s: float = 0.1) -> None:
+        self.period_s = float(period_s)
+        self.spin_s = float(spin_s)
+        self.max_behind_s = float(max_behind_s)
+        self.deadline: float | None = None
+        self.stats = LatenessStats()
+        self.overruns = 0
+        self.last_lateness_ms = 0.0
+        self.busy_s = 0.0          # time spent outside wait(): the loop's own work
+        self._t_return: float | None = None
+
+    def wait(self) -> float:
+        """Block until the next deadline; returns the lateness (ms) of the period now starting."""
+        now = time.perf_counter()
+        if self._t_return is not None:
+            self.busy_s += now - self._t_return
+        if self.deadline is None:
+            self.deadline = now
+        else:
+            self.deadline += self.period_s
+            if now - self.deadline > self.max_behind_s:
+                skipped = int((now - self.deadline) / self.period_s)
+                self.overruns += skipped
+                self.deadline += skipped * self.period_s
+            remaining = self.deadline - now
+            if remaining > self.spin_s:
+                time.sleep(remaining - self.spin_s)
+            while time.perf_counter() < self.deadline:
+                pass
+        t = time.perf_counter()
+        late_ms = (t - self.deadline) * 1000.0
+        self.stats.add(late_ms)
+        self.last_lateness_ms = late_ms
+        self._t_return = t
+        return late_ms

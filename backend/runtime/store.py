@@ -1,0 +1,203 @@
+"""Durable session logs: writing chunks, events and state from the session process; reading them back.
+
+`SessionWriter` is the session process's writer thread. The control loop hands it finished chunks
+(at most one second of samples each), events and session-row updates through a queue and never waits
+for the database; the thread writes whatever has queued up in one transaction (chunks, events and the
+session's `steps_run` together, so `steps_run` always equals the samples on record) and retries on a
+database error without dropping anything. A `kill -9` of the server leaves the session process
+running long enough to notice (its command pipe closes), flush and mark the session interrupted; a
+kill of the session process itself loses at most the chunk being filled (<= 1 s).
+
+`load_samples` and `load_events` read a session back for the API and the reports.
+
+Imports SQLAlchemy, `backend.db`, `backend.models` and `backend.runtime.samples`; never the web app.
+"""
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, insert, select, update
+from sqlalchemy.exc import SQLAlchemyError
+
+from backend.db import make_engine, utcnow
+from backend.models import SessionEvent, SessionSampleChunk, TrainingSession
+from backend.runtime.samples import COMPRESSION, decode_chunk, encode_chunk
+
+log = logging.getLogger("exorehab.runtime")
+
+CHUNK_T = SessionSampleChunk.__table__
+EVENT_T = SessionEvent.__table__
+SESSION_T = TrainingSession.__table__
+
+
+def next_seqs(conn, session_id: int) -> tuple[int, int]:
+    """(next event seq, next chunk seq) of a session."""
+    ev = conn.execute(select(func.max(EVENT_T.c.seq)).where(EVENT_T.c.session_id == session_id)).scalar()
+    ch = conn.execute(select(func.max(CHUNK_T.c.seq)).where(CHUNK_T.c.session_id == session_id)).scalar()
+    return (0 if ev is None else ev + 1), (0 if ch is None else ch + 1)
+
+
+def event_row(session_id: int, seq: int, ev: dict) -> dict:
+    return {"session_id": session_id, "seq": seq, "t_s": ev.get("t_s"), "kind": ev["kind"][:64],
+            "message": ev.get("message") or "", "data": ev.get("data") or {}, "user_id": ev.get("user_id"),
+            "created_at": ev.get("created_at") or utcnow()}
+
+
+class SessionWriter(threading.Thread):
+    """The session process's database writer (a daemon thread). Use `put_*`, then `close()`."""
+
+    def __init__(self, db_url: str, session_id: int, columns: list[str]) -> None:
+        super().__init__(name=f"session-{session_id}-writer", daemon=True)
+        self.engine = make_engine(db_url, pool_size=1, max_overflow=1)
+        self.session_id = session_id
+        self.columns = list(columns)
+        self.q: queue.Queue = queue.Queue()
+        with self.engine.begin() as conn:
+            self.event_seq, self.chunk_seq = next_seqs(conn, session_id)
+            self.steps_on_record = int(conn.execute(select(SESSION_T.c.steps_run).where(
+                SESSION_T.c.id == session_id)).scalar() or 0)
+        self.chunks_written = 0
+        self.samples_written = 0
+        self.retries = 0
+        self.errors: list[str] = []
+        self.write_s_max = 0.0
+        self._closed = threading.Event()
+
+    # -- producer side (the control loop) -------------------------------------------------------------
+    def put_chunk(self, t0_s: float, rows: np.ndarray) -> None:
+        if len(rows):
+            self.q.put(("chunk", float(t0_s), rows))
+
+    def put_events(self, events: list[dict]) -> None:
+        if events:
+            self.q.put(("events", events))
+
+    def put_session(self, **fields: Any) -> None:
+        self.q.put(("session", fields))
+
+    def close(self, timeout_s: float = 30.0) -> bool:
+        """Write everything queued, then stop. True when all of it reached the database."""
+        self.q.put(("close", None))
+        self.join(timeout_s)
+        return not self.is_alive() and self.q.empty()
+
+    # -- the thread -----------------------------------------------------------------------------------
+    def run(self) -> None:
+        pending: list = []
+        closing = False
+        while True:
+            if not pending:
+                item = self.q.get()
+                pending.append(item)
+            while True:
+                try:
+                    pending.append(self.q.get_nowait())
+                except queue.Empty:
+                    break
+            closing = closing or any(p[0] == "close" for p in pending)
+            batch = [p for p in pending if p[0] != "close"]
+            if batch:
+                try:
+                    t0 = time.perf_counter()
+                    self._write(batch)
+                    self.write_s_max = max(self.write_s_max, time.perf_counter() - t0)
+                except SQLAlchemyError as exc:
+                    self.retries += 1
+                    msg = f"{type(exc).__name__}: {exc}"[:300]
+                    if len(self.errors) < 20:
+                        self.errors.append(msg)
+                    log.warning("session %s: log write failed (retrying): %s", self.session_id, msg)
+                    time.sleep(min(0.05 * self.retries, 1.0))
+                    if self.retries > 600:            # ten minutes of a dead database: give up
+                        self.engine.dispose()
+                        return
+                    continue
+            pending = []
+            if closing:
+                self.engine.dispose()
+                return
+
+    def _write(self, batch: list) -> None:
+        chunk_rows, event_rows, session_fields = [], [], {}
+        seq, eseq, steps = self.chunk_seq, self.event_seq, self.steps_on_record
+        for kind, *payload in batch:
+            if kind == "chunk":
+                t0_s, rows = payload
+                chunk_rows.append({"session_id": self.session_id, "seq": seq, "t0_s": t0_s,
+                                   "n_samples": int(len(rows)), "columns": self.columns,
+                                   "compression": COMPRESSION, "payload": encode_chunk(rows),
+                                   "created_at": utcnow()})
+                seq += 1
+                steps += len(rows)
+            elif kind == "events":
+                for ev in payload[0]:
+                    event_rows.append(event_row(self.session_id, eseq, ev))
+                    eseq += 1
+            elif kind == "session":
+                session_fields.update(payload[0])
+        with self.engine.begin() as conn:
+            if chunk_rows:
+                conn.execute(insert(CHUNK_T), chunk_rows)
+            if event_rows:
+                conn.execute(insert(EVENT_T), event_rows)
+            if chunk_rows or session_fields:
+                conn.execute(update(SESSION_T).where(SESSION_T.c.id == self.session_id)
+                             .values(steps_run=steps, **session_fields))
+        self.chunk_seq, self.event_seq, self.steps_on_record = seq, eseq, steps
+        self.chunks_written += len(chunk_rows)
+        self.samples_written = steps
+
+
+# ---------------------------------------------------------------------------------------------- reading
+def load_samples(db, session_id: int, t0_s: float | None = None, t1_s: float | None = None,
+                 decimate: int = 1, max_rows: int | None = None) -> tuple[list[str], np.ndarray]:
+    """(columns, rows (n, ncols)) of a session between t0_s and t1_s (session time, inclusive), keeping every
+    `decimate`-th sample of the whole log (so windows line up across requests). `db` is a SQLAlchemy Session
+    or Connection."""
+    stmt = select(CHUNK_T.c.seq, CHUNK_T.c.t0_s, CHUNK_T.c.n_samples, CHUNK_T.c.columns, CHUNK_T.c.compression,
+                  CHUNK_T.c.payload).where(CHUNK_T.c.session_id == session_id).order_by(CHUNK_T.c.seq)
+    if t1_s is not None:
+        stmt = stmt.where(CHUNK_T.c.t0_s <= t1_s)
+    columns: list[str] = []
+    parts = []
+    index0 = 0
+    total = 0
+    for _seq, _t0, n, cols, comp, payload in db.execute(stmt):
+        if not columns:
+            columns = list(cols)
+        arr = decode_chunk(payload, n, len(cols), comp)
+        keep = np.ones(n, dtype=bool)
+        if decimate > 1:
+            keep &= (np.arange(index0, index0 + n) % decimate) == 0
+        index0 += n
+        t = arr[:, 0]
+        if t0_s is not None:
+            keep &= t >= t0_s
+        if t1_s is not None:
+            keep &= t <= t1_s
+        if keep.any():
+            sel = arr[keep]
+            parts.append(sel)
+            total += len(sel)
+            if max_rows is not None and total >= max_rows:
+                break
+    rows = np.concatenate(parts) if parts else np.zeros((0, len(columns)))
+    if max_rows is not None:
+        rows = rows[:max_rows]
+    return columns, rows
+
+
+def sample_count(db, session_id: int) -> int:
+    return int(db.execute(select(func.coalesce(func.sum(CHUNK_T.c.n_samples), 0))
+                          .where(CHUNK_T.c.session_id == session_id)).scalar() or 0)
+
+
+def append_event(db, session_id: int, ev: dict) -> None:
+    """Append one event (server side, when no session process is writing)."""
+    seq = db.execute(select(func.max(EVENT_T.c.seq)).where(EVENT_T.c.session_id == session_id)).scalar()
+    db.execute(insert(EVENT_T), [event_row(session_id, 0 if seq is None else seq + 1, ev)])

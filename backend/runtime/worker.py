@@ -1,0 +1,265 @@
+"""The session process: one live session's 1 kHz loop, outside the web server.
+
+`run(...)` is the target of a `multiprocessing` spawn process started by `backend.runtime.manager`. It
+builds a `SessionLoop`, then paces it to the wall clock (`Pacer`) and between two steps:
+
+- drains the command pipe (the server's requests: pause/resume/stop/estop/params/hand_force/heartbeat),
+  applies each at the step boundary and answers it (`ack`) on the uplink;
+- hands each finished chunk of samples (<= 1 s), the events and the state to the `SessionWriter` thread
+  (the database) and never waits for it;
+- offers a stream frame every `1 / stream_hz` s to the `Uplink` thread, which keeps only the newest
+  frame: a slow server or watcher loses frames, the loop never waits.
+
+If the server disappears (its end of the command pipe closes: a crash, a `kill -9`), the session goes to
+its safe state, is marked `interrupted`, its last samples are written, and the process exits. SIGTERM
+does the same. The e-stop latency (server receipt of the request -> the safe command written to the
+plant) is measured here on the shared monotonic clock and logged with the e-stop.
+
+Imports the runtime and (through the loop's factories) the simulation and controllers; never the web app.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+
+from backend.runtime.loop import FINAL_STATES, CommandError, SessionLoop, SpecError
+from backend.runtime.pacing import Pacer, lower_timer_slack
+
+UPLINK_MAX_RELIABLE = 10000
+
+
+class Uplink(threading.Thread):
+    """Sends to the server from its own thread: reliable messages in order, plus the newest frame only."""
+
+    def __init__(self, conn) -> None:
+        super().__init__(name="uplink", daemon=True)
+        self.conn = conn
+        self.reliable: deque = deque()
+        self.frame: str | None = None
+        self.cv = threading.Condition()
+        self.broken = False
+        self.frames_sent = 0
+        self.frames_dropped = 0
+        self._stopping = False
+
+    def send(self, msg: tuple) -> None:
+        with self.cv:
+            if len(self.reliable) < UPLINK_MAX_RELIABLE:
+                self.reliable.append(msg)
+            self.cv.notify()
+
+    def offer_frame(self, text: str) -> None:
+        with self.cv:
+            if self.frame is not None:
+                self.frames_dropped += 1
+            self.frame = text
+            self.cv.notify()
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        with self.cv:
+            self._stopping = True
+            self.cv.notify()
+        self.join(timeout_s)
+
+    def run(self) -> None:
+        while True:
+            with self.cv:
+                while not self.reliable and self.frame is None and not self._stopping:
+                    self.cv.wait()
+                batch = list(self.reliable)
+                self.reliable.clear()
+                frame, self.frame = self.frame, None
+                stop = self._stopping
+            try:
+                for msg in batch:
+                    self.conn.send(msg)
+                if frame is not None:
+                    self.conn.send(("frame", frame))
+                    self.frames_sent += 1
+            except (OSError, EOFError, ValueError):
+                self.broken = True
+                return
+            if stop and not self.reliable:
+                return
+
+
+def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: dict) -> None:
+    """Process entry point. `options`: factories, who (user id that started it), stream_hz, t_mono (start
+    request time)."""
+    sys.setswitchinterval(0.0002)      # the loop thread gets the GIL back quickly from the writer/uplink
+    lower_timer_slack()
+    stop_signal = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop_signal.set())
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C in the server's terminal is the server's to handle
+
+    uplink = Uplink(up_conn)
+    uplink.start()
+    writer = None
+    loop = None
+    try:
+        try:
+            loop = SessionLoop(spec, options.get("factories"))
+        except SpecError as exc:
+            uplink.send(("fatal", {"status": 422, "field": exc.field, "message": exc.message}))
+            return
+        from backend.runtime.store import SessionWriter  # noqa: PLC0415 - after the loop: fail fast on bad specs
+        writer = SessionWriter(db_url, session_id, loop.columns)
+        writer.start()
+        _serve(session_id, loop, writer, uplink, cmd_conn, options, stop_signal)
+    except Exception as exc:  # noqa: BLE001 - anything else is a fault of the session, reported, never silent
+        tb = traceback.format_exc(limit=8)
+        uplink.send(("fatal", {"status": 500, "message": f"{type(exc).__name__}: {exc}", "traceback": tb}))
+        if writer is not None and loop is not None:
+            try:
+                writer.put_events([{"t_s": loop.t_s, "kind": "state.faulted",
+                                    "message": f"session process error: {type(exc).__name__}: {exc}",
+                                    "data": {"traceback": tb}}])
+                loop.flush()
+                for t0, rows in loop.take_chunks():
+                    writer.put_chunk(t0, rows)
+                writer.put_session(state="faulted", ended_at=_utcnow(),
+                                   fault_reason=f"session process error: {type(exc).__name__}: {exc}")
+            except Exception:  # noqa: BLE001
+                pass
+    finally:
+        if writer is not None:
+            ok = writer.close()
+            uplink.send(("final", {"state": loop.state if loop else "faulted", "steps": loop.steps if loop else 0,
+                                   "flushed": ok, "chunks_written": writer.chunks_written,
+                                   "samples_written": writer.samples_written, "write_errors": writer.errors,
+                                   "write_s_max": writer.write_s_max}))
+        if loop is not None:
+            loop.close()
+        uplink.close()
+
+
+def _utcnow():
+    from backend.db import utcnow  # noqa: PLC0415
+    return utcnow()
+
+
+def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, options: dict,
+           stop_signal: threading.Event) -> None:
+    stream_hz = float(options.get("stream_hz", 50.0))
+    frame_every = max(1, int(round(1.0 / (stream_hz * loop.dt))))
+    stats_every = int(round(1.0 / loop.dt))
+    pacer = Pacer(loop.dt)
+    loop.start(options.get("who"))
+    writer.put_session(state="running", started_at=_utcnow())
+    uplink.send(("ready", {"state": loop.state, "columns": loop.columns, "pid": os.getpid(),
+                           "dt_s": loop.dt, "dof": loop.dof}))
+    last_state = loop.state
+    chunk_started = time.monotonic()
+    parent_gone = False
+    estop_wait: tuple | None = None     # (request id, t_mono) of an e-stop waiting for its safe command
+    while not loop.done:
+        # -- commands, at the step boundary
+        if stop_signal.is_set():
+            loop.interrupt("session process terminated")
+        while not parent_gone and cmd_conn.poll():
+            try:
+                msg = cmd_conn.recv()
+            except (EOFError, OSError):
+                parent_gone = True
+                loop.interrupt("server connection lost")
+                break
+            rid = msg.get("id")
+            try:
+                if msg.get("op") == "interrupt":
+                    loop.interrupt(msg.get("cause") or "server shutting down")
+                    result = {"state": loop.state}
+                else:
+                    result = loop.apply(msg)
+                if msg.get("op") == "estop":
+                    estop_wait = (rid, msg.get("t_mono"))
+                elif rid is not None:
+                    uplink.send(("ack", rid, True, result))
+            except CommandError as exc:
+                if rid is not None:
+                    uplink.send(("ack", rid, False, {"status": exc.status, "detail": exc.message,
+                                                     "field": exc.field}))
+        if uplink.broken and not parent_gone:
+            parent_gone = True
+            loop.interrupt("server connection lost")
+
+        # -- the step
+        loop.step(pacer.last_lateness_ms)
+
+        if estop_wait is not None:
+            rid, t_req = estop_wait
+            latency_ms = (time.monotonic() - t_req) * 1000.0 if t_req else None
+            loop.estop_latency_ms = latency_ms
+            loop._event("safety.estop_applied", "safe command applied after the e-stop",
+                        {"latency_ms": latency_ms, "applied": [float(x) for x in loop.last_applied]})
+            if rid is not None:
+                uplink.send(("ack", rid, True, {"state": loop.state, "latency_ms": latency_ms}))
+            estop_wait = None
+
+        # -- logs: events, state, chunks
+        evs = loop.take_events()
+        if evs:
+            writer.put_events(evs)
+            uplink.send(("events", evs))
+        if loop.state != last_state:
+            fields = {"state": loop.state}
+            if loop.state in FINAL_STATES:
+                fields.update(ended_at=_utcnow(), fault_reason=None if loop.state == "stopped" else loop.end_cause)
+                if loop.state == "stopped":
+                    fields["fault_reason"] = None
+            writer.put_session(**fields)
+            uplink.send(("state", {"state": loop.state, "cause": loop.end_cause, "t_s": loop.t_s,
+                                   "steps": loop.steps}))
+            last_state = loop.state
+        now = time.monotonic()
+        if now - chunk_started >= 1.0:          # a chunk a second at most, even when steps were skipped
+            loop.flush()
+            chunk_started = now
+        if loop.chunks:
+            for t0, rows in loop.take_chunks():
+                writer.put_chunk(t0, rows)
+            chunk_started = now
+        if loop.steps % frame_every == 0:
+            uplink.offer_frame(json.dumps(loop.frame(), separators=(",", ":")))
+        if loop.steps % stats_every == 0:
+            uplink.send(("stats", _stats(loop, pacer, writer, uplink)))
+        if not loop.done:
+            pacer.wait()
+
+    # -- the end: last chunk, final frame and state
+    loop.flush()
+    for t0, rows in loop.take_chunks():
+        writer.put_chunk(t0, rows)
+    stats = _stats(loop, pacer, writer, uplink)
+    writer.put_events([{"t_s": loop.t_s, "kind": "runtime.stats", "message": "loop timing of the session",
+                        "data": stats}])
+    try:
+        uplink.offer_frame(json.dumps(loop.frame(), separators=(",", ":")))
+    except (TypeError, ValueError):
+        pass
+    uplink.send(("stats", stats))
+
+
+def _stats(loop: SessionLoop, pacer: Pacer, writer, uplink: Uplink) -> dict:
+    return {"steps": loop.steps, "lateness": pacer.stats.summary(), "lateness_hist": pacer.stats.to_dict(),
+            "overruns": pacer.overruns, "busy_fraction": round(pacer.busy_s / max(loop.steps * loop.dt, 1e-9), 4),
+            "chunks_written": writer.chunks_written, "samples_written": writer.samples_written,
+            "write_retries": writer.retries, "frames_sent": uplink.frames_sent,
+            "frames_dropped": uplink.frames_dropped, "rss_mb": _rss_mb(),
+            "estop_latency_ms": loop.estop_latency_ms}
+
+
+def _rss_mb() -> float | None:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        return None
+    return None

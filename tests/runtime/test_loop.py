@@ -1,0 +1,225 @@
+"""The session loop in-process (no clock, no process): state machine, commands at step boundaries, samples,
+and the safety guards provoked through the whole chain on the real pam3 plant."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from backend.runtime.loop import CommandError, SessionLoop, SpecError
+from tests.runtime.fakes import FACTORIES
+
+TRAJ = {"kind": "sine", "frequency_hz": 0.2, "amplitude_deg": 5, "offset_deg": 20}
+
+
+def make(params=None, mode="passive", **extra) -> SessionLoop:
+    spec = {"device": "pam3", "mode": mode, "trajectory": TRAJ, "params": params or {},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}, **extra}
+    return SessionLoop(spec, FACTORIES)
+
+
+def run(loop: SessionLoop, n: int) -> None:
+    for _ in range(n):
+        loop.step()
+
+
+def kinds(loop):
+    return [e["kind"] for e in loop.take_events()]
+
+
+def test_steps_samples_and_chunks_match():
+    loop = make()
+    loop.start(7)
+    run(loop, 2500)
+    loop.flush()
+    chunks = loop.take_chunks()
+    assert [len(r) for _, r in chunks] == [1000, 1000, 500]
+    rows = np.concatenate([r for _, r in chunks])
+    t = rows[:, loop.columns.index("t_s")]
+    assert np.allclose(np.diff(t), loop.dt) and t[0] == 0.0 and len(rows) == loop.steps == 2500
+    assert [c[0] for c in chunks] == pytest.approx([0.0, 1.0, 2.0])
+    assert np.all(np.isfinite(rows[:, loop.columns.index("q_0")]))
+    ev = loop.take_events()
+    assert ev[0]["kind"] == "state.running" and ev[0]["user_id"] == 7
+
+
+def test_invalid_transitions_are_409_with_the_reason():
+    loop = make()
+    with pytest.raises(CommandError) as e:
+        loop.apply({"op": "pause"})
+    assert e.value.status == 409 and "created" in e.value.message
+    loop.start()
+    with pytest.raises(CommandError) as e:
+        loop.start()
+    assert e.value.status == 409
+    with pytest.raises(CommandError) as e:
+        loop.apply({"op": "resume"})
+    assert e.value.status == 409 and "only a paused session" in e.value.message
+    loop.apply({"op": "stop"})
+    for op in ("pause", "resume", "stop", "estop", "params"):
+        with pytest.raises(CommandError) as e:
+            loop.apply({"op": op, "params": {"kp": 1}})
+        assert e.value.status == 409
+    with pytest.raises(CommandError) as e:
+        loop.apply({"op": "fly"})
+    assert e.value.status == 422 and e.value.field == "op"
+
+
+def test_pause_holds_the_safe_command_and_the_reference_clock():
+    loop = make()
+    loop.start()
+    run(loop, 500)
+    loop.apply({"op": "pause", "who": 3})
+    ref_t = loop.ref_t_s
+    run(loop, 200)
+    assert loop.state == "paused" and loop.ref_t_s == ref_t and np.all(loop.last_applied == 0.0)
+    loop.apply({"op": "resume", "who": 3})
+    run(loop, 100)
+    assert loop.state == "running" and loop.ref_t_s == pytest.approx(ref_t + 0.1)
+    # the resume ramps in from the vented valves: the first command after resume is small
+    assert kinds(loop)[-2:] == ["state.paused", "state.running"]
+    loop.flush()
+    rows = np.concatenate([r for _, r in loop.take_chunks()])
+    state = rows[:, loop.columns.index("state")]
+    assert (state == 1).sum() == 200 and len(rows) == 800
+
+
+def test_params_change_applies_at_the_boundary_and_is_logged():
+    loop = make()
+    loop.start()
+    run(loop, 10)
+    out = loop.apply({"op": "params", "params": {"kp": 4.5}, "who": 9})
+    assert out["params"]["kp"] == 4.5 and out["params_version"] == 1
+    ev = [e for e in loop.take_events() if e["kind"] == "params.changed"]
+    assert ev[0]["user_id"] == 9 and ev[0]["data"]["changed"]["kp"] == {"from": 3.0, "to": 4.5}
+    assert loop.frame()["params"]["kp"] == 4.5
+    with pytest.raises(CommandError) as e:
+        loop.apply({"op": "params", "params": {"kp": 9999}})
+    assert e.value.status == 422 and e.value.field == "kp" and "[0.0, 500.0]" in e.value.message
+    assert loop.mode.params_dict()["kp"] == 4.5               # refused change left nothing behind
+
+
+def test_mode_switch_is_bumpless():
+    loop = make(safety={"heartbeat_timeout_s": None, "deviation_stop": False})
+    loop.start()
+    run(loop, 600)
+    before = loop.last_applied.copy()
+    loop.apply({"op": "params", "params": {"mode": "active", "u0": 6.0, "kp": 0.0}})
+    loop.step()
+    assert np.max(np.abs(loop.last_applied - before)) < 0.1    # 6 V asked, blended in over ramp_s
+    run(loop, 400)
+    assert loop.mode_name == "active" and np.allclose(loop.last_cmd, 6.0)
+
+
+def test_estop_applies_the_safe_command_on_the_next_step_and_latches():
+    loop = make()
+    loop.start()
+    run(loop, 300)
+    assert np.any(loop.last_applied > 0)
+    loop.apply({"op": "estop", "who": 1})
+    loop.step()
+    assert loop.state == "estopped" and np.all(loop.last_applied == 0.0)
+    ev = kinds(loop)
+    assert "safety.estop" in ev and "state.estopped" in ev
+    run(loop, 1000)
+    assert loop.done and np.all(loop.last_applied == 0.0)
+    with pytest.raises(CommandError):
+        loop.apply({"op": "resume"})
+
+
+def test_nan_guard_faults_and_never_passes_nan():
+    loop = make({"nan_after_s": 0.2})
+    loop.start()
+    run(loop, 400)
+    assert loop.state == "faulted"
+    ev = loop.take_events()
+    nan_ev = [e for e in ev if e["kind"] == "safety.nonfinite"]
+    assert nan_ev and "command" in nan_ev[0]["message"]
+    loop.flush()
+    rows = np.concatenate([r for _, r in loop.take_chunks()])
+    applied = rows[:, [loop.columns.index(f"u_applied_{j}") for j in range(3)]]
+    asked = rows[:, [loop.columns.index(f"u_cmd_{j}") for j in range(3)]]
+    assert np.all(np.isfinite(applied)) and np.isnan(asked).any()
+
+
+def test_joint_limit_guard_vents_the_elbow():
+    loop = make({"kp": 0.0, "u0": [3.0, 3.0, 10.0]})
+    loop.start()
+    q_max = loop.desc.q_max[2]
+    top = -1.0
+    for _ in range(3000):
+        loop.step()
+        top = max(top, loop.obs.q[2])
+    ev = [e for e in loop.take_events() if e["kind"] == "safety.joint_limit"]
+    assert ev and ev[0]["data"]["joint"] == "elbow_flexion"
+    assert top <= q_max + np.radians(0.5)
+    assert loop.state == "running"
+
+
+def test_deviation_stop_in_active_mode_from_a_hand_force():
+    loop = make(mode="active", safety={"heartbeat_timeout_s": None, "deviation_max_m": 0.03})
+    loop.start()
+    run(loop, 50)
+    loop.apply({"op": "hand_force", "force_n": [0.0, -60.0, -60.0]})
+    for _ in range(3000):
+        loop.step()
+        if loop.state != "running":
+            break
+        if loop.steps % 200 == 0:
+            loop.apply({"op": "hand_force", "force_n": [0.0, -60.0, -60.0]})
+    assert loop.state == "stopped"
+    ev = loop.take_events()
+    stop = [e for e in ev if e["kind"] == "safety.deviation_stop"]
+    assert stop and stop[0]["data"]["deviation_m"] > 0.03
+    assert [e["kind"] for e in ev if e["kind"].startswith("hand_force")][0] == "hand_force.start"
+
+
+def test_watchdog_pauses_a_silent_session():
+    loop = make(safety={"heartbeat_timeout_s": 0.2})
+    loop.start()
+    run(loop, 150)
+    loop.apply({"op": "heartbeat"})
+    run(loop, 150)
+    assert loop.state == "running"
+    run(loop, 100)
+    assert loop.state == "paused"
+    assert "safety.watchdog" in kinds(loop)
+    loop.apply({"op": "resume"})
+    loop.step()
+    assert loop.state == "running"
+
+
+def test_hand_force_validation_and_expiry():
+    loop = make()
+    loop.start()
+    for bad in ([1, 2], [np.nan, 0, 0], [500, 0, 0], "x", None):
+        with pytest.raises(CommandError) as e:
+            loop.apply({"op": "hand_force", "force_n": bad})
+        assert e.value.status == 422 and e.value.field == "force_n"
+    loop.apply({"op": "hand_force", "force_n": [0, 0, 5]})
+    run(loop, 600)
+    assert np.all(loop.hand_force == 0.0)
+    assert [k for k in kinds(loop) if k.startswith("hand_force")] == ["hand_force.start", "hand_force.end"]
+
+
+def test_duration_stops_the_session():
+    loop = make(duration_s=0.5)
+    loop.start()
+    run(loop, 2000)
+    assert loop.state == "stopped" and loop.done
+    assert loop.ref_t_s == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("field,spec", [
+    ("trajectory", {"trajectory": {"kind": "spiral"}}),
+    ("trajectory", {"trajectory": {"kind": "sine", "amplitude_deg": 80}}),
+    ("params", {"params": {"kp": -1}}),
+    ("safety", {"safety": {"deviation_max_m": 5}}),
+    ("game", {"game": {"radius_m": 0}}),
+    ("sizing", {"sizing": {"body_mass_kg": 5}}),
+    ("device", {"device": "pam9"}),
+])
+def test_bad_specs_name_the_part(field, spec):
+    base = {"device": "pam3", "mode": "passive", "trajectory": TRAJ, "params": {}}
+    with pytest.raises(SpecError) as e:
+        SessionLoop({**base, **spec}, FACTORIES)
+    assert e.value.field == field
