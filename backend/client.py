@@ -16,8 +16,8 @@ Errors are `ExoClientError` subclasses with a message for people and an `exit_co
 with the server's detail: 1).
 
 Acting as the patient: the client runs a `sim.patient.VirtualPatient` on the frames it receives (50 Hz)
-and sends its effort as a hand force, f = pinv(J^T) tau_h (J the device's hand Jacobian at the streamed
-q), which the session holds until the next one. Only simulated sessions accept hand forces.
+and sends its effort as a hand force solving J^T f = tau_h (damped least squares, J the device's hand
+Jacobian at the streamed q, |f| <= 60 N), which the session holds until the next one. Only simulated sessions accept hand forces.
 
 Imports httpx, websockets, numpy; `sim` only when acting as the patient. Nothing from the server side.
 """
@@ -40,6 +40,8 @@ API = "/api/v1"
 FINAL_STATES = ("stopped", "estopped", "faulted", "interrupted")
 FAILED_STATES = ("estopped", "faulted", "interrupted")
 DEVICE_DOF = {"pam3": 3, "motor5": 5, "motor3": 3}
+MAX_HAND_FORCE_N = 60.0      # what the virtual patient may push with (the session refuses above 150 N)
+DLS_DAMPING_M = 0.02         # damping of the torque -> hand force inverse, m
 
 
 class ExoClientError(Exception):
@@ -183,8 +185,12 @@ class PatientActor:
         x = np.asarray(frame.get("x_ee_m") or self.kin.fk(q), dtype=float)
         jac = np.asarray(self.kin.jacobian(q), dtype=float)
         tau = np.asarray(self.patient.torque(float(frame.get("ref_t_s", frame["t_s"])), q, qdot, x, jac), float)
-        f, *_ = np.linalg.lstsq(jac.T, tau, rcond=None)
-        return np.where(np.isfinite(f), f, 0.0)
+        # damped least squares for J^T f = tau: near a singular posture the plain inverse would ask for
+        # forces no patient makes (and the session refuses over MAX_HAND_FORCE_N)
+        f = np.linalg.solve(jac @ jac.T + DLS_DAMPING_M**2 * np.eye(3), jac @ tau)
+        f = np.where(np.isfinite(f), f, 0.0)
+        norm = float(np.linalg.norm(f))
+        return f * (MAX_HAND_FORCE_N / norm) if norm > MAX_HAND_FORCE_N else f
 
 
 class Stream:
@@ -438,49 +444,57 @@ class ExoClient:
         if act_as_patient is not None:
             actor = PatientActor(act_as_patient, session, self.patient(patient_id), seed=int(spec.get("seed", 0)))
         result = RunResult(session=session, metrics=None, samples=None, events=[])
-        ended_state = None
-        with self.stream(sid) as stream:
-            self.start(sid)
-            while True:
-                msg = stream.recv(timeout_s=frame_timeout_s)
-                if msg is None:
-                    raise ServerUnavailable(f"no frame from session {sid} for {frame_timeout_s:.0f} s")
-                if on_message is not None:
-                    on_message(msg)
-                kind = msg.get("type")
-                if kind == "error":
-                    if msg.get("status") == 401:
-                        raise AuthError(f"the stream refused the sign-in: {msg.get('detail')}")
-                    if msg.get("id") is None:
-                        raise ApiError(f"session {sid} stream: {msg.get('detail')}", msg.get("status"))
-                    raise ApiError(f"session {sid} refused a message: {msg.get('detail')}", msg.get("status"),
-                                   msg)
-                if kind == "ack" and msg.get("op") == "params":
-                    result.param_acks.append(msg)
-                if kind == "state" and msg.get("state") in FINAL_STATES:
-                    ended_state = msg.get("state")
-                if kind == "end":
-                    break
-                if kind != "frame":
-                    continue
-                result.frames += 1
-                result.last_frame = msg
-                if msg.get("state") in FINAL_STATES:
-                    ended_state = msg["state"]
-                    continue
-                t = float(msg.get("t_s", 0.0))
-                while changes and changes[0][0] <= t:
-                    stream.params(changes.pop(0)[1])
-                if actor is not None and msg.get("state") == "running":
-                    stream.hand_force(actor.force(msg))
-                    result.hand_forces_sent += 1
-                if t >= duration_s and ended_state is None:
-                    ended_state = "stopping"
-                    try:
-                        self.stop(sid)
-                    except ApiError as exc:
-                        if exc.status != 409:      # 409: it ended on its own meanwhile (safety stop, fault)
-                            raise
+        stop_sent = False
+
+        def stop_once() -> None:
+            nonlocal stop_sent
+            if stop_sent:
+                return
+            stop_sent = True
+            try:
+                self.stop(sid)
+            except ApiError as exc:
+                if exc.status != 409:      # 409: it ended on its own meanwhile (safety stop, fault)
+                    raise
+
+        # the stream of a session exists while it is live: start first, then watch
+        self.start(sid)
+        try:
+            with self.stream(sid) as stream:
+                while True:
+                    msg = stream.recv(timeout_s=frame_timeout_s)
+                    if msg is None:
+                        raise ServerUnavailable(f"no frame from session {sid} for {frame_timeout_s:.0f} s")
+                    if on_message is not None:
+                        on_message(msg)
+                    kind = msg.get("type")
+                    if kind == "error":
+                        if msg.get("status") == 401:
+                            raise AuthError(f"the stream refused the sign-in: {msg.get('detail')}")
+                        raise ApiError(f"session {sid} stream: {msg.get('detail')}", msg.get("status"), msg)
+                    if kind == "ack" and msg.get("op") == "params":
+                        result.param_acks.append(msg)
+                    if kind == "end":
+                        break
+                    if kind != "frame":
+                        continue
+                    result.frames += 1
+                    result.last_frame = msg
+                    if msg.get("state") != "running":
+                        continue
+                    t = float(msg.get("t_s", 0.0))
+                    while changes and changes[0][0] <= t:
+                        stream.params(changes.pop(0)[1])
+                    if actor is not None:
+                        stream.hand_force(actor.force(msg))
+                        result.hand_forces_sent += 1
+                    if t >= duration_s:
+                        stop_once()
+        finally:
+            # whatever happened on this side, do not leave the session running unattended
+            with contextlib.suppress(ExoClientError):
+                if self.session(sid)["state"] not in FINAL_STATES:
+                    stop_once()
         final = self.wait_ended(sid)
         result.session = final
         if download:
