@@ -166,6 +166,7 @@ class TouchBallGame:
                                  "times_to_target_s": list(self.times_to_target_s)})]
         self.ball_s_m = float(s_m)
         self.ball = self.point_at(s_m)
+        self._ball_l = self.ball.tolist()
         self.spawn_t_s = float(t_s)
         self.balls_spawned += 1
         return [self._event(t_s, "game.spawn", f"ball {self.balls_spawned} at {s_m:.3f} m along the path",
@@ -175,8 +176,11 @@ class TouchBallGame:
         """Advance the game to t_s with the end point at x_ee (3,) m; returns spawn/touch/miss events."""
         if self.ball is None or self.complete:
             return []
-        x = np.asarray(x_ee, dtype=float)
-        d = float(np.linalg.norm(x - self.ball)) if np.all(np.isfinite(x)) else math.inf
+        b = self._ball_l
+        x0, x1, x2 = float(x_ee[0]), float(x_ee[1]), float(x_ee[2])
+        d = math.sqrt((x0 - b[0]) ** 2 + (x1 - b[1]) ** 2 + (x2 - b[2]) ** 2)
+        if not math.isfinite(d):
+            d = math.inf
         if d <= self.config.radius_m:
             ttt = float(t_s - self.spawn_t_s)
             self.score += 1

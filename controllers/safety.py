@@ -206,8 +206,14 @@ class SafetySupervisor:
         self.cause: str | None = None
         self.trip_t_s: float | None = None
         self.last_heartbeat_t_s: float | None = None
-        self._last_applied = self._safe_base.copy()
-        self._active = {k: np.zeros(dof, dtype=bool) for k in ("saturation", "joint_limit", "speed_limit")}
+        self._last_list = self._safe_base.tolist()
+        self._active = {k: [False] * dof for k in ("saturation", "joint_limit", "speed_limit")}
+        # plain-float copies for the per-step arithmetic
+        self._qmin_l, self._qmax_l = self.q_min.tolist(), self.q_max.tolist()
+        self._umin_l, self._umax_l = self.u_min.tolist(), self.u_max.tolist()
+        self._margin_l, self._pull_l = self.margin.tolist(), self.pull.tolist()
+        self._vsoft_l = (limits.speed_soft_fraction * self.qdot_max).tolist()
+        self._vtrip_l = (limits.overspeed_trip_factor * self.qdot_max).tolist()
         self._dev_warned = False
         self.last_deviation_m: float | None = None
         self.intervening: tuple[str, ...] = ()
@@ -240,8 +246,8 @@ class SafetySupervisor:
         """Clear a latched trip (explicit operator action). Also restarts the heartbeat clock."""
         self.last_heartbeat_t_s = float(t_s)
         self._dev_warned = False
-        for arr in self._active.values():
-            arr[:] = False
+        for key in self._active:
+            self._active[key] = [False] * self.dof
         if self.state == "ok":
             return []
         ev = self._event(t_s, "reset", f"reset from {self.state}",
@@ -277,36 +283,41 @@ class SafetySupervisor:
         x0: (3,) m nearest point of the reference path, or None when the mode has no path.
         Returns (applied (dof,), events).
         """
+        # Per-joint scalar arithmetic: for 3-5 joints plain floats cost a fraction of numpy's per-call
+        # overhead, and this runs every millisecond beside the controller and the plant.
         events: list[dict] = []
         intervening: list[str] = []
         dof = self.dof
+        isfinite = math.isfinite
 
         # 1. NaN/Inf guard (also catches wrong shapes, which are a programming fault of the caller).
+        bad: list[str] = []
+        cmd = q = qdot = x = x0l = None
         try:
-            cmd = np.array(command, dtype=float).reshape(dof)
-            q = np.asarray(obs.q, dtype=float).reshape(dof)
-            qdot = np.asarray(obs.qdot, dtype=float).reshape(dof)
-            x = np.asarray(obs.x_ee, dtype=float).reshape(3)
-            x0a = None if x0 is None else np.asarray(x0, dtype=float).reshape(3)
-            bad = [name for name, arr in (("command", cmd), ("q", q), ("qdot", qdot), ("x_ee", x),
-                                          ("x0", x0a)) if arr is not None and not np.all(np.isfinite(arr))]
+            cmd = _as_list(command, dof)
+            q = _as_list(obs.q, dof)
+            qdot = _as_list(obs.qdot, dof)
+            x = _as_list(obs.x_ee, 3)
+            x0l = None if x0 is None else _as_list(x0, 3)
+            for name, vals in (("command", cmd), ("q", q), ("qdot", qdot), ("x_ee", x), ("x0", x0l)):
+                if vals is not None and not all(map(isfinite, vals)):
+                    bad.append(name)
         except (TypeError, ValueError, AttributeError) as exc:
-            bad, cmd, q, qdot, x, x0a = [f"malformed input ({exc})"], None, None, None, None, None
-        if bad and self.state != "estop":
-            if self.state != "fault":
+            bad = [f"malformed input ({exc})"]
+        if bad:
+            if self.state not in ("estop", "fault"):
                 values = {"fields": bad}
                 if cmd is not None:
-                    values["command"] = _jsonable(cmd)
+                    values["command"] = cmd
                 events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
-            intervening.append("nonfinite")
-        if bad:
-            self.intervening = tuple(intervening)
+            self.intervening = ("nonfinite",)
             applied = self._safe_base.copy()   # qdot itself may be the bad value: no braking term
-            self._last_applied = applied
+            self._last_list = applied.tolist()
             return applied, events
 
+        lim = self.limits
         # 6. watchdog (checked first among the trips so a silent client pauses even while all is calm)
-        to = self.limits.heartbeat_timeout_s
+        to = lim.heartbeat_timeout_s
         if to is not None and self.state == "ok":
             if self.last_heartbeat_t_s is None:
                 self.last_heartbeat_t_s = float(t_s)
@@ -316,17 +327,16 @@ class SafetySupervisor:
                                          {"last_heartbeat_t_s": self.last_heartbeat_t_s, "timeout_s": to}))
 
         # 5. deviation from the path
-        if x0a is not None:
-            dev = float(np.linalg.norm(x - x0a))
+        if x0l is not None:
+            dev = math.sqrt((x[0] - x0l[0]) ** 2 + (x[1] - x0l[1]) ** 2 + (x[2] - x0l[2]) ** 2)
             self.last_deviation_m = dev
-            lim = self.limits
             if lim.deviation_stop and self.state == "ok":
                 if dev > lim.deviation_max_m:
                     events.append(self._trip(t_s, "stopped", "deviation_stop",
                                              f"end point {dev * 1000:.0f} mm from the path "
                                              f"(limit {lim.deviation_max_m * 1000:.0f} mm)",
                                              {"deviation_m": dev, "limit_m": lim.deviation_max_m,
-                                              "x_ee_m": _jsonable(x), "x0_m": _jsonable(x0a)}))
+                                              "x_ee_m": x, "x0_m": x0l}))
                 elif dev > lim.deviation_warn_fraction * lim.deviation_max_m:
                     if not self._dev_warned:
                         self._dev_warned = True
@@ -339,101 +349,112 @@ class SafetySupervisor:
             self.last_deviation_m = None
 
         # hard range and overspeed trips
+        qmin, qmax, rt = self._qmin_l, self._qmax_l, lim.range_trip_rad
         if self.state == "ok":
-            over = (q > self.q_max + self.limits.range_trip_rad) | (q < self.q_min - self.limits.range_trip_rad)
-            if over.any():
-                j = int(np.flatnonzero(over)[0])
-                events.append(self._trip(t_s, "fault", "range_trip",
-                                         f"{self.joint_names[j]} at {math.degrees(q[j]):.1f} deg, outside "
-                                         f"[{math.degrees(self.q_min[j]):.1f}, {math.degrees(self.q_max[j]):.1f}] deg",
-                                         {"joint": self.joint_names[j], "q_rad": _jsonable(q)}))
-            else:
-                fast = np.abs(qdot) > self.limits.overspeed_trip_factor * self.qdot_max
-                if fast.any():
-                    j = int(np.flatnonzero(fast)[0])
+            for j in range(dof):
+                if q[j] > qmax[j] + rt or q[j] < qmin[j] - rt:
+                    events.append(self._trip(t_s, "fault", "range_trip",
+                                             f"{self.joint_names[j]} at {math.degrees(q[j]):.1f} deg, outside "
+                                             f"[{math.degrees(qmin[j]):.1f}, {math.degrees(qmax[j]):.1f}] deg",
+                                             {"joint": self.joint_names[j], "q_rad": q}))
+                    break
+                if abs(qdot[j]) > self._vtrip_l[j]:
                     events.append(self._trip(t_s, "fault", "overspeed",
                                              f"{self.joint_names[j]} at {qdot[j]:.2f} rad/s "
-                                             f"(trip {self.limits.overspeed_trip_factor * self.qdot_max[j]:.2f})",
-                                             {"joint": self.joint_names[j], "qdot_rad_s": _jsonable(qdot)}))
+                                             f"(trip {self._vtrip_l[j]:.2f})",
+                                             {"joint": self.joint_names[j], "qdot_rad_s": qdot}))
+                    break
 
         if self.state != "ok":
             applied = self.safe_command(obs)
             self.intervening = (self.state,)
-            self._last_applied = applied
+            self._last_list = applied.tolist()
             return applied, events
 
-        # 2. saturation
-        sat = (cmd > self.u_max) | (cmd < self.u_min)
-        u = np.clip(cmd, self.u_min, self.u_max)
-        self._edges(t_s, "saturation", sat, events, lambda j: (
-            f"{self.joint_names[j]} command {cmd[j]:.3g} outside [{self.u_min[j]:.3g}, {self.u_max[j]:.3g}]"),
-            {"asked": cmd, "applied": u})
-        if sat.any():
+        umin, umax, last = self._umin_l, self._umax_l, self._last_list
+        margin, pull, vsoft = self._margin_l, self._pull_l, self._vsoft_l
+        k_wall, b_wall = lim.wall_stiffness_nm_per_rad, lim.wall_damping_nms_per_rad
+        is_pam = self.is_pam
+        u = [0.0] * dof
+        sat = [False] * dof
+        cut = [False] * dof
+        scut = [False] * dof
+        zone = [""] * dof
+        for j in range(dof):
+            # 2. saturation
+            c = cmd[j]
+            v = umin[j] if c < umin[j] else (umax[j] if c > umax[j] else c)
+            sat[j] = v != c
+            qj, vj = q[j], qdot[j]
+            # 3. joint range soft margin
+            up = qj > qmax[j] - margin[j]
+            lo = qj < qmin[j] + margin[j]
+            if up or lo:
+                zone[j] = "upper" if up else "lower"
+                before = v
+                if is_pam:
+                    p = pull[j]
+                    if (up and p > 0) or (lo and p < 0):       # this PAM drives toward the limit
+                        if v > last[j]:
+                            v = last[j]
+                        if vj * p > 0:                         # ... and the joint is moving there: vent
+                            v = umin[j]
+                else:
+                    if up:
+                        cap = -k_wall * (qj - (qmax[j] - margin[j])) - b_wall * (vj if vj > 0 else 0.0)
+                        if v > cap:
+                            v = cap
+                    else:
+                        floor = k_wall * ((qmin[j] + margin[j]) - qj) + b_wall * (-vj if vj < 0 else 0.0)
+                        if v < floor:
+                            v = floor
+                    v = umin[j] if v < umin[j] else (umax[j] if v > umax[j] else v)
+                cut[j] = abs(v - before) > 1e-12
+            # 4. speed limit
+            if abs(vj) > vsoft[j]:
+                before = v
+                if is_pam:
+                    p = pull[j]
+                    if vj * p > 0:     # moving with the pull: bleed the valve (its pressure lags the command)
+                        bleed = umin[j] + PAM_SPEED_BLEED * (last[j] - umin[j])
+                        if v > bleed:
+                            v = bleed
+                    elif vj * p < 0 and v < last[j]:           # falling against it: do not vent faster
+                        v = last[j]
+                else:
+                    brake = -(b_wall * (abs(vj) - vsoft[j])) if vj > 0 else b_wall * (abs(vj) - vsoft[j])
+                    if vj > 0 and v > brake:
+                        v = brake
+                    elif vj < 0 and v < brake:
+                        v = brake
+                v = umin[j] if v < umin[j] else (umax[j] if v > umax[j] else v)
+                scut[j] = abs(v - before) > 1e-12
+            u[j] = v
+
+        if any(sat):
             intervening.append("saturation")
-
-        # 3. joint range soft margin
-        upper_zone = q > self.q_max - self.margin
-        lower_zone = q < self.q_min + self.margin
-        cut = np.zeros(dof, dtype=bool)
-        if upper_zone.any() or lower_zone.any():
-            before = u.copy()
-            if self.is_pam:
-                # the PAM drives toward the limit it pulls to: upper zone with pull +1, lower with pull -1
-                toward = (upper_zone & (self.pull > 0)) | (lower_zone & (self.pull < 0))
-                moving_out = toward & (qdot * self.pull > 0)
-                u = np.where(toward, np.minimum(u, self._last_applied), u)
-                u = np.where(moving_out, self.u_min, u)
-            else:
-                pen_u = q - (self.q_max - self.margin)
-                pen_l = (self.q_min + self.margin) - q
-                k, b = self.limits.wall_stiffness_nm_per_rad, self.limits.wall_damping_nms_per_rad
-                cap = -k * pen_u - b * np.maximum(qdot, 0.0)
-                floor = k * pen_l + b * np.maximum(-qdot, 0.0)
-                u = np.where(upper_zone, np.minimum(u, cap), u)
-                u = np.where(lower_zone, np.maximum(u, floor), u)
-                u = np.clip(u, self.u_min, self.u_max)
-            cut = np.abs(u - before) > 1e-12
-        self._edges(t_s, "joint_limit", cut, events, lambda j: (
-            f"{self.joint_names[j]} at {math.degrees(q[j]):.1f} deg within {math.degrees(self.margin[j]):.1f} deg "
-            f"of its {'upper' if upper_zone[j] else 'lower'} limit: command cut"),
-            {"q_rad": q, "asked": cmd, "applied": u})
-        if cut.any():
+            self._edges(t_s, "saturation", sat, events, lambda j: (
+                f"{self.joint_names[j]} command {cmd[j]:.3g} outside [{umin[j]:.3g}, {umax[j]:.3g}]"),
+                {"asked": cmd, "applied": u})
+        else:
+            self._active["saturation"] = sat
+        if any(cut):
             intervening.append("joint_limit")
-
-        # 4. speed limit
-        v_soft = self.limits.speed_soft_fraction * self.qdot_max
-        fast = np.abs(qdot) > v_soft
-        scut = np.zeros(dof, dtype=bool)
-        if fast.any():
-            before = u.copy()
-            if self.is_pam:
-                # moving in the pull direction: bleed the valve down (its pressure lags the command, so
-                # holding it would not stop the acceleration); moving against it: do not vent faster
-                with_pull = fast & (qdot * self.pull > 0)
-                against = fast & (qdot * self.pull < 0)
-                bleed = self.u_min + PAM_SPEED_BLEED * (self._last_applied - self.u_min)
-                u = np.where(with_pull, np.minimum(u, bleed), u)
-                u = np.where(against, np.maximum(u, self._last_applied), u)
-                u = np.clip(u, self.u_min, self.u_max)
-            else:
-                b = self.limits.wall_damping_nms_per_rad
-                excess = np.abs(qdot) - v_soft
-                brake = -np.sign(qdot) * b * excess          # torque opposing the motion
-                pos = fast & (qdot > 0)
-                neg = fast & (qdot < 0)
-                u = np.where(pos, np.minimum(u, brake), u)
-                u = np.where(neg, np.maximum(u, brake), u)
-                u = np.clip(u, self.u_min, self.u_max)
-            scut = np.abs(u - before) > 1e-12
-        self._edges(t_s, "speed_limit", scut, events, lambda j: (
-            f"{self.joint_names[j]} at {qdot[j]:.2f} rad/s above {v_soft[j]:.2f} rad/s: command cut"),
-            {"qdot_rad_s": qdot, "asked": cmd, "applied": u})
-        if scut.any():
+            self._edges(t_s, "joint_limit", cut, events, lambda j: (
+                f"{self.joint_names[j]} at {math.degrees(q[j]):.1f} deg within {math.degrees(margin[j]):.1f} deg "
+                f"of its {zone[j]} limit: command cut"), {"q_rad": q, "asked": cmd, "applied": u})
+        else:
+            self._active["joint_limit"] = cut
+        if any(scut):
             intervening.append("speed_limit")
-
+            self._edges(t_s, "speed_limit", scut, events, lambda j: (
+                f"{self.joint_names[j]} at {qdot[j]:.2f} rad/s above {vsoft[j]:.2f} rad/s: command cut"),
+                {"qdot_rad_s": qdot, "asked": cmd, "applied": u})
+        else:
+            self._active["speed_limit"] = scut
         self.intervening = tuple(intervening)
-        self._last_applied = u
-        return u.copy(), events
+        self._last_list = u
+        return np.array(u), events
 
     # ------------------------------------------------------------------ helpers
     def _event(self, t_s: float, kind: str, cause: str, values: dict) -> dict:
@@ -445,14 +466,24 @@ class SafetySupervisor:
         self.state, self.cause, self.trip_t_s = state, cause, float(t_s)
         return self._event(t_s, kind, cause, {"state": state, **values})
 
-    def _edges(self, t_s, kind, now: np.ndarray, events: list, describe, values: dict) -> None:
+    def _edges(self, t_s, kind, now: list, events: list, describe, values: dict) -> None:
         """Append one event per joint whose guard `kind` switched on this step."""
         prev = self._active[kind]
-        if now.any():
-            for j in np.flatnonzero(now & ~prev):
-                events.append(self._event(t_s, kind, describe(int(j)),
-                                          {"joint": self.joint_names[int(j)], **values}))
-        prev[:] = now
+        for j in range(self.dof):
+            if now[j] and not prev[j]:
+                events.append(self._event(t_s, kind, describe(j), {"joint": self.joint_names[j], **values}))
+        self._active[kind] = now
+
+
+def _as_list(v, n: int) -> list[float]:
+    """(n,) floats from an array or sequence; ValueError on the wrong length."""
+    if isinstance(v, np.ndarray):
+        out = v.astype(float, copy=False).ravel().tolist()
+    else:
+        out = [float(a) for a in v]
+    if len(out) != n:
+        raise ValueError(f"expected {n} values, got {len(out)}")
+    return out
 
 
 def _jsonable(v):

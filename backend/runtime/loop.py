@@ -523,25 +523,13 @@ class SessionLoop:
             self.chunks.append((self._chunk_t0, self.buffer.take()))
             self._chunk_t0 = t
         r = self.buffer.row()
-        r[self._i_t] = t
-        r[self._i_rt] = self.ref_t_s
-        r[self._i_state] = STATE_CODES.get(st, 2)
-        r[self._i_safety] = SAFETY_CODES[self.supervisor.state]
-        r[self._sl_q] = obs.q
-        r[self._sl_qd] = obs.qdot
-        r[self._sl_qdes] = self.q_d
-        r[self._sl_x] = obs.x_ee
-        r[self._sl_x0] = self.x0
-        r[self._i_s] = self.s_m
-        r[self._i_dev] = self.deviation_m
-        r[self._sl_th] = obs.tau_h
-        r[self._sl_thf] = self.tau_h_f
-        r[self._sl_uc] = np.where(np.isfinite(self.last_cmd), self.last_cmd, np.nan)
-        r[self._sl_ua] = self.last_applied
-        r[self._sl_act] = obs.actuator
-        r[self._sl_hf] = self.hand_force
-        r[self._i_score] = self.game.score if self.game is not None else 0
-        r[self._i_late] = lateness_ms
+        # one assignment of the whole row (in `columns_for` order): far cheaper than a slice per signal
+        r[:] = ([t, self.ref_t_s, STATE_CODES.get(st, 2), SAFETY_CODES[self.supervisor.state]]
+                + obs.q.tolist() + obs.qdot.tolist() + self.q_d.tolist() + obs.x_ee.tolist() + self.x0.tolist()
+                + [self.s_m, self.deviation_m] + obs.tau_h.tolist() + self.tau_h_f.tolist()
+                + self.last_cmd.tolist() + self.last_applied.tolist() + obs.actuator.tolist()
+                + self.hand_force.tolist()
+                + [self.game.score if self.game is not None else 0, lateness_ms])
 
     # ------------------------------------------------------------------ the stream
     def frame(self) -> dict:
