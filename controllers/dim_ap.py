@@ -1,0 +1,189 @@
+"""DIM+AP: direct inverse Prandtl-Ishlinskii feedforward with adaptive-projection weights (seed 000 eq. 31-36).
+
+    params = DimApParams.pam3_seed(theta_max_deg=(47.7, 78.6, 105.6))
+    state = init_state(params, dof=3, q_ref0=q_ref(0))
+    state, u, telemetry = step(params, state, q_ref, q, dt)
+
+Per joint, with the desired angle theta_d = q_ref in degrees (the seed's unit):
+
+    play operators (eq. 31, 34):  u_r,i(t) = max(theta_d(t) - r_i, min(theta_d(t) + r_i, u_r,i(t - T)))
+    initial value (eq. 32):       u_r,i(0) = max(theta_d(0) - r_i, min(theta_d(0) + r_i, 0))
+    thresholds (eq. 35):          r_i = (i - 1) / (2n) * theta_max,  i = 1..n   (r_1 = 0: the identity)
+    inverse PI model (eq. 34):    u(t) = w(t)^T u_r(t)                              -> valve voltage, V
+    projection update (eq. 36):   w(t) = w(t - T) + gamma u_r(t - T) e(t - T) / (||u_r(t - T)||^2 + eps)
+                                  e = theta_d - theta (deg)
+
+The model maps the desired trajectory directly to the command (no offline identification, no inversion);
+the projection update adapts it from the tracking error. Each update changes the output at the same input
+by exactly gamma e ||u_r||^2 / (||u_r||^2 + eps), so gamma acts like an integral gain of gamma / T V per
+(deg s) spread over the operators' memory of the trajectory's turning points.
+
+Our additions, documented because the seed does not state them: the output is clipped to
+[u_min, u_max]; while it is clipped the update that would push it further out is skipped (anti-windup);
+`w0` sets the initial weights (default all zero: the model starts from nothing, as the seed claims).
+
+Pure numpy: no MuJoCo, no I/O, no clock. Must not import `sim` or `backend`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["DimApParams", "DimApState", "init_state", "step", "play", "thresholds", "PIModel"]
+
+_DEG = 180.0 / math.pi
+
+
+def _vec(name, value, lo, hi, lo_open=False):
+    arr = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
+    bad = ~np.isfinite(arr) | (arr > hi) | ((arr <= lo) if lo_open else (arr < lo))
+    if arr.size == 0 or bad.any():
+        br = "(" if lo_open else "["
+        raise ValueError(f"{name} must be finite and in {br}{lo}, {hi}], got {arr.tolist()}")
+    return arr
+
+
+@dataclass(frozen=True)
+class DimApParams:
+    """n_operators: n (1..32); gamma: projection gain (0, 2) (eq. 36); eps: > 0 (eq. 36);
+    theta_max_deg: (dof,) joint range used by eq. 35, deg; u_min/u_max: output limits ((dof,) or one number,
+    V); w0: initial weights, one number for every weight, or (n,) or (dof, n)."""
+
+    theta_max_deg: np.ndarray | tuple = (47.7, 78.6, 105.6)
+    n_operators: int = 6
+    gamma: float = 0.00016
+    eps: float = 1e-4
+    u_min: np.ndarray | float = 0.0
+    u_max: np.ndarray | float = 10.0
+    w0: np.ndarray | float = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_operators, bool) or not isinstance(self.n_operators, (int, np.integer)) \
+                or not (1 <= int(self.n_operators) <= 32):
+            raise ValueError(f"n_operators must be an integer in [1, 32], got {self.n_operators!r}")
+        if not (isinstance(self.gamma, (int, float)) and 0.0 < self.gamma < 2.0):
+            raise ValueError(f"gamma must be in (0, 2), got {self.gamma!r}")
+        if not (isinstance(self.eps, (int, float)) and 0.0 < self.eps <= 1e3):
+            raise ValueError(f"eps must be in (0, 1000], got {self.eps!r}")
+        tm = _vec("theta_max_deg", self.theta_max_deg, 0.0, 360.0, lo_open=True)
+        object.__setattr__(self, "theta_max_deg", tm)
+        dof = tm.shape[0]
+        lo = _vec("u_min", self.u_min, -1e6, 1e6)
+        hi = _vec("u_max", self.u_max, -1e6, 1e6)
+        for name, arr in (("u_min", lo), ("u_max", hi)):
+            if arr.shape[0] not in (1, dof):
+                raise ValueError(f"{name} must be one number or {dof} numbers, got {arr.shape[0]}")
+        if np.any(lo >= hi):
+            raise ValueError(f"u_min must be below u_max, got u_min={lo.tolist()}, u_max={hi.tolist()}")
+        object.__setattr__(self, "u_min", np.broadcast_to(lo, (dof,)).copy())
+        object.__setattr__(self, "u_max", np.broadcast_to(hi, (dof,)).copy())
+        w0 = np.asarray(self.w0, dtype=float)
+        n = int(self.n_operators)
+        try:
+            w0 = np.broadcast_to(w0, (dof, n)).copy()
+        except ValueError:
+            raise ValueError(f"w0 must be one number, ({n},) or ({dof}, {n}), got shape {w0.shape}") from None
+        if not np.all(np.isfinite(w0)) or np.any(np.abs(w0) > 1e3):
+            raise ValueError("w0 must be finite and within [-1000, 1000]")
+        object.__setattr__(self, "w0", w0)
+        object.__setattr__(self, "n_operators", n)
+
+    @classmethod
+    def pam3_seed(cls, **overrides) -> "DimApParams":
+        """Seed 000: n = 6, gamma = 0.00016, eps = 1e-4, theta_max = the pam3 joint ranges, 0-10 V."""
+        return cls(**{"theta_max_deg": (47.7, 78.6, 105.6), "n_operators": 6, "gamma": 0.00016, "eps": 1e-4,
+                      "u_min": 0.0, "u_max": 10.0, **overrides})
+
+    @property
+    def dof(self) -> int:
+        return int(self.theta_max_deg.shape[0])
+
+    @property
+    def r(self) -> np.ndarray:
+        """(dof, n) thresholds of eq. 35, deg."""
+        return thresholds(self.theta_max_deg, self.n_operators)
+
+
+def thresholds(theta_max_deg: np.ndarray, n: int) -> np.ndarray:
+    """Eq. 35: r_i = (i - 1) / (2n) * theta_max, (dof, n) deg."""
+    i = np.arange(n, dtype=float)
+    return np.asarray(theta_max_deg, dtype=float).reshape(-1, 1) * (i / (2.0 * n))
+
+
+def play(x: np.ndarray, r: np.ndarray, y_prev: np.ndarray) -> np.ndarray:
+    """Play (backlash) operator, eq. 31: max(x - r, min(x + r, y_prev)). Shapes broadcast."""
+    return np.maximum(x - r, np.minimum(x + r, y_prev))
+
+
+@dataclass
+class PIModel:
+    """A static (fixed-weight) Prandtl-Ishlinskii model, eq. 31-33: y = W^T y_R(x). For tests and analysis.
+    r: (n,) thresholds; w: (n,) weights."""
+
+    r: np.ndarray
+    w: np.ndarray
+    y: np.ndarray | None = None
+
+    def __call__(self, x: float) -> float:
+        xr = np.full_like(self.r, float(x))
+        if self.y is None:
+            self.y = play(xr, self.r, np.zeros_like(self.r))     # eq. 32
+        else:
+            self.y = play(xr, self.r, self.y)
+        return float(self.w @ self.y)
+
+
+@dataclass
+class DimApState:
+    """w: (dof, n) weights; ur: (dof, n) operator outputs of the last step, deg; e: (dof,) last error, deg;
+    u: (dof,) last output, V; started: whether ur/e hold a previous step."""
+
+    w: np.ndarray
+    ur: np.ndarray
+    e: np.ndarray
+    u: np.ndarray
+    started: bool = False
+    telemetry: dict = field(default_factory=dict)
+
+
+def init_state(params: DimApParams, dof: int | None = None, q_ref0: np.ndarray | None = None,
+               w: np.ndarray | None = None) -> DimApState:
+    """Fresh state (weights `w` or `params.w0`). Operators are initialised by eq. 32 at the first step."""
+    dof = params.dof if dof is None else dof
+    if dof != params.dof:
+        raise ValueError(f"dof {dof} does not match theta_max_deg of {params.dof} joints")
+    n = params.n_operators
+    w_init = params.w0.copy() if w is None else np.asarray(w, dtype=float).reshape(dof, n).copy()
+    return DimApState(w=w_init, ur=np.zeros((dof, n)), e=np.zeros(dof), u=np.zeros(dof))
+
+
+def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarray, dt: float):
+    """One control period. q_ref, q: (dof,) rad; dt: s (the seed's T; the law is per sample).
+    Returns (state, u (dof,) V, telemetry)."""
+    if not (dt > 0.0):
+        raise ValueError(f"dt must be > 0 s, got {dt}")
+    r = params.r
+    th_d = np.asarray(q_ref, dtype=float) * _DEG
+    th = np.asarray(q, dtype=float) * _DEG
+    w = state.w
+    if state.started:
+        # eq. 36 with u_r(t - T), e(t - T); anti-windup: skip where the last output was clipped and the
+        # error asks for more of the same
+        ur_prev = state.ur
+        norm = np.einsum("ij,ij->i", ur_prev, ur_prev) + params.eps
+        e_prev = state.e
+        hold = ((state.u >= params.u_max) & (e_prev > 0)) | ((state.u <= params.u_min) & (e_prev < 0))
+        gain = np.where(hold, 0.0, params.gamma * e_prev / norm)
+        w = w + gain[:, None] * ur_prev
+        ur = play(th_d[:, None], r, ur_prev)
+    else:
+        ur = play(th_d[:, None], r, np.zeros_like(r))            # eq. 32
+    u_model = np.einsum("ij,ij->i", w, ur)
+    u = np.clip(u_model, params.u_min, params.u_max)
+    e = th_d - th
+    e = np.where(np.isfinite(e), e, 0.0)
+    new = DimApState(w=w, ur=ur, e=e, u=u, started=True)
+    tel = {"error": e, "u_model": u_model, "u": u, "w": w, "ur": ur}
+    return new, u, tel
