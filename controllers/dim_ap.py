@@ -22,14 +22,17 @@ Our additions, documented because the seed does not state them: the output is cl
 [u_min, u_max]; while it is clipped the update that would push it further out is skipped (anti-windup);
 `w0` sets the initial weights (default all zero: the model starts from nothing, as the seed claims).
 
-Pure numpy: no MuJoCo, no I/O, no clock. Must not import `sim` or `backend`.
+Pure numpy (the step optionally compiled by numba through `controllers._jit`): no MuJoCo, no I/O, no
+clock. Must not import `sim` or `backend`.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+from controllers._jit import jit
 
 __all__ = ["DimApParams", "DimApState", "init_state", "step", "play", "thresholds", "PIModel"]
 
@@ -138,14 +141,18 @@ class PIModel:
 @dataclass
 class DimApState:
     """w: (dof, n) weights; ur: (dof, n) operator outputs of the last step, deg; e: (dof,) last error, deg;
-    u: (dof,) last output, V; started: whether ur/e hold a previous step."""
+    u: (dof,) last output, V; u_model: (dof,) output before clipping; started: whether ur/e hold a previous
+    step. Updated in place by `step`."""
 
     w: np.ndarray
     ur: np.ndarray
     e: np.ndarray
     u: np.ndarray
     started: bool = False
-    telemetry: dict = field(default_factory=dict)
+    u_model: np.ndarray | None = None
+    _r: np.ndarray | None = None
+    _r_of: object = None
+    _vec: np.ndarray | None = None
 
 
 def init_state(params: DimApParams, dof: int | None = None, q_ref0: np.ndarray | None = None,
@@ -156,34 +163,82 @@ def init_state(params: DimApParams, dof: int | None = None, q_ref0: np.ndarray |
         raise ValueError(f"dof {dof} does not match theta_max_deg of {params.dof} joints")
     n = params.n_operators
     w_init = params.w0.copy() if w is None else np.asarray(w, dtype=float).reshape(dof, n).copy()
-    return DimApState(w=w_init, ur=np.zeros((dof, n)), e=np.zeros(dof), u=np.zeros(dof))
+    vec = np.zeros((5, dof))          # e, u, u_model, u_min, u_max: one block for the compiled step
+    vec[3] = params.u_min
+    vec[4] = params.u_max
+    st = DimApState(w=np.ascontiguousarray(w_init), ur=np.zeros((dof, n)), e=vec[0], u=vec[1], u_model=vec[2])
+    st._vec = vec
+    st._r = np.ascontiguousarray(params.r)
+    st._r_of = params
+    return st
+
+
+@jit
+def _kernel(r, w, ur, vec, gamma, eps, started, q_ref, q):  # pragma: no cover - compiled
+    deg = 180.0 / math.pi
+    e_prev = vec[0]
+    u = vec[1]
+    u_model = vec[2]
+    umin = vec[3]
+    umax = vec[4]
+    n = r.shape[1]
+    for i in range(r.shape[0]):
+        th_d = q_ref[i] * deg
+        if not math.isfinite(th_d):
+            # no reference: hold the output and the model, skip learning from this sample
+            e_prev[i] = 0.0
+            continue
+        if started:
+            ep = e_prev[i]
+            hold = (u[i] >= umax[i] and ep > 0.0) or (u[i] <= umin[i] and ep < 0.0)
+            if not hold:
+                norm = eps
+                for j in range(n):
+                    norm += ur[i, j] * ur[i, j]
+                g = gamma * ep / norm                     # eq. 36
+                for j in range(n):
+                    w[i, j] += g * ur[i, j]
+            for j in range(n):                            # eq. 31 / 34
+                a = th_d + r[i, j]
+                y = ur[i, j] if ur[i, j] < a else a
+                b = th_d - r[i, j]
+                ur[i, j] = y if y > b else b
+        else:
+            for j in range(n):                            # eq. 32
+                a = th_d + r[i, j]
+                y = 0.0 if 0.0 < a else a
+                b = th_d - r[i, j]
+                ur[i, j] = y if y > b else b
+        acc = 0.0
+        for j in range(n):
+            acc += w[i, j] * ur[i, j]
+        u_model[i] = acc
+        v = acc
+        if v > umax[i]:
+            v = umax[i]
+        elif v < umin[i]:
+            v = umin[i]
+        u[i] = v
+        e = th_d - q[i] * deg
+        e_prev[i] = e if math.isfinite(e) else 0.0
 
 
 def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarray, dt: float):
     """One control period. q_ref, q: (dof,) rad; dt: s (the seed's T; the law is per sample).
-    Returns (state, u (dof,) V, telemetry)."""
+    Returns (state, u (dof,) V, telemetry). The state is updated in place and returned; `u` and the
+    telemetry arrays are its buffers (copy them to keep them past the next step)."""
     if not (dt > 0.0):
         raise ValueError(f"dt must be > 0 s, got {dt}")
-    r = params.r
-    th_d = np.asarray(q_ref, dtype=float) * _DEG
-    th = np.asarray(q, dtype=float) * _DEG
-    w = state.w
-    if state.started:
-        # eq. 36 with u_r(t - T), e(t - T); anti-windup: skip where the last output was clipped and the
-        # error asks for more of the same
-        ur_prev = state.ur
-        norm = np.einsum("ij,ij->i", ur_prev, ur_prev) + params.eps
-        e_prev = state.e
-        hold = ((state.u >= params.u_max) & (e_prev > 0)) | ((state.u <= params.u_min) & (e_prev < 0))
-        gain = np.where(hold, 0.0, params.gamma * e_prev / norm)
-        w = w + gain[:, None] * ur_prev
-        ur = play(th_d[:, None], r, ur_prev)
-    else:
-        ur = play(th_d[:, None], r, np.zeros_like(r))            # eq. 32
-    u_model = np.einsum("ij,ij->i", w, ur)
-    u = np.clip(u_model, params.u_min, params.u_max)
-    e = th_d - th
-    e = np.where(np.isfinite(e), e, 0.0)
-    new = DimApState(w=w, ur=ur, e=e, u=u, started=True)
-    tel = {"error": e, "u_model": u_model, "u": u, "w": w, "ur": ur}
-    return new, u, tel
+    if state._r_of is not params:
+        if params.r.shape != state.w.shape:
+            raise ValueError(f"params have {params.r.shape} operators, the state {state.w.shape}")
+        state._r = np.ascontiguousarray(params.r)
+        state._r_of = params
+        state._vec[3] = params.u_min
+        state._vec[4] = params.u_max
+    qr = q_ref if isinstance(q_ref, np.ndarray) and q_ref.dtype == np.float64 else np.asarray(q_ref, float)
+    qq = q if isinstance(q, np.ndarray) and q.dtype == np.float64 else np.asarray(q, float)
+    _kernel(state._r, state.w, state.ur, state._vec, params.gamma, params.eps, state.started, qr, qq)
+    state.started = True
+    tel = {"error": state.e, "u_model": state.u_model, "u": state.u, "w": state.w, "ur": state.ur}
+    return state, state.u, tel

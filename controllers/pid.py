@@ -20,14 +20,17 @@ integral gain would move the valve by 0.0035 V per second per degree (the arm wo
 sine); with the error in degrees the loop crosses over near 1-2 rad/s, which gives the seed's ~1.2-1.5 deg
 RMSE. So the gains are per degree and the default `error_unit` is "deg".
 
-Pure numpy: no MuJoCo, no I/O, no clock. Must not import `sim` or `backend`.
+Pure numpy (the step optionally compiled by numba through `controllers._jit`): no MuJoCo, no I/O, no
+clock. Must not import `sim` or `backend`.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+from controllers._jit import jit
 
 __all__ = ["PidParams", "PidState", "init_state", "step", "PAM3_SEED_GAINS"]
 
@@ -91,13 +94,31 @@ class PidParams:
 @dataclass
 class PidState:
     """integral: (dof,) integral term ([u]); y_prev: (dof,) last measurement in error units;
-    d_filt: (dof,) filtered derivative term; started: whether y_prev is valid."""
+    d_filt: (dof,) filtered derivative term; started: whether y_prev is valid. The other arrays are the
+    step's outputs (u, components), overwritten in place each step."""
 
     integral: np.ndarray
     y_prev: np.ndarray
     d_filt: np.ndarray
     started: bool = False
-    telemetry: dict = field(default_factory=dict)
+    u: np.ndarray | None = None
+    u_unsat: np.ndarray | None = None
+    p: np.ndarray | None = None
+    e: np.ndarray | None = None
+    _par: np.ndarray | None = None
+    _par_of: object = None
+    _buf: np.ndarray | None = None
+
+
+def _par_table(params: PidParams, dof: int) -> np.ndarray:
+    """(dof, 6) table kp, ki, kd, u_min, u_max, u_bias broadcast to the joints."""
+    cols = []
+    for name in ("kp", "ki", "kd", "u_min", "u_max", "u_bias"):
+        arr = np.asarray(getattr(params, name), dtype=float)
+        if arr.shape[0] not in (1, dof):
+            raise ValueError(f"{name} has {arr.shape[0]} values for {dof} joints")
+        cols.append(np.broadcast_to(arr, (dof,)))
+    return np.ascontiguousarray(np.stack(cols, axis=1))
 
 
 def init_state(params: PidParams, dof: int, u0: np.ndarray | None = None) -> PidState:
@@ -106,39 +127,95 @@ def init_state(params: PidParams, dof: int, u0: np.ndarray | None = None) -> Pid
     integral = np.zeros(dof)
     if u0 is not None:
         integral = np.asarray(u0, dtype=float).reshape(dof) - np.broadcast_to(params.u_bias, (dof,))
-    return PidState(integral=integral.copy(), y_prev=np.zeros(dof), d_filt=np.zeros(dof))
+    buf = np.zeros((7, dof))          # one block: fewer arguments to the compiled step
+    buf[0] = integral
+    st = PidState(integral=buf[0], y_prev=buf[1], d_filt=buf[2], u=buf[3], u_unsat=buf[4], p=buf[5], e=buf[6])
+    st._buf = buf
+    st._par = _par_table(params, dof)
+    st._par_of = params
+    return st
+
+
+@jit
+def _kernel(par, scale, d_filter_s, dt, started, q_ref, q, buf):  # pragma: no cover - compiled
+    integral = buf[0]
+    y_prev = buf[1]
+    d_filt = buf[2]
+    u = buf[3]
+    u_unsat = buf[4]
+    p_out = buf[5]
+    e_out = buf[6]
+    for i in range(q.shape[0]):
+        kp = par[i, 0]
+        ki = par[i, 1]
+        kd = par[i, 2]
+        umin = par[i, 3]
+        umax = par[i, 4]
+        bias = par[i, 5]
+        y = q[i] * scale
+        e = q_ref[i] * scale - y
+        if not math.isfinite(e):           # a lost sample holds the loop, never poisons it
+            e = 0.0
+        if not math.isfinite(y):
+            y = y_prev[i]
+        p = kp * e
+        d = 0.0
+        if kd != 0.0 and started:
+            raw = -kd * (y - y_prev[i]) / dt
+            a = dt / (d_filter_s + dt)
+            d = d_filt[i] + a * (raw - d_filt[i])
+        lo = umin - bias
+        hi = umax - bias
+        i_old = integral[i]
+        i_new = i_old + ki * e * dt
+        # anti-windup: grow only until the output reaches its limit in the error's direction
+        head_hi = umax - bias - p - d
+        head_lo = umin - bias - p - d
+        if e > 0.0:
+            cap = head_hi if head_hi > i_old else i_old
+            if i_new > cap:
+                i_new = cap
+        elif e < 0.0:
+            cap = head_lo if head_lo < i_old else i_old
+            if i_new < cap:
+                i_new = cap
+        if i_new > hi:
+            i_new = hi
+        elif i_new < lo:
+            i_new = lo
+        integral[i] = i_new
+        un = bias + p + i_new + d
+        u_unsat[i] = un
+        if un > umax:
+            un = umax
+        elif un < umin:
+            un = umin
+        u[i] = un
+        d_filt[i] = d
+        y_prev[i] = y
+        p_out[i] = p
+        e_out[i] = e
 
 
 def step(params: PidParams, state: PidState, q_ref: np.ndarray, q: np.ndarray, dt: float):
-    """One control period. q_ref, q: (dof,) rad; dt: s. Returns (state, u (dof,), telemetry dict)."""
+    """One control period. q_ref, q: (dof,) rad; dt: s. Returns (state, u (dof,), telemetry dict).
+
+    The state is updated in place and returned; `u` and the telemetry arrays are its buffers (copy them to
+    keep them past the next step)."""
     if not (dt > 0.0):
         raise ValueError(f"dt must be > 0 s, got {dt}")
-    k = params.error_scale
-    y = q * k
-    e = q_ref * k - y
-    finite = np.isfinite(e)
-    e = np.where(finite, e, 0.0)                 # a lost sample holds the loop, never poisons it
-    y = np.where(np.isfinite(y), y, state.y_prev)
-    p_term = params.kp * e
-    if params.kd.any() and state.started:
-        raw = -params.kd * (y - state.y_prev) / dt
-        a = dt / (params.d_filter_s + dt)
-        d_term = state.d_filt + a * (raw - state.d_filt)
-    else:
-        d_term = np.zeros_like(e)
-    lo = params.u_min - params.u_bias
-    hi = params.u_max - params.u_bias
-    integral = state.integral + params.ki * e * dt
-    # anti-windup: the integral may grow only until the output reaches its limit in the error's direction
-    # (never beyond; if it was already past, it is not pushed further), and stays within [lo, hi]
-    head_hi = params.u_max - params.u_bias - p_term - d_term
-    head_lo = params.u_min - params.u_bias - p_term - d_term
-    integral = np.where(e > 0, np.minimum(integral, np.maximum(state.integral, head_hi)), integral)
-    integral = np.where(e < 0, np.maximum(integral, np.minimum(state.integral, head_lo)), integral)
-    integral = np.clip(integral, lo, hi)
-    u_unsat = params.u_bias + p_term + integral + d_term
-    u = np.clip(u_unsat, params.u_min, params.u_max)
-    new = PidState(integral=integral, y_prev=y, d_filt=d_term,
-                   started=True)
-    tel = {"error": e, "p": p_term, "i": integral, "d": d_term, "u_unsat": u_unsat, "u": u}
-    return new, u, tel
+    if state._par_of is not params:
+        state._par = _par_table(params, state.integral.shape[0])
+        state._par_of = params
+    qr = q_ref if isinstance(q_ref, np.ndarray) and q_ref.dtype == np.float64 else np.asarray(q_ref, float)
+    qq = q if isinstance(q, np.ndarray) and q.dtype == np.float64 else np.asarray(q, float)
+    if state._buf is None:          # a state built by hand: gather its arrays into one block
+        state._buf = np.stack([state.integral, state.y_prev, state.d_filt, np.zeros_like(state.integral),
+                               np.zeros_like(state.integral), np.zeros_like(state.integral),
+                               np.zeros_like(state.integral)])
+        (state.integral, state.y_prev, state.d_filt, state.u, state.u_unsat, state.p, state.e) = state._buf
+    _kernel(state._par, _UNITS[params.error_unit], params.d_filter_s, dt, state.started, qr, qq, state._buf)
+    state.started = True
+    tel = {"error": state.e, "p": state.p, "i": state.integral, "d": state.d_filt, "u_unsat": state.u_unsat,
+           "u": state.u}
+    return state, state.u, tel
