@@ -202,7 +202,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"patient {patient['id']} {patient['record_number']} ({patient['name']})", file=sys.stderr)
         try:
             run = c.run_session(patient["id"], spec, duration_s=args.duration_s, act_as_patient=actor,
-                                param_changes=args.set or [], on_message=progress)
+                                param_changes=args.set or [], on_message=progress,
+                                estop_at_s=args.estop_at_s)
         except ExoClientError as exc:
             session = getattr(exc, "session", None)
             if session is not None and args.out:
@@ -289,6 +290,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--duration-s", type=float, default=10.0, help="session time before stopping")
     c.add_argument("--set", type=_param_change, action="append", metavar="T:NAME=VALUE",
                    help="change a parameter at session time T (repeatable), e.g. 4:K1=800")
+    c.add_argument("--estop-at-s", type=float, default=None, metavar="T",
+                   help="e-stop the session at session time T (a drill; the run then exits with 5)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--out", default=None, metavar="DIR", help="save samples, events, metrics, FHIR and report")
     c.add_argument("--json", action="store_true", help="print the summary as JSON")

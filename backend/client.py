@@ -73,6 +73,7 @@ class SessionFailed(ExoClientError):
     def __init__(self, message: str, session: dict | None = None) -> None:
         super().__init__(message)
         self.session = session
+        self.result: RunResult | None = None
 
 
 def _detail_text(detail: Any) -> str:
@@ -425,16 +426,27 @@ class ExoClient:
                 raise ApiError(f"session {session_id} still {s['state']} after {timeout_s:.0f} s")
             time.sleep(0.1)
 
+    def wait_metrics(self, session_id: int, timeout_s: float = 30.0) -> dict:
+        """Poll an ended session until its outcome metrics are stored (the server computes them once the
+        session's process has written its last samples); returns the session, metrics or not."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            s = self.session(session_id)
+            if s.get("metrics") is not None or time.monotonic() > deadline:
+                return s
+            time.sleep(0.1)
+
     # ---------------------------------------------------------------------------------------- a whole run
     def run_session(self, patient_id: int, spec: Mapping[str, Any], *, duration_s: float,
                     act_as_patient: Mapping[str, Any] | None = None,
                     param_changes: Iterable[tuple[float, Mapping[str, Any]]] = (),
                     on_message: Callable[[dict], None] | None = None, download: bool = True,
-                    frame_timeout_s: float = 10.0) -> RunResult:
+                    estop_at_s: float | None = None, frame_timeout_s: float = 10.0) -> RunResult:
         """Create, start and watch a session for `duration_s` of session time, act as the patient (hand
         forces from a virtual patient with the `act_as_patient` table), apply `param_changes` [(t_s,
-        {name: value})] over the stream as their time comes, stop, then download samples, events and
-        metrics. Raises SessionFailed when the session faults, is e-stopped or interrupted."""
+        {name: value})] over the stream as their time comes, e-stop at `estop_at_s` (a drill), stop, then
+        download samples, events and metrics. Raises SessionFailed (after the download) when the session
+        faulted, was e-stopped or interrupted; the RunResult is then `exc.result`."""
         if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s must be a positive number of seconds, got {duration_s!r}")
         changes = sorted(((float(t), dict(p)) for t, p in param_changes), key=lambda c: c[0])
@@ -488,6 +500,9 @@ class ExoClient:
                     if actor is not None:
                         stream.hand_force(actor.force(msg))
                         result.hand_forces_sent += 1
+                    if estop_at_s is not None and t >= estop_at_s and not stop_sent:
+                        stop_sent = True
+                        stream.send({"type": "estop"})
                     if t >= duration_s:
                         stop_once()
         finally:
@@ -496,12 +511,15 @@ class ExoClient:
                 if self.session(sid)["state"] not in FINAL_STATES:
                     stop_once()
         final = self.wait_ended(sid)
-        result.session = final
         if download:
+            final = self.wait_metrics(sid)
             result.events = self.events(sid)
             result.samples = self.samples(sid)
             result.metrics = final.get("metrics") or self.metrics(sid)
+        result.session = final
         if final["state"] in FAILED_STATES:
-            raise SessionFailed(f"session {sid} {final['state']}: {final.get('fault_reason') or 'no reason given'}",
+            exc = SessionFailed(f"session {sid} {final['state']}: {final.get('fault_reason') or 'no reason given'}",
                                 final)
+            exc.result = result
+            raise exc
         return result

@@ -17,13 +17,14 @@ outcome modules; never the session runtime (the chunk format is the model's, dec
 """
 from __future__ import annotations
 
+import logging
 import zlib
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, HTTPException, Path, Query, status
+from fastapi import APIRouter, HTTPException, Path, Query, Request, status
 from fastapi.responses import HTMLResponse, JSONResponse
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend import audit, fhir, report
@@ -42,6 +43,7 @@ from backend.schemas.common import MAX_ID
 from sim.metrics import METRICS, compute_session_metrics
 
 router = APIRouter(tags=["outcomes"], responses=ERROR_RESPONSES)
+log = logging.getLogger("exorehab.outcomes")
 
 SessionId = Annotated[int, Path(ge=1, le=MAX_ID, description="session id")]
 
@@ -66,28 +68,53 @@ def get_session_for(db: Session, user: User, session_id: int) -> TrainingSession
     return row
 
 
-def load_samples(db: Session, session_id: int) -> dict[str, np.ndarray]:
-    """All samples of a session as {column: (N,) float64}, chunks concatenated in `seq` order.
+METRIC_COLUMNS = ("t_s", "state", "q", "q_d", "q_ref", "qdot", "x_ee", "x0", "s_m", "tau_h", "tau_robot",
+                  "actuator")
+REPORT_POINTS = 3000          # samples per column the report's plots need at most
 
-    A chunk whose columns differ from the first chunk's is aligned by name (missing columns NaN)."""
-    chunks = db.scalars(select(SessionSampleChunk).where(SessionSampleChunk.session_id == session_id)
-                        .order_by(SessionSampleChunk.seq)).all()
-    if not chunks:
+
+def _wanted(name: str, prefixes: tuple[str, ...] | None) -> bool:
+    if prefixes is None:
+        return True
+    base = name.rsplit("_", 1)[0] if name.rsplit("_", 1)[-1].isdigit() else name
+    return name in prefixes or base in prefixes
+
+
+def load_samples(db: Session, session_id: int, columns: tuple[str, ...] | None = None,
+                 decimate: int = 1) -> dict[str, np.ndarray]:
+    """The samples of a session as {column: (N,) float64}, chunks concatenated in `seq` order.
+
+    columns: names or vector prefixes to keep (`"q"` keeps q_0, q_1, ...; None: all); decimate: keep every
+    n-th sample of the whole log. Chunks are decoded one at a time, so memory is what is kept. A chunk
+    whose columns differ from the first chunk's is aligned by name (missing columns NaN)."""
+    chunks = db.execute(select(SessionSampleChunk.n_samples, SessionSampleChunk.columns,
+                               SessionSampleChunk.compression, SessionSampleChunk.payload)
+                        .where(SessionSampleChunk.session_id == session_id).order_by(SessionSampleChunk.seq))
+    names: list[str] | None = None
+    blocks: list[np.ndarray] = []
+    index0 = 0
+    for n, cols, compression, payload in chunks:
+        if names is None:
+            names = [c for c in cols if _wanted(c, columns)]
+        raw = zlib.decompress(payload) if compression == "zlib" else bytes(payload)
+        arr = np.frombuffer(raw, dtype="<f8").reshape(n, len(cols))
+        rows = np.nonzero((np.arange(index0, index0 + n) % decimate) == 0)[0] if decimate > 1 else slice(None)
+        index0 += n
+        pos = {c: j for j, c in enumerate(cols)}
+        block = np.full((len(arr[rows]), len(names)), np.nan)
+        for k, name in enumerate(names):
+            if name in pos:
+                block[:, k] = arr[rows, pos[name]]
+        blocks.append(block)
+    if not names:
         return {}
-    columns = list(chunks[0].columns)
-    blocks = []
-    for c in chunks:
-        raw = zlib.decompress(c.payload) if c.compression == "zlib" else bytes(c.payload)
-        arr = np.frombuffer(raw, dtype="<f8").reshape(c.n_samples, len(c.columns))
-        if list(c.columns) != columns:
-            aligned = np.full((c.n_samples, len(columns)), np.nan)
-            for j, name in enumerate(c.columns):
-                if name in columns:
-                    aligned[:, columns.index(name)] = arr[:, j]
-            arr = aligned
-        blocks.append(arr)
     data = np.concatenate(blocks, axis=0)
-    return {name: data[:, j].copy() for j, name in enumerate(columns)}
+    return {name: np.ascontiguousarray(data[:, k]) for k, name in enumerate(names)}
+
+
+def sample_count(db: Session, session_id: int) -> int:
+    return int(db.scalar(select(func.coalesce(func.sum(SessionSampleChunk.n_samples), 0))
+                         .where(SessionSampleChunk.session_id == session_id)) or 0)
 
 
 def event_dicts(db: Session, session_id: int) -> list[dict[str, Any]]:
@@ -106,7 +133,7 @@ def joint_names(device: str | None, dof: int | None = None) -> list[str]:
 
 def compute_for(db: Session, row: TrainingSession) -> dict[str, Any]:
     """Outcome metrics of a session from what is stored (samples and events)."""
-    samples = load_samples(db, row.id)
+    samples = load_samples(db, row.id, METRIC_COLUMNS)
     config = row.config or {}
     facts = config.get("facts") or {}          # what the session API learnt when it built the session
     dt = float(config.get("dt_s") or CONTROL_PERIOD_S)
@@ -118,9 +145,31 @@ def compute_for(db: Session, row: TrainingSession) -> dict[str, Any]:
                                    actuator_kind=facts.get("actuator_kind") or ACTUATOR_KIND.get(row.device))
 
 
-def ensure_metrics(db: Session, row: TrainingSession) -> dict[str, Any] | None:
-    """The stored metrics; computed and stored first for an ended session that has none."""
+def store_metrics(sessionmaker, session_id: int) -> dict[str, Any] | None:
+    """Compute and store a session's outcome metrics (for the session runtime, once the log is complete).
+
+    Never raises: a failure is logged and leaves `metrics` None, to be computed on the next read."""
+    try:
+        with sessionmaker() as db:
+            row = db.get(TrainingSession, session_id)
+            if row is None:
+                return None
+            row.metrics = compute_for(db, row)
+            db.commit()
+            return row.metrics
+    except Exception:  # metrics must never take the runtime down
+        log.exception("outcome metrics of session %s failed", session_id)
+        return None
+
+
+def ensure_metrics(db: Session, row: TrainingSession, request: Request | None = None) -> dict[str, Any] | None:
+    """The stored metrics; computed and stored first for an ended session that has none. While the session's
+    process is still alive (its last chunk may be unwritten) nothing is computed: the runtime stores the
+    metrics when the process has gone."""
     if row.metrics is None and row.state in SESSION_FINAL_STATES:
+        mgr = getattr(request.app.state, "session_manager", None) if request is not None else None
+        if mgr is not None and mgr.is_live(row.id):
+            return None
         row.metrics = compute_for(db, row)
         db.commit()
     return row.metrics
@@ -129,10 +178,10 @@ def ensure_metrics(db: Session, row: TrainingSession) -> dict[str, Any] | None:
 @router.get("/sessions/{session_id}/fhir", response_model=None,
             responses={200: {"content": {"application/fhir+json": {"schema": {"type": "object"}}},
                              "description": "a FHIR R4 Bundle (type collection)"}})
-def session_fhir(session_id: SessionId, db: SessionDep, user: CurrentUser) -> JSONResponse:
+def session_fhir(session_id: SessionId, request: Request, db: SessionDep, user: CurrentUser) -> JSONResponse:
     """The session as a FHIR R4 Bundle: Patient, Practitioner, Device, Procedure, metric Observations."""
     row = get_session_for(db, user, session_id)
-    metrics = ensure_metrics(db, row)
+    metrics = ensure_metrics(db, row, request)
     patient = get_patient_for(db, user, row.patient_id)
     therapist = db.get(User, row.therapist_id)
     bundle = fhir.session_bundle(patient, therapist, row, metrics)
@@ -142,10 +191,10 @@ def session_fhir(session_id: SessionId, db: SessionDep, user: CurrentUser) -> JS
 
 
 @router.get("/sessions/{session_id}/metrics")
-def session_metrics(session_id: SessionId, db: SessionDep, user: CurrentUser) -> dict[str, Any]:
+def session_metrics(session_id: SessionId, request: Request, db: SessionDep, user: CurrentUser) -> dict[str, Any]:
     """The session's outcome metrics (None until it ends) and what each one means."""
     row = get_session_for(db, user, session_id)
-    metrics = ensure_metrics(db, row)
+    metrics = ensure_metrics(db, row, request)
     return {"session_id": row.id, "state": row.state, "metrics": metrics, "definitions": _definitions()}
 
 
@@ -153,16 +202,16 @@ def session_metrics(session_id: SessionId, db: SessionDep, user: CurrentUser) ->
 @router.get("/sessions/{session_id}/report", response_model=None,
             responses={200: {"content": {"text/html": {"schema": {"type": "string"}}},
                              "description": "the printable report page"}})
-def session_report(session_id: SessionId, db: SessionDep, user: CurrentUser) -> HTMLResponse:
+def session_report(session_id: SessionId, request: Request, db: SessionDep, user: CurrentUser) -> HTMLResponse:
     """The printable session report (patient, plan, settings, metrics, plots, events) as one HTML page."""
     row = get_session_for(db, user, session_id)
-    metrics = ensure_metrics(db, row)
+    metrics = ensure_metrics(db, row, request)
     patient = get_patient_for(db, user, row.patient_id)
     plan = db.get(TrainingPlan, row.plan_id) if row.plan_id else None
     events = event_dicts(db, row.id)
     uids = {ev["user_id"] for ev in events if ev["user_id"] is not None} | {row.therapist_id}
     users = {u.id: (u.full_name or u.username) for u in db.scalars(select(User).where(User.id.in_(uids)))}
-    samples = load_samples(db, row.id)
+    samples = load_samples(db, row.id, decimate=max(1, sample_count(db, row.id) // REPORT_POINTS))
     dof = sum(1 for c in samples if c.startswith("q_") and c[2:].isdigit()) or None
     page = report.render_session_report(
         patient=patient, therapist=db.get(User, row.therapist_id), session=row, plan=plan, metrics=metrics,
@@ -177,7 +226,7 @@ ProgressLimit = Annotated[int, Query(ge=1, le=500, description="sessions to retu
 
 
 @router.get("/patients/{patient_id}/progress")
-def patient_progress(patient_id: PatientId, db: SessionDep, user: CurrentUser,
+def patient_progress(patient_id: PatientId, request: Request, db: SessionDep, user: CurrentUser,
                      limit: ProgressLimit = 100) -> dict[str, Any]:
     """Outcome metrics across the patient's ended sessions, oldest first, with the metric definitions."""
     patient = get_patient_for(db, user, patient_id)
@@ -186,7 +235,7 @@ def patient_progress(patient_id: PatientId, db: SessionDep, user: CurrentUser,
                       .order_by(TrainingSession.created_at.desc(), TrainingSession.id.desc()).limit(limit)).all()
     items = []
     for row in reversed(rows):
-        metrics = ensure_metrics(db, row) or {}
+        metrics = ensure_metrics(db, row, request) or {}
         items.append({
             "session_id": row.id, "device": row.device, "mode": row.mode, "state": row.state,
             "started_at": row.started_at, "ended_at": row.ended_at,

@@ -229,6 +229,8 @@ class SessionManager:
             live.pending.pop(rid, None)
         if not ok:
             raise CommandRefused(int(result.get("status", 409)), result.get("detail", "refused"), result.get("field"))
+        if result.get("state") and not live.ended.is_set():
+            live.state = result["state"]        # the ack is ahead of the state message that follows it
         return result
 
     def heartbeat(self, session_id: int) -> None:
@@ -300,6 +302,8 @@ class SessionManager:
             except RuntimeError:      # the event loop is closed (server exiting)
                 break
         live.process.join(5.0)
+        # outcome metrics (backend.outcomes_api), here in the reader thread: the log is complete, the event loop free
+        __import__("backend.outcomes_api").outcomes_api.store_metrics(self.sessionmaker, live.session_id)
         try:
             loop.call_soon_threadsafe(self._on_exit, live)
         except RuntimeError:
