@@ -31,3 +31,4 @@ else:
     api_router.include_router(_sessions.router)
     if hasattr(_sessions, "lifespan"):
         router_lifespans.append(_sessions.lifespan)
+router_lifespans.append(__import__("backend.viewer").viewer.lifespan)  # 3D view (viser) when a viewer port is set

@@ -51,9 +51,12 @@ export function Plot(props: PlotProps) {
       height: props.height ?? 220,
       legend: { show: true, live: !props.onReady },
       cursor: { drag: { x: true, y: false }, points: { size: 5 } },
+      // ranges that survive empty or all-null data (uPlot cannot draw axes without a range)
       scales: {
-        x: { time: false },
-        y: props.yRange ? { range: props.yRange } : { auto: true },
+        x: { time: false, range: (_u, min, max) => (min == null || max == null ? [0, 1] : min === max ? [min - 0.5, max + 0.5] : [min, max]) },
+        y: props.yRange
+          ? { range: props.yRange }
+          : { range: (_u, min, max) => (min == null || max == null ? [-1, 1] : uPlot.rangeNum(min, max, 0.1, true)) },
       },
       axes: [
         { label: props.xLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 40 },

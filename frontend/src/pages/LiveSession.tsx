@@ -1,3 +1,678 @@
-export function LiveSession() {
-  return <p>live</p>;
+/**
+ * The live session page: 3D view (viser, in an iframe), EMERGENCY STOP (button and Esc/Space), start / pause /
+ * resume / stop, mode and gains with their ranges, the game HUD, safety banners, live plots, and the keyboard
+ * hand force that plays the patient in simulation.
+ *
+ * The stream (50 Hz frames) never re-renders the page per frame: frames go into a ring buffer that the plots
+ * read on animation frames; the HUD and banners refresh a few times a second or when the state changes.
+ */
+import { useCallback, useEffect, useMemo, useRef, useState } from "preact/hooks";
+import type uPlot from "uplot";
+import { ApiError, type SessionInfo } from "../api";
+import { api, token } from "../auth";
+import { ErrorBanner, Link, Notice, Spinner, StateBadge } from "../components";
+import { checkGain, FG_AXES, FG_RANGE, fromSlider, gainsFor, hasFg, roundTo, SLIDER_STEPS, toSlider, type GainSpec } from "../gains";
+import { describeError, describeIssue, formatNumber, formatQuantity, formatRange, lang, trimNum, useT, type Key } from "../i18n";
+import { controlsFor, FINAL_STATES, frameRow, handForceFromKeys, HAND_KEYS, hud, isEstopKey, liveColumns, parseFrame, RingBuffer, safetyBanner, type Frame } from "../live/state";
+import { SessionStream, type ConnState } from "../live/stream";
+import { Plot, PALETTE, type SeriesDef } from "../plot";
+import { useStore } from "../store";
+import { pick } from "./PlansTab";
+
+const WINDOW_S = 10;
+const STREAM_HZ = 50;
+const UI_REFRESH_MS = 200;
+
+interface LiveEvent {
+  t_s: number | null;
+  kind: string;
+  message: string;
 }
+
+/** All gain specs by name, so a parameter the mode reports is shown with its range whichever mode it is from. */
+function specByName(name: string, mode: string, controller?: string | null): GainSpec | null {
+  const own = gainsFor(mode, controller).find((g) => g.name === name);
+  if (own) return own;
+  for (const m of ["active", "resistance", "passive"]) {
+    const g = gainsFor(m, "dim_ap").find((x) => x.name === name);
+    if (g) return g;
+  }
+  return null;
+}
+
+function commandUnit(kind: string | undefined): string {
+  return kind === "valve_voltage" ? "V" : "N·m";
+}
+
+export function LiveSession({ params }: { params: Record<string, string> }) {
+  const tt = useT();
+  const l = useStore(lang);
+  const id = params.id;
+  const [session, setSession] = useState<SessionInfo | null>(null);
+  const [loadError, setLoadError] = useState<unknown>(null);
+  const [state, setState] = useState<string>("created");
+  const [conn, setConn] = useState<ConnState>("closed");
+  const [frame, setFrame] = useState<Frame | null>(null);
+  const [events, setEvents] = useState<LiveEvent[]>([]);
+  const [lastSafety, setLastSafety] = useState<LiveEvent | null>(null);
+  const [actionError, setActionError] = useState<unknown>(null);
+  const [busy, setBusy] = useState<string | null>(null);
+  const [estopNote, setEstopNote] = useState<string | null>(null);
+  const [endCause, setEndCause] = useState<string | null>(null);
+
+  const dof = Number((session?.config as Record<string, any> | undefined)?.facts?.dof ?? 0) || (frame?.q_rad.length ?? 0);
+  const actuatorKind = (session?.config as Record<string, any> | undefined)?.facts?.actuator_kind as string | undefined;
+  const buffer = useMemo(() => (dof ? new RingBuffer(liveColumns(dof), WINDOW_S * STREAM_HZ + 50) : null), [dof]);
+  const bufRef = useRef<RingBuffer | null>(null);
+  bufRef.current = buffer;
+  const latest = useRef<Frame | null>(null);
+  const row = useRef<Float64Array | null>(null);
+  const stream = useRef<SessionStream | null>(null);
+  const stateRef = useRef(state);
+  stateRef.current = state;
+
+  // ---- load the session
+  useEffect(() => {
+    api
+      .getSession(id)
+      .then((s) => {
+        setSession(s);
+        setState(String(s.state));
+      })
+      .catch(setLoadError);
+  }, [id]);
+
+  // ---- the stream, while the session is live
+  const live = state === "running" || state === "paused";
+  useEffect(() => {
+    if (!live || stream.current) return;
+    const s = new SessionStream({
+      url: () => api.streamUrl(id),
+      onState: setConn,
+      onMessage: (msg, raw) => {
+        const type = msg.type;
+        if (type === "frame") {
+          const f = parseFrame(msg);
+          if (!f) return;
+          latest.current = f;
+          const b = bufRef.current;
+          if (b) {
+            row.current = frameRow(f, b.names.length > 1 ? (b.names.length - 1) / 6 : 0, row.current ?? undefined);
+            b.push(row.current);
+          }
+          if (f.state !== stateRef.current) setState(f.state);
+        } else if (type === "event") {
+          const ev = { t_s: (msg.t_s as number) ?? null, kind: String(msg.kind ?? ""), message: String(msg.message ?? "") };
+          setEvents((old) => [ev, ...old].slice(0, 30));
+          if (ev.kind.startsWith("safety.") && !ev.kind.endsWith("warning")) setLastSafety(ev);
+          if (ev.kind === "state.running") setLastSafety(null);
+        } else if (type === "state") {
+          setState(String(msg.state));
+          if (msg.cause) setEndCause(String(msg.cause));
+        } else if (type === "hello") {
+          const sess = msg.session as SessionInfo | undefined;
+          if (sess) {
+            setSession(sess);
+            setState(String(sess.state));
+          }
+        } else if (type === "end") {
+          if (msg.state && msg.state !== "ended") setState(String(msg.state));
+          api.getSession(id).then((s2) => {
+            setSession(s2);
+            setState(String(s2.state));
+            if (s2.fault_reason) setEndCause(String(s2.fault_reason));
+          }).catch(() => null);
+        } else if (type === "error") {
+          setActionError(new ApiError(Number(msg.status ?? 0) || 0, msg.detail ?? null));
+        }
+        void raw;
+      },
+    });
+    stream.current = s;
+    s.open();
+    (window as unknown as Record<string, unknown>).__exoStream = s;
+  }, [live, id]);
+  useEffect(() => () => stream.current?.close(), []);
+
+  // ---- the HUD and banners refresh a few times a second, not per frame
+  useEffect(() => {
+    const t = setInterval(() => {
+      if (latest.current && latest.current !== frame) setFrame(latest.current);
+    }, UI_REFRESH_MS);
+    return () => clearInterval(t);
+  });
+
+  // ---- actions
+  const act = useCallback(
+    async (op: "start" | "pause" | "resume" | "stop") => {
+      if (op === "stop" && !confirm(tt("confirm_stop"))) return;
+      setBusy(op);
+      setActionError(null);
+      try {
+        const s = await api.action(id, op);
+        setSession(s);
+        setState(String(s.state));
+      } catch (e) {
+        setActionError(e);
+      } finally {
+        setBusy(null);
+      }
+    },
+    [id],
+  );
+
+  const estop = useCallback(async () => {
+    if (FINAL_STATES.includes(stateRef.current) || stateRef.current === "created") {
+      if (stateRef.current === "created") setEstopNote(tt("estop_sent"));
+      return;
+    }
+    setEstopNote(tt("estop_sent"));
+    setActionError(null);
+    // the stream is the shortest way to the loop; the REST call makes sure it arrives if the socket is down
+    stream.current?.send({ type: "estop" });
+    try {
+      const s = await api.action(id, "estop");
+      setSession(s);
+      setState(String(s.state));
+      const ms = (s.result as Record<string, unknown> | null)?.latency_ms;
+      if (typeof ms === "number") setEstopNote(`${tt("estop_sent")} (${formatNumber(ms, 1)} ms)`);
+    } catch (e) {
+      // already stopped through the stream: the REST call answers 409, which is what we wanted
+      if (!(e instanceof ApiError && e.status === 409)) setActionError(e);
+      api.getSession(id).then((s) => (setSession(s), setState(String(s.state)))).catch(() => null);
+    }
+  }, [id]);
+
+  // Esc anywhere, Space unless typing: EMERGENCY STOP. Capture phase, so nothing on the page can swallow it.
+  useEffect(() => {
+    const onKey = (e: KeyboardEvent) => {
+      const el = e.target as HTMLElement | null;
+      const typing = !!el && (el.tagName === "TEXTAREA" || el.tagName === "SELECT" || (el.tagName === "INPUT" && !["range", "checkbox", "radio", "button"].includes((el as HTMLInputElement).type)));
+      if (isEstopKey(e, typing)) {
+        e.preventDefault();
+        e.stopPropagation();
+        if (!e.repeat) estop();
+      } else if ((e.key === "h" || e.key === "H") && !typing && !e.ctrlKey && !e.metaKey && !e.altKey) {
+        document.getElementById("hand-pad")?.focus();
+        e.preventDefault();
+      }
+    };
+    window.addEventListener("keydown", onKey, true);
+    return () => window.removeEventListener("keydown", onKey, true);
+  }, [estop]);
+
+  if (loadError) return <section class="page"><ErrorBanner error={loadError} /></section>;
+  if (!session) return <Spinner />;
+
+  const controls = controlsFor(state);
+  const banner = safetyBanner(frame?.safety, state);
+  const h = hud(frame?.game);
+  const mode = frame?.mode ?? session.mode;
+  const controller = (frame?.controller ?? session.controller) as string | null;
+  const vp = (session.config as Record<string, any>)?.virtual_patient;
+  const final = FINAL_STATES.includes(state);
+  const whatKey = `safety_what_${banner.what}` as Key;
+
+  return (
+    <section class="page live" aria-labelledby="live-title">
+      <div class="live-head">
+        <h1 id="live-title">
+          {tt("live_session")} · {tt("session_n", { id: session.id })}
+        </h1>
+        <StateBadge state={state} />
+        <span class="muted">
+          {tt(`mode_${mode}` as Key)} · {tt(`device_${session.device}` as Key)}
+        </span>
+        <Link href={`/patients/${session.patient_id}/sessions`} class="muted small">
+          {tt("tab_sessions")}
+        </Link>
+      </div>
+
+      <div class="estop-bar">
+        <button type="button" class="estop" onClick={estop} disabled={final} aria-keyshortcuts="Escape Space" aria-describedby="estop-hint" data-testid="estop">
+          {tt("estop")}
+          <small id="estop-hint">{tt("estop_hint")}</small>
+        </button>
+        <div class="run-controls" role="group" aria-label={tt("controls")}>
+          <button type="button" class="btn btn-primary" disabled={!controls.start || !!busy} onClick={() => act("start")} data-testid="start">
+            ▶ {tt("start")}
+          </button>
+          <button type="button" class="btn" disabled={!controls.pause || !!busy} onClick={() => act("pause")}>
+            ❚❚ {tt("pause")}
+          </button>
+          <button type="button" class="btn" disabled={!controls.resume || !!busy} onClick={() => act("resume")}>
+            ▶ {tt("resume")}
+          </button>
+          <button type="button" class="btn btn-warn" disabled={!controls.stop || !!busy} onClick={() => act("stop")}>
+            ■ {tt("stop")}
+          </button>
+          <div class="run-status" aria-live="polite">
+            <span class="stream-state">
+              <span class={"dot" + (conn === "open" ? " on" : conn === "lost" ? " lost" : "")} aria-hidden="true" />
+              {conn === "open" ? tt("stream_connected") : conn === "lost" ? tt("stream_lost") : conn === "connecting" ? tt("stream_connecting") : live ? tt("stream_closed") : ""}
+            </span>
+            <span>
+              {tt("elapsed")}: <strong class="mono" data-testid="elapsed">{frame ? formatNumber(frame.ref_t_s ?? frame.t_s, 1) : "0.0"} s</strong>
+            </span>
+          </div>
+        </div>
+      </div>
+      {estopNote && (state === "estopped" || busy === null) ? <Notice kind="warn">{estopNote}</Notice> : null}
+      <ErrorBanner error={actionError} />
+
+      <div class={`safety ${banner.level}`} role={banner.level === "stop" ? "alert" : "status"} data-testid="safety-banner" data-level={banner.level}>
+        {banner.level === "ok" && !final ? (
+          tt("safety_ok")
+        ) : (
+          <>
+            {banner.level === "ok" && final ? tt(`state_${state}` as Key) : tt("safety_fired", { what: tt(whatKey) ?? banner.what })}
+            {lastSafety?.message || banner.why || endCause ? <span class="why">{tt("safety_why", { why: lastSafety?.message || banner.why || endCause || "" })}</span> : null}
+            {banner.level === "warn" && state === "paused" ? <span class="why">{tt("safety_reset_hint")}</span> : null}
+          </>
+        )}
+      </div>
+
+      {final ? (
+        <Notice kind="info">
+          {tt(`state_${state}` as Key)}.{" "}
+          <Link href={`/sessions/${session.id}/review`} data-testid="go-review">
+            {tt("go_review")}
+          </Link>
+        </Notice>
+      ) : null}
+
+      <div class="live-grid">
+        <div class="live-main">
+          <View3D sessionId={session.id} />
+          {buffer ? <LivePlots buffer={buffer} dof={dof} unit={commandUnit(actuatorKind)} jointNames={((session.config as Record<string, any>)?.facts?.joint_names as string[]) ?? []} /> : null}
+        </div>
+        <div class="side">
+          {h ? (
+            <div class="hud" aria-label={pick({ en: "Game", zh: "游戏" })} data-testid="hud">
+              <div>
+                <span class="k">{tt("hud_score")}</span>
+                <span class="v" data-testid="hud-score">{h.score}</span>
+              </div>
+              <div>
+                <span class="k">{tt("hud_time_ball")}</span>
+                <span class="v">{h.ballAge !== null ? `${formatNumber(h.ballAge, 1)} s` : "—"}</span>
+              </div>
+              <div>
+                <span class="k">{tt("hud_mean_time")}</span>
+                <span class="v">{h.mean !== null ? `${formatNumber(h.mean, 1)} s` : "—"}</span>
+              </div>
+              <div>
+                <span class="k">{tt("hud_missed")}</span>
+                <span class="v">{h.missed}</span>
+              </div>
+            </div>
+          ) : null}
+          <GainsPanel sessionId={session.id} mode={mode} controller={controller} liveParams={frame?.params ?? (session.config as Record<string, any>)?.params ?? {}} paramsVersion={frame?.params_version ?? 0} enabled={controls.tune} lang={l} />
+          <HandPad stream={stream} enabled={controls.handForce && live} hasVirtualPatient={!!vp} />
+          <section class="card shortcuts" aria-labelledby="sc-title">
+            <h2 id="sc-title">{tt("shortcuts")}</h2>
+            <dl>
+              <dt>
+                <span class="kbd">Esc</span> / <span class="kbd">Space</span>
+              </dt>
+              <dd>{tt("sc_estop")}</dd>
+              <dt>
+                <span class="kbd">H</span>, <span class="kbd">←↑→↓</span> <span class="kbd">PgUp</span> <span class="kbd">PgDn</span>
+              </dt>
+              <dd>{tt("sc_hand")}</dd>
+              <dt>
+                <span class="kbd">Tab</span> / <span class="kbd">Enter</span>
+              </dt>
+              <dd>{tt("sc_buttons")}</dd>
+            </dl>
+          </section>
+          <section class="card" aria-labelledby="ev-title">
+            <h2 id="ev-title">{tt("events")}</h2>
+            {events.length === 0 ? (
+              <p class="muted small">{tt("no_events")}</p>
+            ) : (
+              <ol class="live-events" data-testid="live-events">
+                {events.slice(0, 10).map((e) => (
+                  <li class={e.kind.startsWith("safety") ? "ev-safety" : ""}>
+                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind">{e.kind}</span> {e.message}
+                  </li>
+                ))}
+              </ol>
+            )}
+          </section>
+        </div>
+      </div>
+    </section>
+  );
+}
+
+// ---------------------------------------------------------------------------------------------- 3D view
+function View3D({ sessionId }: { sessionId: number | string }) {
+  const tt = useT();
+  const [src, setSrc] = useState<string | null>(null);
+  const [missing, setMissing] = useState<string | null>(null);
+  useEffect(() => {
+    api
+      .request<{ port: number; path: string }>("GET", "/viewer")
+      .then((info) => {
+        const host = window.location.hostname;
+        const tok = token() ?? "";
+        const wsProto = window.location.protocol === "https:" ? "wss:" : "ws:";
+        const path = info.path.replace("{session_id}", encodeURIComponent(String(sessionId))).replace("{token}", tok);
+        const ws = `${wsProto}//${host}:${info.port}${path}`;
+        setSrc(`${window.location.protocol}//${host}:${info.port}/?websocket=${encodeURIComponent(ws)}`);
+      })
+      .catch(() => setMissing("8081"));
+  }, [sessionId]);
+  return (
+    <div class="view3d" aria-label={tt("view3d")}>
+      {src ? <iframe src={src} title={tt("view3d")} data-testid="view3d" allow="fullscreen" /> : missing ? <p class="view3d-msg">{tt("view3d_unavailable", { port: missing })}</p> : null}
+    </div>
+  );
+}
+
+// ---------------------------------------------------------------------------------------------- plots
+function LivePlots({ buffer, dof, unit, jointNames }: { buffer: RingBuffer; dof: number; unit: string; jointNames: string[] }) {
+  const tt = useT();
+  const plots = useRef<(uPlot | null)[]>([null, null, null]);
+  const jn = (i: number) => (jointNames[i] ? jointNames[i].replace(/_/g, " ") : tt("joint_n", { n: i + 1 }));
+  const mk = (a: (i: number) => string, b: (i: number) => string, dashA: boolean, thinA: boolean): SeriesDef[] =>
+    Array.from({ length: dof }, (_, i) => [
+      { label: a(i), color: PALETTE[i % PALETTE.length], dash: dashA ? [6, 4] : undefined, width: thinA ? 1 : 1.8 },
+      { label: b(i), color: PALETTE[i % PALETTE.length], dash: dashA ? undefined : [6, 4], width: 1.8 },
+    ]).flat();
+  const s1 = mk((i) => `${jn(i)}`, (i) => `${tt("ref_n", { n: i + 1 })}`, false, false);
+  const s2 = mk((i) => tt("raw_n", { n: i + 1 }), (i) => tt("filt_n", { n: i + 1 }), false, true);
+  const s3 = mk((i) => tt("cmd_n", { n: i + 1 }), (i) => tt("applied_n", { n: i + 1 }), true, false);
+
+  useEffect(() => {
+    let raf = 0;
+    let seen = -1;
+    const stats = ((window as unknown as Record<string, any>).__exoPlots = { raf: 0, draws: 0, t0: performance.now() });
+    const pick = (cols: (number | null)[][], a: number, b: number) => {
+      const out: (number | null)[][] = [cols[0]];
+      for (let i = 0; i < dof; i++) out.push(cols[1 + a * dof + i], cols[1 + b * dof + i]);
+      return out;
+    };
+    const tick = () => {
+      stats.raf++;
+      if (buffer.version !== seen && buffer.length > 1) {
+        seen = buffer.version;
+        const cols = buffer.view();
+        const [p1, p2, p3] = plots.current;
+        p1?.setData(pick(cols, 0, 1) as uPlot.AlignedData);
+        p2?.setData(pick(cols, 2, 3) as uPlot.AlignedData);
+        p3?.setData(pick(cols, 4, 5) as uPlot.AlignedData);
+        stats.draws++;
+      }
+      raf = requestAnimationFrame(tick);
+    };
+    raf = requestAnimationFrame(tick);
+    return () => cancelAnimationFrame(raf);
+  }, [buffer, dof]);
+
+  return (
+    <div class="live-plots" data-testid="live-plots">
+      <Plot title={`${tt("joint_angles")} (°)`} series={s1} height={170} xLabel={tt("t_s")} onReady={(u) => (plots.current[0] = u)} />
+      <Plot title={`${tt("interaction_torque")} (N·m)`} series={s2} height={170} xLabel={tt("t_s")} onReady={(u) => (plots.current[1] = u)} />
+      <Plot title={`${tt("command")} (${unit})`} series={s3} height={170} xLabel={tt("t_s")} onReady={(u) => (plots.current[2] = u)} />
+    </div>
+  );
+}
+
+// ---------------------------------------------------------------------------------------------- gains
+function GainsPanel(props: { sessionId: number | string; mode: string; controller: string | null; liveParams: Record<string, unknown>; paramsVersion: number; enabled: boolean; lang: string }) {
+  const tt = useT();
+  const { mode, controller, liveParams } = props;
+  const [error, setError] = useState<{ name: string; err: unknown } | null>(null);
+  const [pending, setPending] = useState<string | null>(null);
+  const [modeBusy, setModeBusy] = useState(false);
+
+  const numeric = Object.entries(liveParams).filter(([, v]) => typeof v === "number") as [string, number][];
+  // the mode's gains in the order of the spec, then anything else the mode reports
+  const specs = gainsFor(mode, controller);
+  const ordered = [...specs.filter((g) => g.name in liveParams), ...numeric.filter(([k]) => !specs.some((g) => g.name === k)).map(([k]) => specByName(k, mode, controller) ?? ({ name: k, symbol: k, unit: "", min: -1e6, max: 1e6, step: 0.001, default: 0, help: { en: "", zh: "" } } as GainSpec))];
+  const shown = ordered.length ? ordered : specs;
+  const primary = shown.filter((g) => g.primary);
+  const others = shown.filter((g) => !g.primary);
+  const fg = Array.isArray(liveParams.F_g) ? (liveParams.F_g as number[]) : hasFg(mode) && !Object.keys(liveParams).length ? [0, 0, 0] : null;
+
+  async function apply(name: string, value: unknown) {
+    setPending(name);
+    setError(null);
+    try {
+      await api.patchParams(props.sessionId, { [name]: value });
+    } catch (e) {
+      setError({ name, err: e });
+    } finally {
+      setPending(null);
+    }
+  }
+
+  async function switchMode(m: string) {
+    if (m === mode) return;
+    if (!confirm(pick({ en: `Switch the session to ${m} mode now?`, zh: `现在将训练切换为${tt(`mode_${m}` as Key)}？` }))) return;
+    setModeBusy(true);
+    setError(null);
+    try {
+      await api.patchParams(props.sessionId, { mode: m });
+    } catch (e) {
+      setError({ name: "mode", err: e });
+    } finally {
+      setModeBusy(false);
+    }
+  }
+
+  const errFor = (name: string): string | null => {
+    if (!error || error.name !== name) return null;
+    const e = error.err;
+    if (e instanceof ApiError && e.kind === "validation") {
+      const issues = Object.values(e.fieldErrors).flat();
+      return issues.map((i) => describeIssue(i)).join(" ") || describeError(e);
+    }
+    return describeError(e);
+  };
+
+  return (
+    <section class="card gains-panel" aria-labelledby="gains-title">
+      <h2 id="gains-title">{tt("gains")}</h2>
+      <div class="mode-select" role="group" aria-label={tt("f_mode")}>
+        {["passive", "active", "resistance"].map((m) => (
+          <button type="button" class={"btn btn-toggle" + (m === mode ? " on" : "")} aria-pressed={m === mode} disabled={!props.enabled || modeBusy} onClick={() => switchMode(m)}>
+            {tt(`mode_${m}` as Key)}
+          </button>
+        ))}
+      </div>
+      {errFor("mode") ? <div class="error" role="alert">{errFor("mode")}</div> : null}
+      {primary.map((g) => (
+        <GainControl key={g.name} spec={g} live={liveParams[g.name] as number | undefined} enabled={props.enabled} busy={pending === g.name} error={errFor(g.name)} onApply={(v) => apply(g.name, v)} primary />
+      ))}
+      {fg ? <FgControl live={fg} enabled={props.enabled} busy={pending === "F_g"} error={errFor("F_g")} onApply={(v) => apply("F_g", v)} /> : null}
+      {others.length ? (
+        <details class="others" open={primary.length === 0}>
+          <summary>{pick({ en: "Other gains of the mode", zh: "本模式的其他参数" })}</summary>
+          {others.map((g) => (
+            <GainControl key={g.name} spec={g} live={liveParams[g.name] as number | undefined} enabled={props.enabled} busy={pending === g.name} error={errFor(g.name)} onApply={(v) => apply(g.name, v)} />
+          ))}
+        </details>
+      ) : null}
+    </section>
+  );
+}
+
+/** One gain: a slider and a number field with the range shown; applied on release / Enter / leaving the field. */
+function GainControl({ spec, live, enabled, busy, error, onApply, primary }: { spec: GainSpec; live: number | undefined; enabled: boolean; busy: boolean; error: string | null; onApply: (v: number) => void; primary?: boolean }) {
+  const tt = useT();
+  const [draft, setDraft] = useState<string | null>(null);
+  const [local, setLocal] = useState<string | null>(null);
+  const value = live ?? spec.default;
+  const shownValue = draft ?? trimNum(roundTo(value, spec.step));
+  const id = `gain-${spec.name}`;
+
+  function commit(raw: string) {
+    const r = checkGain(spec, raw);
+    if ("error" in r) {
+      setLocal(r.error === "number" ? tt("v_number") : tt("v_out_of_range", { range: formatRange(spec.min, spec.max, spec.unit) }));
+      return;
+    }
+    setLocal(null);
+    setDraft(null);
+    if (r.value !== live) onApply(r.value);
+  }
+
+  const msg = local ?? error;
+  return (
+    <div class={"gain" + (primary ? " primary" : "") + (draft !== null ? " changed" : "")} data-gain={spec.name}>
+      <label for={id} title={pick(spec.help)}>
+        {spec.symbol}
+      </label>
+      <input
+        type="range"
+        min={0}
+        max={SLIDER_STEPS}
+        step={1}
+        value={toSlider(spec, Number(draft ?? value))}
+        disabled={!enabled || busy}
+        aria-label={`${spec.symbol} ${pick(spec.help)}`}
+        aria-valuetext={`${shownValue} ${spec.unit}`}
+        onInput={(e) => setDraft(trimNum(fromSlider(spec, Number(e.currentTarget.value))))}
+        onChange={(e) => commit(trimNum(fromSlider(spec, Number(e.currentTarget.value))))}
+      />
+      <input
+        id={id}
+        class="num-entry"
+        inputMode="decimal"
+        value={shownValue}
+        disabled={!enabled || busy}
+        aria-describedby={`${id}-hint${msg ? ` ${id}-err` : ""}`}
+        aria-invalid={msg ? true : undefined}
+        data-live-value={live !== undefined ? String(live) : ""}
+        onInput={(e) => setDraft(e.currentTarget.value)}
+        onKeyDown={(e) => {
+          if (e.key === "Enter") commit(e.currentTarget.value);
+        }}
+        onBlur={(e) => {
+          if (draft !== null) commit(e.currentTarget.value);
+        }}
+      />
+      <div class="hint" id={`${id}-hint`}>
+        {spec.unit ? `${spec.unit} · ` : ""}
+        {tt("range_hint", { min: trimNum(spec.min), max: trimNum(spec.max) })} · {pick(spec.help)}
+      </div>
+      {msg ? (
+        <div class="error" id={`${id}-err`} role="alert">
+          {msg}
+        </div>
+      ) : null}
+    </div>
+  );
+}
+
+/** F_g, the compensation force at the hand (world frame, z up; F_g z is the seeds' F_gy). */
+function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; enabled: boolean; busy: boolean; error: string | null; onApply: (v: number[]) => void }) {
+  const [draft, setDraft] = useState<(string | null)[]>([null, null, null]);
+  const [local, setLocal] = useState<string | null>(null);
+  const tt = useT();
+  const spec = (axis: string): GainSpec => ({ name: `F_g.${axis}`, symbol: `F_g ${axis}`, unit: "N", min: FG_RANGE.min, max: FG_RANGE.max, step: FG_RANGE.step, default: 0, help: { en: "", zh: "" } });
+  function commit(i: number, raw: string) {
+    const r = checkGain(spec(FG_AXES[i]), raw);
+    if ("error" in r) {
+      setLocal(tt("v_out_of_range", { range: formatRange(FG_RANGE.min, FG_RANGE.max, "N") }));
+      return;
+    }
+    setLocal(null);
+    const next = live.map((v, j) => (j === i ? r.value : v));
+    setDraft([null, null, null]);
+    if (next[i] !== live[i]) onApply(next);
+  }
+  return (
+    <fieldset class="subgroup fg">
+      <legend>
+        F<sub>g</sub> (N) · {pick({ en: "compensation force at the hand; z + supports the arm", zh: "手部补偿力；z 为正时托举手臂" })}
+      </legend>
+      {FG_AXES.map((a, i) => {
+        const g = spec(a);
+        const id = `gain-F_g-${a}`;
+        const shown = draft[i] ?? trimNum(live[i] ?? 0);
+        return (
+          <div class="gain" data-gain={`F_g.${a}`}>
+            <label for={id}>{a}</label>
+            <input type="range" min={0} max={SLIDER_STEPS} value={toSlider(g, Number(shown))} disabled={!enabled || busy} aria-label={`F_g ${a} (N)`} aria-valuetext={`${shown} N`} onInput={(e) => setDraft(draft.map((d, j) => (j === i ? trimNum(fromSlider(g, Number(e.currentTarget.value))) : d)))} onChange={(e) => commit(i, trimNum(fromSlider(g, Number(e.currentTarget.value))))} />
+            <input id={id} class="num-entry" inputMode="decimal" value={shown} disabled={!enabled || busy} data-live-value={String(live[i] ?? "")} onInput={(e) => setDraft(draft.map((d, j) => (j === i ? e.currentTarget.value : d)))} onKeyDown={(e) => e.key === "Enter" && commit(i, e.currentTarget.value)} onBlur={(e) => draft[i] !== null && commit(i, e.currentTarget.value)} />
+          </div>
+        );
+      })}
+      <div class="hint">{tt("range_hint", { min: trimNum(FG_RANGE.min), max: trimNum(FG_RANGE.max) })} N</div>
+      {local || error ? <div class="error" role="alert">{local || error}</div> : null}
+    </fieldset>
+  );
+}
+
+// ---------------------------------------------------------------------------------------------- hand force
+function HandPad({ stream, enabled, hasVirtualPatient }: { stream: { current: SessionStream | null }; enabled: boolean; hasVirtualPatient: boolean }) {
+  const tt = useT();
+  const keys = useRef(new Set<string>());
+  const strong = useRef(false);
+  const [force, setForce] = useState<[number, number, number]>([0, 0, 0]);
+  const timer = useRef<ReturnType<typeof setInterval> | null>(null);
+
+  const send = () => {
+    const f = handForceFromKeys(keys.current, strong.current);
+    setForce(f);
+    stream.current?.send({ type: "hand_force", force_n: f });
+    if (!keys.current.size && timer.current) {
+      clearInterval(timer.current);
+      timer.current = null;
+    }
+  };
+  const release = () => {
+    if (keys.current.size) {
+      keys.current.clear();
+      send();
+    }
+  };
+  useEffect(() => () => release(), []);
+
+  return (
+    <section class="card" aria-labelledby="hand-title">
+      <h2 id="hand-title">{tt("hand_force")}</h2>
+      <div
+        id="hand-pad"
+        class="hand-pad"
+        tabIndex={enabled ? 0 : -1}
+        role="application"
+        aria-label={`${tt("hand_force")}. ${tt("hand_force_keys")}`}
+        aria-disabled={!enabled}
+        data-testid="hand-pad"
+        onKeyDown={(e) => {
+          if (!enabled || !(e.key in HAND_KEYS)) return;
+          e.preventDefault();
+          strong.current = e.shiftKey;
+          if (!keys.current.has(e.key)) {
+            keys.current.add(e.key);
+            send();
+          }
+          if (!timer.current) timer.current = setInterval(send, 50);
+        }}
+        onKeyUp={(e) => {
+          if (!(e.key in HAND_KEYS)) return;
+          e.preventDefault();
+          keys.current.delete(e.key);
+          strong.current = e.shiftKey;
+          send();
+        }}
+        onBlur={release}
+        onClick={(e) => (e.currentTarget as HTMLElement).focus()}
+      >
+        <p class="small">{enabled ? tt("hand_force_focus") : "—"}</p>
+        <p class="small muted">{tt("hand_force_keys")}</p>
+        <p class="mono" aria-live="polite">
+          {tt("hand_force_now", { f: `(${force.map((x) => formatNumber(x, 0)).join(", ")}) N` })}
+        </p>
+        {hasVirtualPatient ? <p class="small muted">{pick({ en: "A virtual patient is also pushing; your force adds to it.", zh: "虚拟患者也在用力，您的力与之叠加。" })}</p> : null}
+      </div>
+    </section>
+  );
+}
+
+export { formatQuantity };

@@ -12,11 +12,12 @@ import { controllersFor, DEVICES, MODES } from "./PlansTab";
 
 /** Virtual patient profiles of sim/patient.py (the server names the valid ones in its 422 if this drifts). */
 export const VP_PROFILES: { value: string; label: { en: string; zh: string } }[] = [
-  { value: "healthy", label: { en: "Healthy, follows the path", zh: "健康，沿路径运动" } },
-  { value: "weak", label: { en: "Weak (low strength)", zh: "力弱" } },
-  { value: "spastic", label: { en: "Spastic (resists fast motion)", zh: "痉挛（抵抗快速运动）" } },
-  { value: "tremor", label: { en: "Tremor", zh: "震颤" } },
-];
+  { value: "moderate", label: { en: "Moderately impaired, tires over a session", zh: "中度受损，训练中逐渐疲劳" } },
+  { value: "seed_fig10", label: { en: "Irregular effort with tremor and pauses (seed 001 Fig. 10)", zh: "用力不规则，伴震颤和停顿（文献 001 图 10）" } },
+  { value: "weak_tremor", label: { en: "Weak, with a strong tremor", zh: "力弱，明显震颤" } },
+  { value: "spastic", label: { en: "Spastic: resists fast motion", zh: "痉挛：抵抗快速运动" } },
+  { value: "passive", label: { en: "Limp arm, carried by the robot", zh: "肢体松弛，由机器人带动" } },
+]
 
 const LIVE_STATES = ["created", "running", "paused"];
 
@@ -127,7 +128,7 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
   const plan = plans.find((p) => String(p.id) === planId) ?? null;
   const [device, setDevice] = useState("motor3");
   const [mode, setMode] = useState("active");
-  const [vp, setVp] = useState("healthy");
+  const [vp, setVp] = useState("moderate");
   const [strength, setStrength] = useState("1");
   const [error, setError] = useState<unknown>(null);
   const [busy, setBusy] = useState(false);
@@ -209,7 +210,7 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
           )}
         </Field>
         {vp ? (
-          <Field label={tt("vp_strength")} name="virtual_patient.strength" errors={serverIssues(error, "virtual_patient.strength")} hint={formatRange(0, 2, "")}>
+          <Field label={tt("vp_strength")} name="virtual_patient.strength" errors={serverIssues(error, "virtual_patient.strength")} hint={formatRange(0, 5, "")}>
             {({ id, describedBy, invalid }) => <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" value={strength} onInput={(e) => setStrength(e.currentTarget.value)} />}
           </Field>
         ) : null}

@@ -1,0 +1,638 @@
+"""The 3D view of live sessions: a viser server on its own port (default 8081) beside the web server.
+
+What the therapist sees in the live page's iframe: the exoskeleton and the patient's arm (every geom of the
+device's MuJoCo model, as nodes named after its kinematic tree, e.g. `/exo/base/shoulder_abduction_link/
+upper_arm_link/forearm_link`, each posed as T_parent_child), the reference path, the flashing ball of the
+touch-the-ball game, the point X0 of the path nearest the hand, and the hand's trail. In simulation a
+transform gizmo sits on the hand: dragging it pulls the hand with a spring force that is sent to the
+session as the patient's hand force (so a person can play the patient).
+
+One scene per browser tab, chosen by the websocket path the tab connects to: the live page loads
+`http://HOST:PORT/?websocket=ws://HOST:PORT/s/<session id>/<access token>`, and every element is added to
+that client's own scene (`client.scene`), so two sessions open at once each show their own. The token is
+checked like the API's (the patient's therapist or an admin); anyone else sees an empty scene.
+
+Threads: one push thread owns every scene. It drains the request queue (clients connecting and leaving,
+gizmo drags), reads each watched session's newest stream frame from the session manager (the same frame the
+`WS /sessions/{id}/stream` watchers get, `LiveSession.last_frame`: latest only, a slow view never slows the
+loop), and pushes the poses in one `client.atomic()` batch per client at `PUSH_HZ`. viser's callbacks (they
+run on its event loop or thread pool) only enqueue.
+
+Started by the app's lifespan (`lifespan(app)`, listed in `backend.api.router_lifespans`) when a viewer port
+is configured: `Settings.viewer_port` if the settings have it, else the environment variable
+`EXO_VIEWER_PORT` (`exo serve` sets 8081 by default; unset or 0: no viewer, as in the test suite). While it
+runs, `GET /api/v1/viewer` tells the web app the port (404 when there is no viewer).
+
+Imports numpy and, when started, viser, mujoco, `sim.devices`, `sim.trajectories` and the database models;
+never the API routes (it reaches the session runtime through `app.state.session_manager`).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import queue
+import re
+import threading
+import time
+from collections import deque
+from contextlib import asynccontextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger("exorehab.viewer")
+
+VIEWER_PORT_ENV = "EXO_VIEWER_PORT"
+VIEWER_HOST_ENV = "EXO_VIEWER_HOST"
+DEFAULT_PORT = 8081
+PUSH_HZ = 30.0                 # scene updates per second (viser delivers about 60 frames/s at most)
+TRAIL_S = 4.0                  # length of the hand's trail
+TRAIL_EVERY = 2                # trail redrawn every n-th push (it is the largest message)
+DRAG_STIFFNESS_N_PER_M = 300.0  # the spring between the dragged gizmo and the hand
+DRAG_FORCE_MAX_N = 40.0        # well under the runtime's 150 N limit
+PATH_RE = re.compile(r"^/s/(\d{1,10})/([A-Za-z0-9_\-\.]{10,4096})/?$")
+
+EXO_COLOR = (140, 148, 158)
+PATH_COLOR = (13, 148, 136)
+TRAIL_COLOR = (124, 58, 237)
+BALL_ON = (249, 115, 22)
+BALL_OFF = (253, 186, 116)
+X0_COLOR = (37, 99, 235)
+
+
+def viewer_port(settings: Any = None) -> int | None:
+    """The configured viewer port, or None when the viewer is off."""
+    value = getattr(settings, "viewer_port", None) if settings is not None else None
+    if value is None:
+        value = os.environ.get(VIEWER_PORT_ENV)
+    if value in (None, "", "0", 0, "off", "none"):
+        return None
+    try:
+        port = int(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{VIEWER_PORT_ENV} must be a port number 1-65535 or 0 (off), got {value!r}") from None
+    if not 1 <= port <= 65535:
+        raise ValueError(f"{VIEWER_PORT_ENV} must be a port number 1-65535 or 0 (off), got {port}")
+    return port
+
+
+def parse_client_path(path: str | None) -> tuple[int, str] | None:
+    """`/s/<session id>/<token>` -> (session id, token); None for anything else."""
+    if not path:
+        return None
+    m = PATH_RE.match(path.split("?", 1)[0])
+    if not m:
+        return None
+    return int(m.group(1)), m.group(2)
+
+
+# ------------------------------------------------------------------------------------------------ geometry
+def _quat_conj(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v rotated by the unit quaternion q (w, x, y, z)."""
+    u = q[1:]
+    return v + 2.0 * np.cross(u, np.cross(u, v) + q[0] * v)
+
+
+@dataclass
+class GeomSpec:
+    """One visual geom, in its body's frame. size: MuJoCo's (radius, half-length, ...) m."""
+
+    name: str
+    kind: str                      # "capsule" | "cylinder" | "box" | "sphere" | "ellipsoid"
+    size: tuple[float, float, float]
+    pos: tuple[float, float, float]
+    wxyz: tuple[float, float, float, float]
+    color: tuple[int, int, int]
+    opacity: float | None
+
+
+@dataclass
+class SceneModel:
+    """The fixed part of one session's scene and its kinematics (MuJoCo model of the device, sized for the
+    patient). `body_paths[b]` is the scene-tree name of body b (b >= 1; body 0 is the world `/exo`)."""
+
+    session_id: int
+    device: str
+    model: Any
+    data: Any
+    dof: int
+    body_paths: list[str]
+    geoms: dict[int, list[GeomSpec]]
+    path_points: np.ndarray | None        # (N, 3) m, the reference path in the device's world frame
+    q0: np.ndarray                        # (dof,) rad, the pose shown before the first frame
+    hand_site: int
+    center: np.ndarray                    # (3,) m, where the camera looks
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def poses(self, q) -> list[tuple[np.ndarray, np.ndarray]]:
+        """T_parent_child of every body (index b-1 for body b) for joint angles q (dof,) rad."""
+        import mujoco  # noqa: PLC0415
+
+        m, d = self.model, self.data
+        with self.lock:
+            qa = np.asarray(q, dtype=float).ravel()
+            n = min(len(qa), m.nq)
+            d.qpos[:n] = np.where(np.isfinite(qa[:n]), qa[:n], 0.0)
+            mujoco.mj_kinematics(m, d)
+            out = []
+            for b in range(1, m.nbody):
+                p = int(m.body_parentid[b])
+                qp, qb = d.xquat[p].copy(), d.xquat[b].copy()
+                rel_q = _quat_mul(_quat_conj(qp), qb)
+                rel_p = _quat_rot(_quat_conj(qp), d.xpos[b] - d.xpos[p])
+                out.append((rel_q / np.linalg.norm(rel_q), rel_p))
+            return out
+
+    def hand(self, q) -> np.ndarray:
+        """(3,) m the hand site for joint angles q."""
+        self.poses(q)
+        with self.lock:
+            return self.data.site_xpos[self.hand_site].copy() if self.hand_site >= 0 else self.data.xpos[-1].copy()
+
+
+_GEOM_KIND = {2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box"}
+
+
+def build_scene_model(session_id: int, config: dict) -> SceneModel:
+    """The scene of a session from its stored configuration (`session.config`: device, sizing, trajectory)."""
+    import mujoco  # noqa: PLC0415
+
+    from sim.devices import Sizing, kinematics, make_plant  # noqa: PLC0415
+
+    device = config["device"]
+    sizing = Sizing.from_dict(config.get("sizing") or {})
+    plant = make_plant(device, sizing=sizing, plant_overrides=config.get("plant_overrides") or None)
+    try:
+        model = plant.model
+        desc = plant.describe()
+    finally:
+        plant.close()
+    data = mujoco.MjData(model)
+    dof = int(desc.dof)
+
+    names = [model.body(b).name or f"body{b}" for b in range(model.nbody)]
+    paths = ["/exo"]
+    for b in range(1, model.nbody):
+        paths.append(f"{paths[int(model.body_parentid[b])]}/{_safe(names[b])}")
+    geoms: dict[int, list[GeomSpec]] = {}
+    for g in range(model.ngeom):
+        kind = _GEOM_KIND.get(int(model.geom_type[g]))
+        rgba = model.geom_rgba[g]
+        if kind is None or rgba[3] <= 0.0:
+            continue
+        b = int(model.geom_bodyid[g])
+        if b == 0:
+            continue
+        color = tuple(int(round(255 * float(c))) for c in rgba[:3])
+        geoms.setdefault(b, []).append(GeomSpec(
+            name=_safe(model.geom(g).name or f"geom{g}"), kind=kind,
+            size=tuple(float(s) for s in model.geom_size[g]), pos=tuple(float(p) for p in model.geom_pos[g]),
+            wxyz=tuple(float(x) for x in model.geom_quat[g]), color=color,  # type: ignore[arg-type]
+            opacity=float(rgba[3]) if rgba[3] < 0.999 else None))
+
+    hand_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "hand")
+    q0 = np.zeros(dof)
+    path_points = None
+    try:
+        from sim.trajectories import make_trajectory  # noqa: PLC0415
+
+        kin = kinematics(device, sizing)
+        traj = make_trajectory(dict(config.get("trajectory") or {}), desc, kin)
+        if hasattr(traj, "q_start"):
+            q0 = np.asarray(traj.q_start(), float).reshape(-1)[:dof]
+        if getattr(traj, "cartesian", False) and getattr(traj, "P", None) is not None:
+            path_points = np.asarray(traj.P, float)
+        elif hasattr(traj, "q_ref"):
+            w = np.asarray(getattr(traj, "_w", []) or [], float).ravel()
+            w = w[w > 0]
+            period = min(2 * math.pi / float(np.min(w)), 60.0) if w.size else 20.0
+            path_points = np.array([kin.fk(traj.q_ref(t)) for t in np.linspace(0.0, period, 300)])
+    except Exception as exc:  # noqa: BLE001 - a scene without its path is still worth showing
+        log.warning("session %s: no reference path for the 3D view: %s", session_id, exc)
+    sm = SceneModel(session_id=session_id, device=device, model=model, data=data, dof=dof, body_paths=paths,
+                    geoms=geoms, path_points=path_points, q0=q0, hand_site=int(hand_site),
+                    center=np.zeros(3))
+    sm.poses(q0)
+    pts = [data.xpos[b] for b in range(1, model.nbody)]
+    if path_points is not None and len(path_points):
+        pts.extend(path_points)
+    sm.center = np.mean(np.asarray(pts), axis=0)
+    return sm
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "node"
+
+
+def spring_force(target_m, hand_m, stiffness: float = DRAG_STIFFNESS_N_PER_M,
+                 limit_n: float = DRAG_FORCE_MAX_N) -> np.ndarray:
+    """(3,) N pulling the hand toward the dragged point, magnitude clipped to `limit_n`."""
+    f = stiffness * (np.asarray(target_m, float) - np.asarray(hand_m, float))
+    n = float(np.linalg.norm(f))
+    if not math.isfinite(n):
+        return np.zeros(3)
+    return f * (limit_n / n) if n > limit_n else f
+
+
+# ------------------------------------------------------------------------------------------------ one tab
+class ClientView:
+    """The scene of one browser tab (one viser client) showing one session. Touched by the push thread only."""
+
+    def __init__(self, client, scene: SceneModel, user_id: int, simulated: bool) -> None:
+        self.client = client
+        self.scene = scene
+        self.session_id = scene.session_id
+        self.user_id = user_id
+        self.simulated = simulated
+        self.frames: list = []
+        self.trail: deque = deque(maxlen=max(2, int(TRAIL_S * PUSH_HZ)))
+        self.ticks = 0
+        self.dragging = False
+        self.drag_target: np.ndarray | None = None
+        self.last_force_sent = 0.0
+        self.last_state: str | None = None
+        self.hand = scene.hand(scene.q0)
+        self._build()
+
+    def _build(self) -> None:
+        s = self.client.scene
+        sm = self.scene
+        with self.client.atomic():
+            s.add_frame("/exo", show_axes=False)
+            for b, (wxyz, pos) in enumerate(sm.poses(sm.q0), start=1):
+                self.frames.append(s.add_frame(sm.body_paths[b], show_axes=False, wxyz=tuple(wxyz),
+                                               position=tuple(pos)))
+                for g in sm.geoms.get(b, []):
+                    self._add_geom(sm.body_paths[b], g)
+            if sm.path_points is not None and len(sm.path_points) >= 2:
+                p = sm.path_points
+                segs = np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
+                s.add_line_segments("/path", segs, PATH_COLOR, thickness=0.006)
+            self.ball = s.add_icosphere("/ball", radius=0.03, color=BALL_ON, visible=False, subdivisions=2)
+            self.x0 = s.add_icosphere("/x0", radius=0.012, color=X0_COLOR, visible=False, subdivisions=1)
+            self.trail_handle = None
+            self.gizmo = None
+            if self.simulated:
+                self.gizmo = s.add_transform_controls("/hand_drag", scale=0.15, disable_rotations=True,
+                                                      depth_test=False, position=tuple(self.hand))
+            self.status = self.client.gui.add_markdown(self._status_text(None))
+        cam = self.client.camera
+        c = sm.center
+        # position first: viser moves look_at along with it; then look at the arm
+        cam.up_direction = (0.0, 0.0, 1.0)
+        cam.position = (float(c[0] + 0.8), float(c[1] - 0.85), float(c[2] + 0.35))
+        cam.look_at = tuple(float(x) for x in c)
+
+    def _add_geom(self, parent: str, g: GeomSpec) -> None:
+        s = self.client.scene
+        base = f"{parent}/{g.name}"
+        s.add_frame(base, show_axes=False, wxyz=g.wxyz, position=g.pos)
+        kw: dict = {"color": g.color}
+        if g.opacity is not None:
+            kw["opacity"] = g.opacity
+        r = g.size[0]
+        if g.kind == "capsule":
+            h = 2.0 * g.size[1]
+            s.add_cylinder(f"{base}/body", radius=r, height=h, radial_segments=16, **kw)
+            s.add_icosphere(f"{base}/cap0", radius=r, position=(0.0, 0.0, h / 2), subdivisions=2, **kw)
+            s.add_icosphere(f"{base}/cap1", radius=r, position=(0.0, 0.0, -h / 2), subdivisions=2, **kw)
+        elif g.kind == "cylinder":
+            s.add_cylinder(f"{base}/body", radius=r, height=2.0 * g.size[1], radial_segments=16, **kw)
+        elif g.kind == "box":
+            s.add_box(f"{base}/body", dimensions=tuple(2.0 * x for x in g.size), **kw)
+        elif g.kind == "sphere":
+            s.add_icosphere(f"{base}/body", radius=r, subdivisions=2, **kw)
+        elif g.kind == "ellipsoid":
+            s.add_icosphere(f"{base}/body", radius=1.0, scale=tuple(g.size), subdivisions=2, **kw)
+
+    def _status_text(self, frame: dict | None) -> str:
+        st = frame.get("state") if frame else None
+        lines = [f"**Session {self.session_id}** · {st or 'waiting for the session to run'}"]
+        if self.simulated:
+            lines.append("Drag the arrows at the hand to push it as the patient would.")
+        return "  \n".join(lines)
+
+    def update(self, frame: dict) -> None:
+        """Push one stream frame to this tab (the caller batches it in client.atomic())."""
+        sm = self.scene
+        q = frame.get("q_rad") or []
+        for h, (wxyz, pos) in zip(self.frames, sm.poses(q)):
+            h.wxyz = tuple(wxyz)
+            h.position = tuple(pos)
+        x = frame.get("x_ee_m")
+        if isinstance(x, list) and len(x) == 3 and all(isinstance(v, (int, float)) for v in x):
+            self.hand = np.asarray(x, float)
+            self.trail.append(self.hand.copy())
+        x0 = frame.get("x0_m")
+        if isinstance(x0, list) and len(x0) == 3 and all(isinstance(v, (int, float)) for v in x0):
+            self.x0.position = tuple(x0)
+            self.x0.visible = True
+        game = frame.get("game") or None
+        if game and game.get("enabled") and game.get("ball_m") and not game.get("complete"):
+            self.ball.position = tuple(game["ball_m"])
+            self.ball.color = BALL_ON if game.get("flash_on") else BALL_OFF
+            self.ball.visible = True
+        else:
+            self.ball.visible = False
+        self.ticks += 1
+        if self.ticks % TRAIL_EVERY == 0 and len(self.trail) >= 2:
+            p = np.asarray(self.trail, np.float32)
+            segs = np.stack([p[:-1], p[1:]], axis=1)
+            if self.trail_handle is None:
+                self.trail_handle = self.client.scene.add_line_segments("/trail", segs, TRAIL_COLOR, thickness=0.005)
+            else:
+                self.trail_handle.points = segs
+        if self.gizmo is not None and not self.dragging:
+            self.gizmo.position = tuple(self.hand)
+        if frame.get("state") != self.last_state:
+            self.last_state = frame.get("state")
+            self.status.content = self._status_text(frame)
+
+    def drag_force(self) -> np.ndarray:
+        if not self.dragging or self.drag_target is None:
+            return np.zeros(3)
+        return spring_force(self.drag_target, self.hand)
+
+
+# ------------------------------------------------------------------------------------------------ the server
+class SessionViewer:
+    """The viser server and its push thread. `frame_source(session_id) -> str | dict | None` gives a session's
+    newest stream frame; `authorize(session_id, token) -> (user_id, config) | None` checks a tab's token and
+    returns the session's configuration; `send_hand_force(session_id, force_n, user_id)` plays the patient."""
+
+    def __init__(self, *, host: str, port: int, frame_source, authorize, send_hand_force=None,
+                 simulated: bool = True, push_hz: float = PUSH_HZ) -> None:
+        self.host = host
+        self.port = port
+        self.frame_source = frame_source
+        self.authorize = authorize
+        self.send_hand_force = send_hand_force
+        self.simulated = simulated and send_hand_force is not None
+        self.period_s = 1.0 / push_hz
+        self.requests: queue.SimpleQueue = queue.SimpleQueue()
+        self.views: dict[int, ClientView] = {}            # client id -> view
+        self.scenes: dict[int, SceneModel] = {}           # session id -> scene model
+        self._last_text: dict[int, Any] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.server = None
+        self.pushes = 0
+
+    def start(self) -> "SessionViewer":
+        import viser  # noqa: PLC0415
+
+        self.server = viser.ViserServer(host=self.host, port=self.port, label="ExoRehab", verbose=False)
+        self.port = self.server.get_port()
+        self.server.scene.set_up_direction("+z")
+        self.server.scene.add_grid("/floor", width=3.0, height=3.0, cell_size=0.1, plane="xy",
+                                   position=(0.3, 0.0, 0.0))
+        self.server.gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
+
+        server = self.server
+
+        @server.on_client_connect
+        async def _connected(client) -> None:  # on viser's event loop: read the path, enqueue
+            conn = server._websock_server._live_connections.get(client.client_id)  # noqa: SLF001
+            path = getattr(getattr(conn, "request", None), "path", None)
+            self.requests.put(("connect", client, path))
+
+        @server.on_client_disconnect
+        async def _gone(client) -> None:
+            self.requests.put(("disconnect", client, None))
+
+        self._thread = threading.Thread(target=self._run, name="exo-viewer-push", daemon=True)
+        self._thread.start()
+        log.info("3D view on http://%s:%s", self.host, self.port)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        if self.server is not None:
+            self.server.stop()
+
+    # -- requests from viser's threads (enqueue only)
+    def _on_drag(self, view: ClientView, event) -> None:
+        self.requests.put(("drag", view, (event.phase, tuple(event.target.position))))
+
+    # -- the push thread
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self._drain()
+                self._push()
+            except Exception:  # noqa: BLE001 - the view must outlive one bad frame
+                log.exception("3D view push failed")
+            next_t += self.period_s
+            delay = next_t - time.monotonic()
+            if delay < -1.0:
+                next_t = time.monotonic()
+            self._stop.wait(max(0.0, delay))
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                op, obj, arg = self.requests.get_nowait()
+            except queue.Empty:
+                return
+            if op == "connect":
+                self._connect(obj, arg)
+            elif op == "disconnect":
+                view = self.views.pop(obj.client_id, None)
+                if view is not None and view.dragging and self.send_hand_force is not None:
+                    self._send_force(view, np.zeros(3))
+            elif op == "drag":
+                phase, pos = arg
+                view = obj
+                if view.client.client_id not in self.views:
+                    continue
+                if phase == "start":
+                    view.dragging = True
+                view.drag_target = np.asarray(pos, float)
+                if phase == "end":
+                    view.dragging = False
+                    view.drag_target = None
+                    self._send_force(view, np.zeros(3))
+                    if view.gizmo is not None:
+                        view.gizmo.position = tuple(view.hand)
+
+    def _connect(self, client, path: str | None) -> None:
+        parsed = parse_client_path(path)
+        if parsed is None:
+            client.gui.add_markdown("Open the 3D view from a live session page of the ExoRehab web app.")
+            return
+        session_id, token = parsed
+        try:
+            auth = self.authorize(session_id, token)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("3D view: could not check access to session %s: %s", session_id, exc)
+            auth = None
+        if auth is None:
+            client.gui.add_markdown(f"Session {session_id}: not found, or your sign-in has expired.")
+            return
+        user_id, config = auth
+        scene = self.scenes.get(session_id)
+        if scene is None:
+            try:
+                scene = build_scene_model(session_id, config)
+            except Exception as exc:  # noqa: BLE001
+                log.exception("3D view: cannot build the scene of session %s", session_id)
+                client.gui.add_markdown(f"Session {session_id}: the 3D scene could not be built ({exc}).")
+                return
+            self.scenes[session_id] = scene
+        view = ClientView(client, scene, user_id, self.simulated)
+        if view.gizmo is not None:
+            view.gizmo.on_update(lambda event, v=view: self._on_drag(v, event))
+        self.views[client.client_id] = view
+        frame = self._frame(session_id)
+        if frame is not None:
+            with client.atomic():
+                view.update(frame)
+
+    def _frame(self, session_id: int) -> dict | None:
+        raw = self.frame_source(session_id)
+        if raw is None:
+            return None
+        if isinstance(raw, dict):
+            return raw
+        cached = self._last_text.get(session_id)
+        if cached is not None and cached[0] is raw:
+            return cached[1]
+        try:
+            frame = json.loads(raw)
+        except (TypeError, ValueError):
+            return None
+        self._last_text[session_id] = (raw, frame)
+        return frame
+
+    def _push(self) -> None:
+        by_session: dict[int, list[ClientView]] = {}
+        for v in list(self.views.values()):
+            by_session.setdefault(v.session_id, []).append(v)
+        now = time.monotonic()
+        for sid, views in by_session.items():
+            frame = self._frame(sid)
+            if frame is None:
+                continue
+            for v in views:
+                with v.client.atomic():
+                    v.update(frame)
+                if v.dragging and now - v.last_force_sent >= 0.05:
+                    self._send_force(v, v.drag_force())
+            self.pushes += 1
+        # forget scenes nobody watches
+        for sid in [s for s in self.scenes if s not in by_session]:
+            self.scenes.pop(sid, None)
+            self._last_text.pop(sid, None)
+
+    def _send_force(self, view: ClientView, force: np.ndarray) -> None:
+        if self.send_hand_force is None:
+            return
+        view.last_force_sent = time.monotonic()
+        try:
+            self.send_hand_force(view.session_id, [float(x) for x in force], view.user_id)
+        except Exception as exc:  # noqa: BLE001 - a refused force (session ended) is not an error of the view
+            log.debug("3D view: hand force refused for session %s: %s", view.session_id, exc)
+
+
+# ------------------------------------------------------------------------------------------------ the app hook
+def _authorizer(app):
+    """(session_id, token) -> (user_id, config) when the token's user may see the session, else None."""
+    def authorize(session_id: int, token: str):
+        from fastapi import HTTPException  # noqa: PLC0415
+
+        from backend.api.patients import get_patient_for  # noqa: PLC0415
+        from backend.models import TrainingSession, User  # noqa: PLC0415
+        from backend.security import InvalidToken, decode_access_token  # noqa: PLC0415
+
+        try:
+            payload = decode_access_token(token, app.state.settings)
+        except InvalidToken:
+            return None
+        with app.state.sessionmaker() as db:
+            user = db.get(User, payload.user_id)
+            if user is None or not user.is_active:
+                return None
+            row = db.get(TrainingSession, session_id)
+            if row is None:
+                return None
+            try:
+                get_patient_for(db, user, row.patient_id)
+            except HTTPException:
+                return None
+            config = dict(row.config or {})
+            config.setdefault("device", row.device)
+            return user.id, config
+    return authorize
+
+
+def _frame_source(app):
+    def latest(session_id: int):
+        mgr = getattr(app.state, "session_manager", None)
+        live = mgr.live.get(session_id) if mgr is not None else None
+        return getattr(live, "last_frame", None) if live is not None else None
+    return latest
+
+
+def _hand_force_sender(app):
+    def send(session_id: int, force_n, user_id: int) -> None:
+        mgr = getattr(app.state, "session_manager", None)
+        if mgr is not None:
+            mgr.hand_force(session_id, force_n, user_id)
+    return send
+
+
+def _install_route(app, viewer: SessionViewer) -> None:
+    """`GET /api/v1/viewer` -> {"port": ..., "path": "/s/{session_id}/{token}"} while the viewer runs."""
+    from fastapi.responses import JSONResponse  # noqa: PLC0415
+    from fastapi.routing import APIRoute  # noqa: PLC0415
+
+    def viewer_info() -> JSONResponse:
+        return JSONResponse({"port": viewer.port, "path": "/s/{session_id}/{token}", "simulated": viewer.simulated})
+
+    route = APIRoute("/api/v1/viewer", viewer_info, methods=["GET"], include_in_schema=False)
+    # before the web app's catch-all route, which would answer 404 for /api/ paths
+    app.router.routes.insert(0, route)
+
+
+@asynccontextmanager
+async def lifespan(app):
+    """Run the 3D view beside the app when a viewer port is configured."""
+    settings = app.state.settings
+    port = viewer_port(settings)
+    if port is None:
+        yield
+        return
+    host = os.environ.get(VIEWER_HOST_ENV) or getattr(settings, "host", "127.0.0.1")
+    viewer = SessionViewer(host=host, port=port, frame_source=_frame_source(app), authorize=_authorizer(app),
+                           send_hand_force=_hand_force_sender(app),
+                           simulated=getattr(settings, "plant", "sim") == "sim")
+    try:
+        viewer.start()
+    except Exception as exc:  # noqa: BLE001 - the web app works without its 3D view
+        log.error("3D view not started on port %s: %s", port, exc)
+        yield
+        return
+    app.state.viewer = viewer
+    _install_route(app, viewer)
+    try:
+        yield
+    finally:
+        app.state.viewer = None
+        viewer.stop()
