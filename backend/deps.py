@@ -11,7 +11,7 @@ Imports config, db, models and security; never the routers.
 """
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
@@ -26,11 +26,14 @@ TOKEN_URL = "/api/v1/auth/token"
 oauth2_scheme = OAuth2PasswordBearer(tokenUrl=TOKEN_URL, auto_error=False)
 
 
-def get_settings_dep(request: Request) -> Settings:
+# The two below are `async` only so that FastAPI calls them on the event loop instead of hopping to a worker
+# thread: neither does I/O (a session connects lazily, in the route's thread; routes commit, which hands
+# the connection back, so close() has nothing left to release in the common case).
+async def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_db(request: Request) -> Iterator[Session]:
+async def get_db(request: Request) -> AsyncIterator[Session]:
     session = request.app.state.sessionmaker()
     try:
         yield session

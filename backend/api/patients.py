@@ -77,8 +77,11 @@ def list_patients(db: SessionDep, user: CurrentUser, q: Search = None, limit: Li
         pattern = "%" + q.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
         stmt = stmt.where(or_(Patient.name.ilike(pattern, escape="\\"),
                               Patient.record_number.ilike(pattern, escape="\\")))
-    total = db.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    rows = db.scalars(stmt.order_by(Patient.name, Patient.id).limit(limit).offset(offset)).all()
+    # One round trip for the page and the total (a window count); a second only for a page past the end.
+    result = db.execute(stmt.add_columns(func.count().over().label("total"))
+                        .order_by(Patient.name, Patient.id).limit(limit).offset(offset)).all()
+    rows = [r[0] for r in result]
+    total = result[0][1] if result else (db.scalar(select(func.count()).select_from(stmt.subquery())) or 0)
     audit.record(db, user, "patient.list", "patient", None, q=q, include_archived=include_archived,
                  offset=offset, ids=[p.id for p in rows])
     page = PatientsPublic(items=[PatientPublic.model_validate(p) for p in rows], total=total)

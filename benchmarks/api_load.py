@@ -1,0 +1,315 @@
+"""API load benchmark: a real server on PostgreSQL, 50 concurrent clients for 20 s listing and creating
+patients. Prints p50/p99 latency and throughput per request kind, and the peak RSS of the server.
+
+    .venv/bin/python -m benchmarks.api_load [--duration-s 20] [--clients 50] [--rate-rps 300]
+                                            [--workers 2] [--create-share 0.2] [--json]
+
+Each client is a loop of requests over its own keep-alive connection (httpx, asyncio). With `--rate-rps R`
+the clients together issue R requests per second on a fixed schedule (a client that falls behind sends at
+once, so an overloaded server shows as lost throughput and growing latency); `--rate-rps 0` sends as fast
+as the server answers (closed loop), which measures the ceiling. Latency is from sending the request to
+reading the whole response, measured in the load generator, which shares the machine's cores with the
+server and PostgreSQL.
+
+Target (issue 2): p99 under 50 ms at 300 requests/s or more on a 2-core machine.
+
+Not a test: it needs PostgreSQL on 127.0.0.1:5432 (`EXO_BENCH_PG_URL` overrides the server) and creates and
+drops its own database.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import numpy as np
+from sqlalchemy import create_engine, text
+from sqlalchemy.engine import make_url
+
+REPO = Path(__file__).resolve().parent.parent
+PG_ADMIN_URL = os.environ.get("EXO_BENCH_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres")
+USERNAME, PASSWORD = "bench", "bench-password-1"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _admin(sql: str) -> None:
+    eng = create_engine(PG_ADMIN_URL, isolation_level="AUTOCOMMIT")
+    with eng.connect() as conn:
+        conn.execute(text(sql))
+    eng.dispose()
+
+
+def _process_tree_rss_kib(pid: int) -> tuple[int, int]:
+    """(sum of VmRSS over the process and its descendants, largest VmHWM among them) in KiB."""
+    pids, frontier = {pid}, [pid]
+    while frontier:
+        p = frontier.pop()
+        try:
+            children = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        for c in map(int, children):
+            if c not in pids:
+                pids.add(c)
+                frontier.append(c)
+    total, hwm = 0, 0
+    for p in pids:
+        try:
+            status = Path(f"/proc/{p}/status").read_text()
+        except OSError:
+            continue
+        for line in status.splitlines():
+            if line.startswith("VmRSS:"):
+                total += int(line.split()[1])
+            elif line.startswith("VmHWM:"):
+                hwm = max(hwm, int(line.split()[1]))
+    return total, hwm
+
+
+def _process_tree_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of the process and its descendants (children still running)."""
+    pids, frontier = {pid}, [pid]
+    while frontier:
+        p = frontier.pop()
+        try:
+            children = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        for c in map(int, children):
+            if c not in pids:
+                pids.add(c)
+                frontier.append(c)
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for p in pids:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+    return total
+
+
+class RssSampler(threading.Thread):
+    def __init__(self, pid: int, period_s: float = 0.2):
+        super().__init__(daemon=True)
+        self.pid, self.period_s = pid, period_s
+        self.peak_total_kib = 0
+        self.peak_hwm_kib = 0
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            total, hwm = _process_tree_rss_kib(self.pid)
+            self.peak_total_kib = max(self.peak_total_kib, total)
+            self.peak_hwm_kib = max(self.peak_hwm_kib, hwm)
+            self._halt.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join()
+
+
+def _setup_database(url: str, n_patients: int) -> None:
+    from backend import db
+    from backend.models import Patient, User
+    from backend.security import hash_password
+
+    db.upgrade(url)
+    engine = db.make_engine(url)
+    with db.session_scope(db.make_sessionmaker(engine)) as s:
+        user = User(username=USERNAME, role="therapist", password_hash=hash_password(PASSWORD))
+        s.add(user)
+        s.flush()
+        rng = random.Random(0)
+        first = ["Wang", "Li", "Zhang", "Liu", "Chen", "Yang", "Huang", "Zhao", "Wu", "Zhou"]
+        for i in range(n_patients):
+            s.add(Patient(name=f"{rng.choice(first)} {i:04d}", record_number=f"SEED-{i:05d}",
+                          owner_id=user.id, upper_arm_length_mm=300.0 + rng.random() * 40,
+                          forearm_length_mm=240.0 + rng.random() * 40, body_mass_kg=50 + rng.random() * 40))
+    engine.dispose()
+
+
+def _start_server(url: str, port: int, workers: int) -> subprocess.Popen:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("EXO_")}
+    env.update({"EXO_DATABASE_URL": url, "EXO_ENVIRONMENT": "development",
+                "EXO_SECRET_KEY": "benchmark-secret-key-0123456789abcdef"})
+    return subprocess.Popen(
+        [str(REPO / ".venv/bin/exo"), "serve", "--host", "127.0.0.1", "--port", str(port), "--workers",
+         str(workers), "--log-level", "warning"],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _wait_healthy(base: str, proc: subprocess.Popen, timeout_s: float = 60) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise SystemExit(f"server exited: {proc.stderr.read().decode()[-2000:]}")
+        try:
+            if httpx.get(base + "/healthz", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    raise SystemExit("server did not become healthy")
+
+
+async def _client(idx: int, base: str, token: str, t_start: float, t_end: float, period_s: float,
+                  offset_s: float, create_share: float, results: list, errors: list) -> None:
+    rng = random.Random(idx)
+    headers = {"Authorization": f"Bearer {token}"}
+    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
+    async with httpx.AsyncClient(base_url=base, headers=headers, limits=limits, timeout=10) as http:
+        k = 0
+        next_t = t_start + offset_s
+        while True:
+            if period_s > 0:
+                delay = next_t - time.perf_counter()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                next_t += period_s
+            now = time.perf_counter()
+            if now >= t_end:
+                return
+            create = rng.random() < create_share
+            t0 = time.perf_counter()
+            try:
+                if create:
+                    r = await http.post("/api/v1/patients", json={
+                        "name": f"Load {idx}-{k}", "record_number": f"L-{idx}-{k}-{uuid.uuid4().hex[:6]}",
+                        "upper_arm_length_mm": 310.0, "forearm_length_mm": 260.0, "body_mass_kg": 70.0})
+                    ok = r.status_code == 201
+                else:
+                    params = {"limit": 20, "offset": rng.randrange(0, 180)}
+                    if rng.random() < 0.25:
+                        params = {"q": rng.choice(["wang", "li", "00", "zhao 01"]), "limit": 20}
+                    r = await http.get("/api/v1/patients", params=params)
+                    ok = r.status_code == 200
+                    r.json()
+            except httpx.HTTPError as exc:
+                ok, r = False, exc
+            t1 = time.perf_counter()
+            if ok:
+                results.append(("create" if create else "list", t0 - t_start, (t1 - t0) * 1000.0))
+            else:
+                errors.append(str(getattr(r, "status_code", r)))
+            k += 1
+
+
+def _summary(lat_ms: list[float], duration_s: float) -> dict:
+    if not lat_ms:
+        return {"n": 0}
+    a = np.asarray(lat_ms)
+    return {"n": int(a.size), "rps": round(a.size / duration_s, 1), "p50_ms": round(float(np.percentile(a, 50)), 2),
+            "p90_ms": round(float(np.percentile(a, 90)), 2), "p99_ms": round(float(np.percentile(a, 99)), 2),
+            "max_ms": round(float(a.max()), 2)}
+
+
+def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_share: float,
+        warmup_s: float = 2.0) -> dict:
+    name = f"exo_bench_{os.getpid()}_{uuid.uuid4().hex[:6]}"
+    _admin(f'CREATE DATABASE "{name}"')
+    url = make_url(PG_ADMIN_URL).set(database=name).render_as_string(hide_password=False)
+    proc = None
+    try:
+        _setup_database(url, n_patients=200)
+        port = _free_port()
+        base = f"http://127.0.0.1:{port}"
+        proc = _start_server(url, port, workers)
+        _wait_healthy(base, proc)
+        token = httpx.post(base + "/api/v1/auth/token",
+                           data={"username": USERNAME, "password": PASSWORD}).json()["access_token"]
+        sampler = RssSampler(proc.pid)
+        sampler.start()
+        period_s = clients / rate_rps if rate_rps > 0 else 0.0
+        results: list = []
+        errors: list = []
+
+        async def main():
+            t_start = time.perf_counter() + 0.2
+            t_end = t_start + warmup_s + duration_s
+            await asyncio.gather(*[
+                _client(i, base, token, t_start, t_end, period_s, period_s * i / clients, create_share,
+                        results, errors) for i in range(clients)])
+
+        cpu0, wall0 = _process_tree_cpu_s(proc.pid), time.perf_counter()
+        asyncio.run(main())
+        cpu_s, wall_s = _process_tree_cpu_s(proc.pid) - cpu0, time.perf_counter() - wall0
+        sampler.stop()
+        measured = [r for r in results if r[1] >= warmup_s]
+        out = {
+            "config": {"duration_s": duration_s, "clients": clients, "rate_rps": rate_rps or "max",
+                       "workers": workers, "create_share": create_share, "database": "postgresql",
+                       "cpus": os.cpu_count()},
+            "all": _summary([r[2] for r in measured], duration_s),
+            "list": _summary([r[2] for r in measured if r[0] == "list"], duration_s),
+            "create": _summary([r[2] for r in measured if r[0] == "create"], duration_s),
+            "errors": len(errors), "error_kinds": sorted(set(errors))[:5],
+            "server_cpu_ms_per_request": round(1000 * cpu_s / max(1, len(results)), 2),
+            "server_cpu_share": round(cpu_s / wall_s, 2),
+            "server_peak_rss_mb": round(sampler.peak_total_kib / 1024, 1),
+            "server_peak_rss_per_process_mb": round(sampler.peak_hwm_kib / 1024, 1),
+        }
+        p99 = out["all"].get("p99_ms", float("inf"))
+        rps = out["all"].get("rps", 0)
+        out["target_met"] = bool(p99 < 50.0 and rps >= 300.0)
+        return out
+    finally:
+        if proc is not None and proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+        _admin(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def _print(out: dict) -> None:
+    c = out["config"]
+    print(f"API load: {c['clients']} clients, {c['duration_s']:g} s, rate {c['rate_rps']} req/s, "
+          f"{c['workers']} worker(s), {int(c['create_share'] * 100)}% creates, PostgreSQL, {c['cpus']} CPUs")
+    print(f"{'kind':8} {'n':>7} {'req/s':>8} {'p50 ms':>8} {'p90 ms':>8} {'p99 ms':>8} {'max ms':>8}")
+    for kind in ("all", "list", "create"):
+        s = out[kind]
+        if s.get("n"):
+            print(f"{kind:8} {s['n']:>7} {s['rps']:>8} {s['p50_ms']:>8} {s['p90_ms']:>8} {s['p99_ms']:>8} "
+                  f"{s['max_ms']:>8}")
+    print(f"errors: {out['errors']} {out['error_kinds'] or ''}")
+    print(f"server CPU: {out['server_cpu_ms_per_request']} ms per request, {out['server_cpu_share']} cores busy")
+    print(f"server peak RSS: {out['server_peak_rss_mb']} MB total, {out['server_peak_rss_per_process_mb']} MB "
+          f"largest process")
+    print(f"target p99 < 50 ms at >= 300 req/s: {'met' if out['target_met'] else 'NOT met'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration-s", type=float, default=20.0)
+    ap.add_argument("--clients", type=int, default=50)
+    ap.add_argument("--rate-rps", type=float, default=300.0, help="total request rate; 0 = as fast as possible")
+    ap.add_argument("--workers", type=int, default=2, help="uvicorn worker processes")
+    ap.add_argument("--create-share", type=float, default=0.2, help="fraction of requests that create a patient")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    out = run(args.duration_s, args.clients, args.rate_rps, args.workers, args.create_share)
+    print(json.dumps(out, indent=2)) if args.json else _print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
