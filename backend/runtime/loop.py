@@ -141,9 +141,15 @@ class SessionLoop:
         with _Stage("sizing"):
             cls = resolve(f.sizing)
             self.sizing = cls.from_dict(spec.get("sizing")) if hasattr(cls, "from_dict") else cls(**(spec.get("sizing") or {}))
-        with _Stage("device"):
-            self.plant = resolve(f.make_plant)(spec["device"], sizing=self.sizing, seed=self.seed,
-                                               plant_overrides=spec.get("plant_overrides") or None)
+        overrides = spec.get("plant_overrides") or None
+        try:
+            with _Stage("device"):
+                self.plant = resolve(f.make_plant)(spec["device"], sizing=self.sizing, seed=self.seed,
+                                                   plant_overrides=overrides)
+        except SpecError as exc:
+            if overrides and ("override" in exc.message or any(k in exc.message for k in overrides)):
+                raise SpecError("plant", exc.message) from exc.__cause__
+            raise
         self.estop_pending_t_mono: float | None = None
         try:
             self.desc = self.plant.describe()
@@ -196,6 +202,7 @@ class SessionLoop:
         self.steps = 0
         self.t_s = 0.0               # session (plant) time of the next step, s
         self.ref_t_s = 0.0           # reference time: advances only while running
+        self.ref_steps = 0           # (times are step counts x dt, so they do not drift by rounding)
         self.settle_left = 0
         self.done = False
         self.hand_force = np.zeros(3)
@@ -446,9 +453,10 @@ class SessionLoop:
         self._record(obs, t, st, lateness_ms)
         self.steps += 1
         self.obs = new_obs
-        self.t_s = t + self.dt
+        self.t_s = self.steps * self.dt
         if running and self.state == "running":
-            self.ref_t_s += self.dt
+            self.ref_steps += 1
+            self.ref_t_s = self.ref_steps * self.dt
             if self.game is not None:
                 for e in self.game.step(self.ref_t_s, new_obs.x_ee):
                     self._game_event(e)

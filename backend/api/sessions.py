@@ -1,0 +1,579 @@
+"""`/api/v1/sessions`: live training sessions (create, run, tune, stop), their logs, and the live stream.
+
+- `POST /sessions` creates a session for a patient (device, mode, controller, trajectory, params,
+  virtual_patient, safety, game, ...: shaped like a scenario file); every part is built once to check it,
+  so a bad value is a 422 naming the field before anything runs. The device is sized from the patient record.
+- `POST /sessions/{id}/start|pause|resume|stop|estop`: the state machine
+  created -> running <-> paused -> stopped | estopped | faulted | interrupted; a transition the session's
+  state does not allow is a 409 saying why. `estop` answers with the measured latency from the request to
+  the safe command on the plant.
+- `PATCH /sessions/{id}/params`: live tuning (F_g, K1, K2, the mode's other gains, `mode` itself),
+  validated by the mode (422 naming the parameter and its range), applied at a step boundary without a jump,
+  logged as an event with who and when.
+- `GET /sessions/{id}/events`, `GET /sessions/{id}/samples?format=csv|json&t0_s&t1_s&decimate`,
+  `GET /patients/{id}/sessions`.
+- `WS /sessions/{id}/stream?token=...` (or the token as the first message `{"type": "auth", "token": ...}`):
+  frames at 50 Hz (q, q_d, end point, X0, raw and filtered tau_h, command asked and applied, safety and
+  game state, params), every event and state change; the client may send `{"type": "hand_force",
+  "force_n": [fx, fy, fz]}`, `{"type": "params", "params": {...}}`, `{"type": "estop"}` and
+  `{"type": "heartbeat"}`.
+
+Only the patient's therapist (or an admin) sees a session; anyone else gets 404. Any authenticated request
+about a session, and any message on its stream, counts as a heartbeat for its watchdog.
+
+Imports the runtime (`backend.runtime`), the models and the dependencies; the 1 kHz loop itself runs in
+the session processes, never on this event loop.
+"""
+from __future__ import annotations
+
+import asyncio
+import csv
+import datetime as dt
+import io
+import json
+import logging
+import math
+import os
+import time
+from contextlib import asynccontextmanager
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Body, HTTPException, Path, Query, Request, WebSocket, WebSocketDisconnect, status
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse, StreamingResponse
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy import func, select
+
+from backend.api.common import ERROR_RESPONSES, PatientId, field_error
+from backend.api.patients import get_patient_for
+from backend.db import session_scope
+from backend.deps import CurrentUser, SessionDep
+from backend.models import (CONTROLLER_CHOICES, DEVICE_CHOICES, MODE_CHOICES, SESSION_FINAL_STATES,
+                            SessionEvent, TrainingSession, User)
+from backend.runtime.loop import SpecError
+from backend.runtime.manager import CommandRefused, SessionManager
+from backend.runtime.samples import units_for
+from backend.runtime.spec import check_json, check_spec, default_sizing_ranges, make_spec
+from backend.runtime.store import append_event, load_samples, sample_count
+from backend.schemas.common import MAX_ID, ErrorResponse
+
+log = logging.getLogger("exorehab.sessions")
+
+router = APIRouter(tags=["sessions"], responses={
+    **ERROR_RESPONSES,
+    503: {"model": ErrorResponse, "description": "the session runtime cannot run or answer right now"},
+})
+
+SessionId = Annotated[int, Path(ge=1, le=MAX_ID, description="session id")]
+MAX_JSON_VALUES = 5_000_000          # samples x columns a JSON answer may hold (use decimate or csv beyond)
+WS_AUTH_TIMEOUT_S = 5.0
+#: Test and bench hook: a JSON object of `backend.runtime.loop.Factories` fields for the session processes.
+FACTORIES_ENV = "EXO_RUNTIME_FACTORIES"
+
+
+# ------------------------------------------------------------------------------------------------ schemas
+class SessionCreate(BaseModel):
+    """A new session. Tables are shaped like the scenario file's (DESIGN section 4)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    patient_id: int = Field(ge=1, le=MAX_ID)
+    device: Literal[DEVICE_CHOICES]  # type: ignore[valid-type]
+    mode: Literal[MODE_CHOICES]  # type: ignore[valid-type]
+    controller: Literal[CONTROLLER_CHOICES] | None = None  # type: ignore[valid-type]
+    trajectory: dict[str, Any] = Field(default_factory=dict, description="the [trajectory] table")
+    params: dict[str, Any] = Field(default_factory=dict, description="gains by the seeds' names")
+    virtual_patient: dict[str, Any] | None = Field(default=None, description="the [patient] table (simulation)")
+    plant: dict[str, Any] = Field(default_factory=dict, description="the [plant] table: model overrides")
+    safety: dict[str, Any] = Field(default_factory=dict,
+                                   description="supervisor limits, e.g. deviation_max_m (0.01-0.5, default 0.10)")
+    game: dict[str, Any] = Field(default_factory=dict, description="touch-the-ball settings, e.g. radius_m")
+    duration_s: float | None = Field(default=None, gt=0, le=4 * 3600, description="planned length; None: until stopped")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+
+class SessionPublic(BaseModel):
+    id: int
+    patient_id: int
+    therapist_id: int
+    device: str
+    mode: str
+    controller: str | None
+    state: str
+    config: dict[str, Any]
+    created_at: dt.datetime
+    started_at: dt.datetime | None
+    ended_at: dt.datetime | None
+    steps_run: int
+    fault_reason: str | None
+    metrics: dict[str, Any] | None = None
+    live: dict[str, Any] | None = Field(default=None, description="loop statistics while the session runs")
+    result: dict[str, Any] | None = Field(default=None, description="what the last command did (e.g. e-stop latency)")
+
+
+class SessionsPublic(BaseModel):
+    items: list[SessionPublic]
+    total: int
+
+
+class EventPublic(BaseModel):
+    seq: int
+    t_s: float | None
+    created_at: dt.datetime
+    kind: str
+    message: str
+    data: dict[str, Any]
+    user_id: int | None
+
+
+class EventsPublic(BaseModel):
+    items: list[EventPublic]
+    total: int
+
+
+class ParamsResult(BaseModel):
+    state: str
+    params: dict[str, Any]
+    params_version: int
+    mode: str | None = None
+
+
+# ------------------------------------------------------------------------------------------------ plumbing
+def _manager(request_or_ws) -> SessionManager:
+    mgr = getattr(request_or_ws.app.state, "session_manager", None)
+    if mgr is None:
+        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, detail="the session runtime is not running")
+    return mgr
+
+
+def _factories(app) -> dict | None:
+    f = getattr(app.state, "session_factories", None)
+    if f is None and os.environ.get(FACTORIES_ENV):
+        f = json.loads(os.environ[FACTORIES_ENV])
+    return f
+
+
+@asynccontextmanager
+async def lifespan(app):
+    """Mark sessions a previous server left running as interrupted; run and, at shutdown, end live ones."""
+    settings = app.state.settings
+    mgr = SessionManager(settings.database_url, app.state.sessionmaker, factories=_factories(app))
+    try:
+        await run_in_threadpool(mgr.mark_interrupted)
+    except Exception as exc:  # noqa: BLE001 - an unmigrated database must not keep the server from starting
+        log.error("could not check for interrupted sessions: %s", exc)
+    app.state.session_manager = mgr
+    try:
+        yield
+    finally:
+        await mgr.shutdown()
+        app.state.session_manager = None
+
+
+def _get_session(db, user: User, session_id: int) -> TrainingSession:
+    row = db.get(TrainingSession, session_id)
+    if row is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"session {session_id} not found")
+    try:
+        get_patient_for(db, user, row.patient_id)
+    except HTTPException:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"session {session_id} not found") from None
+    return row
+
+
+def _public(row: TrainingSession, mgr: SessionManager | None, result: dict | None = None) -> SessionPublic:
+    live = mgr.live_info(row.id) if mgr is not None else None
+    state = row.state
+    if live is not None and mgr.is_live(row.id) and live.get("state") not in (None, "starting"):
+        state = live["state"]        # the loop's state is fresher than the row it writes asynchronously
+    if result and result.get("state"):
+        state = result["state"]
+    return SessionPublic(id=row.id, patient_id=row.patient_id, therapist_id=row.therapist_id, device=row.device,
+                         mode=row.mode, controller=row.controller, state=state, config=row.config or {},
+                         created_at=row.created_at, started_at=row.started_at, ended_at=row.ended_at,
+                         steps_run=row.steps_run, fault_reason=row.fault_reason, metrics=row.metrics,
+                         live=live, result=result)
+
+
+def _refused(exc: CommandRefused) -> HTTPException:
+    if exc.status == 422:
+        loc = ("body", exc.field) if exc.field else ("body",)
+        return field_error(loc, exc.detail)
+    return HTTPException(exc.status, detail=exc.detail)
+
+
+# ------------------------------------------------------------------------------------------------ routes
+@router.post("/sessions", status_code=status.HTTP_201_CREATED, response_model=SessionPublic)
+async def create_session(body: SessionCreate, request: Request, user: CurrentUser) -> SessionPublic:
+    """Create a session for one of your patients; every part is checked before it is stored."""
+    app = request.app
+    factories = _factories(app)
+
+    def prepare():
+        with app.state.sessionmaker() as db:
+            patient = get_patient_for(db, user, body.patient_id)
+            if patient.archived:
+                raise field_error(("body", "patient_id"), f"patient {body.patient_id} is archived")
+            try:
+                spec = make_spec(body.model_dump(), patient=patient,
+                                 heartbeat_timeout_s=app.state.settings.heartbeat_timeout_s,
+                                 sizing_ranges=default_sizing_ranges(factories))
+                facts = check_spec(spec, factories)
+            except SpecError as exc:
+                raise field_error(("body", *exc.field.split(".")), exc.message) from None
+            except ImportError as exc:
+                log.error("session parts unavailable: %s", exc)
+                raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
+                                    detail=f"this server cannot run sessions: {exc}") from None
+            spec["facts"] = {k: facts[k] for k in ("dof", "joint_names", "actuator_kind")}
+            row = TrainingSession(patient_id=patient.id, therapist_id=user.id, device=body.device, mode=body.mode,
+                                  controller=body.controller, config=spec, state="created")
+            db.add(row)
+            db.flush()
+            append_event(db, row.id, {"t_s": None, "kind": "state.created", "message": "session created",
+                                      "data": {"spec": spec}, "user_id": user.id})
+            db.commit()
+            db.refresh(row)
+            return row
+
+    row = await run_in_threadpool(prepare)
+    return _public(row, getattr(app.state, "session_manager", None))
+
+
+@router.get("/sessions/{session_id}", response_model=SessionPublic)
+def read_session(session_id: SessionId, request: Request, db: SessionDep, user: CurrentUser) -> SessionPublic:
+    """A session: its configuration, state and (while it runs) loop statistics."""
+    row = _get_session(db, user, session_id)
+    mgr = getattr(request.app.state, "session_manager", None)
+    if mgr is not None:
+        mgr.heartbeat(session_id)
+    return _public(row, mgr)
+
+
+async def _owned(request: Request, user: User, session_id: int) -> TrainingSession:
+    app = request.app
+
+    def get():
+        with app.state.sessionmaker() as db:
+            return _get_session(db, user, session_id)
+    return await run_in_threadpool(get)
+
+
+async def _reload(request: Request, session_id: int) -> TrainingSession:
+    def get():
+        with request.app.state.sessionmaker() as db:
+            return db.get(TrainingSession, session_id)
+    return await run_in_threadpool(get)
+
+
+@router.post("/sessions/{session_id}/start", response_model=SessionPublic)
+async def start_session(session_id: SessionId, request: Request, user: CurrentUser) -> SessionPublic:
+    """Start a created session: its loop runs at 1 kHz in its own process."""
+    row = await _owned(request, user, session_id)
+    mgr = _manager(request)
+    if row.state != "created" or mgr.is_live(session_id):
+        state = mgr.live_info(session_id)["state"] if mgr.is_live(session_id) else row.state
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            detail=f"session {session_id} is {state}: only a created session can start")
+    try:
+        info = await mgr.start(session_id, row.config, user.id)
+    except CommandRefused as exc:
+        raise _refused(exc) from None
+    row = await _reload(request, session_id)
+    return _public(row, mgr, {"state": info.get("state"), "pid": info.get("pid")})
+
+
+async def _command(request: Request, user: User, session_id: int, op: str, t_mono: float | None = None,
+                   **payload) -> SessionPublic:
+    row = await _owned(request, user, session_id)
+    mgr = _manager(request)
+    if not mgr.is_live(session_id):
+        verb = {"pause": "paused", "resume": "resumed", "stop": "stopped", "estop": "e-stopped"}.get(op, op)
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            detail=f"session {session_id} is {row.state}: it is not live, so it cannot be {verb}")
+    mgr.heartbeat(session_id)
+    try:
+        result = await mgr.command(session_id, op, user.id, t_mono=t_mono, **payload)
+    except CommandRefused as exc:
+        raise _refused(exc) from None
+    row = await _reload(request, session_id)
+    return _public(row, mgr, result)
+
+
+@router.post("/sessions/{session_id}/pause", response_model=SessionPublic)
+async def pause_session(session_id: SessionId, request: Request, user: CurrentUser) -> SessionPublic:
+    """Pause a running session: the plant goes to its safe state, the reference clock stops."""
+    return await _command(request, user, session_id, "pause")
+
+
+@router.post("/sessions/{session_id}/resume", response_model=SessionPublic)
+async def resume_session(session_id: SessionId, request: Request, user: CurrentUser) -> SessionPublic:
+    """Resume a paused session (the command blends in from the safe state)."""
+    return await _command(request, user, session_id, "resume")
+
+
+@router.post("/sessions/{session_id}/stop", response_model=SessionPublic)
+async def stop_session(session_id: SessionId, request: Request, user: CurrentUser) -> SessionPublic:
+    """End a running or paused session normally."""
+    return await _command(request, user, session_id, "stop")
+
+
+@router.post("/sessions/{session_id}/estop", response_model=SessionPublic)
+async def estop_session(session_id: SessionId, request: Request, user: CurrentUser) -> SessionPublic:
+    """Emergency stop: the safe command at the next step; `result.latency_ms` is request -> safe command."""
+    t_mono = time.monotonic()
+    return await _command(request, user, session_id, "estop", t_mono=t_mono, cause=f"e-stop by user {user.id}")
+
+
+@router.patch("/sessions/{session_id}/params", response_model=ParamsResult)
+async def patch_params(session_id: SessionId, request: Request, user: CurrentUser,
+                       params: Annotated[dict[str, Any], Body(description="parameters by name; `mode` switches mode")]
+                       ) -> ParamsResult:
+    """Tune a live session: F_g (vector, N), K1, K2, the mode's other gains, or `mode` itself."""
+    if not params:
+        raise field_error(("body",), "give at least one parameter")
+    try:
+        check_json(params, "params")
+    except SpecError as exc:
+        raise field_error(("body", *exc.field.split(".")[1:]), exc.message) from None
+    if "mode" in params and params["mode"] not in MODE_CHOICES:
+        raise field_error(("body", "mode"), f"mode must be one of {list(MODE_CHOICES)}")
+    if "controller" in params and params["controller"] not in (*CONTROLLER_CHOICES, None):
+        raise field_error(("body", "controller"), f"controller must be one of {list(CONTROLLER_CHOICES)}")
+    out = await _command(request, user, session_id, "params", params=params)
+    r = out.result or {}
+    return ParamsResult(state=r.get("state", out.state), params=r.get("params", {}),
+                        params_version=r.get("params_version", 0), mode=r.get("mode"))
+
+
+@router.get("/sessions/{session_id}/events", response_model=EventsPublic)
+def list_events(session_id: SessionId, request: Request, db: SessionDep, user: CurrentUser,
+                limit: Annotated[int, Query(ge=1, le=5000)] = 500,
+                offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
+                kind: Annotated[str | None, Query(max_length=64, pattern=r"^[a-z_.]*$",
+                                                  description="kind prefix, e.g. safety. or game.touch")] = None
+                ) -> EventsPublic:
+    """The session's events in order (state changes, tuning with who and when, safety, game)."""
+    _get_session(db, user, session_id)
+    mgr = getattr(request.app.state, "session_manager", None)
+    if mgr is not None:
+        mgr.heartbeat(session_id)
+    stmt = select(SessionEvent).where(SessionEvent.session_id == session_id)
+    if kind:
+        stmt = stmt.where(SessionEvent.kind.startswith(kind, autoescape=True))
+    total = db.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+    rows = db.scalars(stmt.order_by(SessionEvent.seq).limit(limit).offset(offset)).all()
+    return EventsPublic(items=[EventPublic(seq=e.seq, t_s=e.t_s, created_at=e.created_at, kind=e.kind,
+                                           message=e.message, data=e.data or {}, user_id=e.user_id) for e in rows],
+                        total=total)
+
+
+FiniteFloat = Annotated[float, Query(allow_inf_nan=False, ge=-1e9, le=1e9)]
+
+
+@router.get("/sessions/{session_id}/samples", responses={200: {"content": {"text/csv": {}}}})
+def get_samples(session_id: SessionId, request: Request, db: SessionDep, user: CurrentUser,
+                format: Annotated[Literal["csv", "json"], Query(description="csv (units in the header) or json")] = "csv",
+                t0_s: FiniteFloat | None = None, t1_s: FiniteFloat | None = None,
+                decimate: Annotated[int, Query(ge=1, le=100_000, description="keep every n-th sample")] = 1):
+    """Full-rate samples of the session (one row per control step), optionally windowed and decimated."""
+    row = _get_session(db, user, session_id)
+    mgr = getattr(request.app.state, "session_manager", None)
+    if mgr is not None:
+        mgr.heartbeat(session_id)
+    if t0_s is not None and t1_s is not None and t1_s < t0_s:
+        raise field_error(("query", "t1_s"), "t1_s must not be before t0_s")
+    kind = (row.config or {}).get("facts", {}).get("actuator_kind", "valve_voltage")
+    if format == "json":
+        n_est = sample_count(db, session_id) // decimate + 1
+        columns, rows = load_samples(db, session_id, t0_s, t1_s, decimate)
+        if rows.size > MAX_JSON_VALUES:
+            raise field_error(("query", "decimate"),
+                              f"{rows.shape[0]} samples x {rows.shape[1]} columns is too much for one JSON answer: "
+                              "raise decimate, narrow t0_s/t1_s, or ask for csv")
+        del n_est
+        data = {c: [None if not math.isfinite(v) else v for v in rows[:, i].tolist()] for i, c in enumerate(columns)}
+        return JSONResponse({"session_id": session_id, "columns": columns, "units": units_for(columns, kind),
+                             "n": int(rows.shape[0]), "decimate": decimate, "data": data})
+    columns, rows = load_samples(db, session_id, t0_s, t1_s, decimate)
+    units = units_for(columns, kind)
+
+    def generate():
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow([f"{c} [{units[c]}]" for c in columns])
+        for start in range(0, rows.shape[0], 2000):
+            for r in rows[start:start + 2000].tolist():
+                w.writerow(["" if not math.isfinite(v) else repr(v) for v in r])
+            yield buf.getvalue()
+            buf.seek(0)
+            buf.truncate()
+        if buf.tell():
+            yield buf.getvalue()
+
+    return StreamingResponse(generate(), media_type="text/csv",
+                             headers={"Content-Disposition": f'attachment; filename="session-{session_id}.csv"'})
+
+
+@router.get("/patients/{patient_id}/sessions", response_model=SessionsPublic)
+def list_patient_sessions(patient_id: PatientId, request: Request, db: SessionDep, user: CurrentUser,
+                          limit: Annotated[int, Query(ge=1, le=200)] = 50,
+                          offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0) -> SessionsPublic:
+    """A patient's sessions, newest first."""
+    get_patient_for(db, user, patient_id)
+    stmt = select(TrainingSession).where(TrainingSession.patient_id == patient_id)
+    total = db.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+    rows = db.scalars(stmt.order_by(TrainingSession.created_at.desc(), TrainingSession.id.desc())
+                      .limit(limit).offset(offset)).all()
+    mgr = getattr(request.app.state, "session_manager", None)
+    return SessionsPublic(items=[_public(r, mgr) for r in rows], total=total)
+
+
+# ------------------------------------------------------------------------------------------------ stream
+async def _ws_user(ws: WebSocket) -> User | None:
+    """The user of the token in the query or in the first message; None (socket closed) when invalid."""
+    from backend.security import InvalidToken, decode_access_token  # noqa: PLC0415
+
+    token = ws.query_params.get("token")
+    if not token:
+        try:
+            first = await asyncio.wait_for(ws.receive_text(), WS_AUTH_TIMEOUT_S)
+            msg = json.loads(first)
+            token = msg.get("token") if isinstance(msg, dict) and msg.get("type") in ("auth", None) else None
+        except (asyncio.TimeoutError, ValueError, TypeError, KeyError):
+            token = None
+        except WebSocketDisconnect:
+            return None
+    if not isinstance(token, str) or not token:
+        await ws.send_json({"type": "error", "status": 401, "detail": "not authenticated"})
+        await ws.close(code=4401)
+        return None
+    try:
+        payload = decode_access_token(token, ws.app.state.settings)
+    except InvalidToken as exc:
+        await ws.send_json({"type": "error", "status": 401, "detail": str(exc)})
+        await ws.close(code=4401)
+        return None
+
+    def get():
+        with ws.app.state.sessionmaker() as db:
+            u = db.get(User, payload.user_id)
+            if u is not None:
+                db.expunge(u)
+            return u
+    user = await run_in_threadpool(get)
+    if user is None or not user.is_active:
+        await ws.send_json({"type": "error", "status": 401, "detail": "user unknown or inactive"})
+        await ws.close(code=4401)
+        return None
+    return user
+
+
+@router.websocket("/sessions/{session_id}/stream")
+async def stream(ws: WebSocket, session_id: int) -> None:
+    """Live frames and events of a session; hand force, tuning, e-stop and heartbeats from the client."""
+    await ws.accept()
+    if not 1 <= session_id <= MAX_ID:
+        await ws.send_json({"type": "error", "status": 404, "detail": f"session {session_id} not found"})
+        await ws.close(code=4404)
+        return
+    user = await _ws_user(ws)
+    if user is None:
+        return
+
+    def get():
+        with ws.app.state.sessionmaker() as db:
+            return _get_session(db, user, session_id)
+    try:
+        row = await run_in_threadpool(get)
+    except HTTPException as exc:
+        await ws.send_json({"type": "error", "status": exc.status_code, "detail": exc.detail})
+        await ws.close(code=4404)
+        return
+    mgr = getattr(ws.app.state, "session_manager", None)
+    if mgr is None:
+        await ws.close(code=1011)
+        return
+    sub = mgr.subscribe(session_id)
+    await ws.send_json({"type": "hello", "session": json.loads(_public(row, mgr).model_dump_json())})
+    if sub is None:
+        await ws.send_json({"type": "end", "state": row.state})
+        await ws.close()
+        return
+    mgr.heartbeat(session_id)
+
+    async def sender():
+        while True:
+            items = await sub.next(timeout_s=1.0)
+            for it in items:
+                if isinstance(it, str):
+                    await ws.send_text(it)
+                else:
+                    await ws.send_json(it)
+                    if it.get("type") == "end":
+                        return
+            if sub.closed and not items:
+                await ws.send_json({"type": "end", "state": "ended"})
+                return
+
+    async def receiver():
+        while True:
+            text = await ws.receive_text()
+            mgr.heartbeat(session_id)
+            try:
+                msg = json.loads(text)
+            except ValueError:
+                await ws.send_json({"type": "error", "status": 422, "detail": "messages must be JSON objects"})
+                continue
+            if not isinstance(msg, dict):
+                await ws.send_json({"type": "error", "status": 422, "detail": "messages must be JSON objects"})
+                continue
+            typ = msg.get("type")
+            try:
+                if typ in ("heartbeat", "ping", "auth"):
+                    if typ == "ping":
+                        await ws.send_json({"type": "pong", "t_mono": time.monotonic()})
+                elif typ == "hand_force":
+                    mgr.hand_force(session_id, msg.get("force_n"), user.id)
+                elif typ == "params":
+                    params = msg.get("params")
+                    if params is None:
+                        params = {k: v for k, v in msg.items() if k not in ("type", "id")}
+                    if not isinstance(params, dict) or not params:
+                        raise CommandRefused(422, "params must be a non-empty object", "params")
+                    try:
+                        check_json(params, "params")
+                    except SpecError as exc:
+                        raise CommandRefused(422, exc.message, exc.field) from None
+                    res = await mgr.command(session_id, "params", user.id, params=params)
+                    await ws.send_json({"type": "ack", "id": msg.get("id"), "op": "params", **res})
+                elif typ in ("estop", "pause", "resume", "stop"):
+                    t_mono = time.monotonic()
+                    res = await mgr.command(session_id, typ, user.id, t_mono=t_mono,
+                                            **({"cause": f"e-stop by user {user.id} (stream)"} if typ == "estop" else {}))
+                    await ws.send_json({"type": "ack", "id": msg.get("id"), "op": typ, **res})
+                else:
+                    raise CommandRefused(422, f"unknown message type {typ!r}; expected hand_force, params, estop, "
+                                              "pause, resume, stop, heartbeat or ping", "type")
+            except CommandRefused as exc:
+                await ws.send_json({"type": "error", "id": msg.get("id"), "status": exc.status, "detail": exc.detail,
+                                    "field": exc.field})
+
+    tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
+    try:
+        done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        for t in pending:
+            t.cancel()
+        for t in done:
+            exc = t.exception()
+            if exc is not None and not isinstance(exc, (WebSocketDisconnect, RuntimeError)):
+                log.info("stream of session %s ended: %s", session_id, exc)
+    finally:
+        mgr.unsubscribe(session_id, sub)
+        try:
+            await ws.close()
+        except RuntimeError:
+            pass
+
+
+__all__ = ["router", "lifespan", "SESSION_FINAL_STATES", "session_scope"]

@@ -1,0 +1,249 @@
+"""Live sessions through the API and the stream, on SQLite and PostgreSQL: a real session process per
+session (the pam3 simulation at 1 kHz), the test PD mode (tests.runtime.fakes)."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from tests.runtime.conftest import PASSIVE_BODY, wait_for
+
+API = "/api/v1"
+
+
+def create(client, headers, patient_id, **overrides):
+    body = {**PASSIVE_BODY, "patient_id": patient_id, **overrides}
+    r = client.post(f"{API}/sessions", json=body, headers=headers)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def token(headers):
+    return headers["Authorization"].split(" ", 1)[1]
+
+
+def events(client, headers, sid, kind=None):
+    r = client.get(f"{API}/sessions/{sid}/events", params={"kind": kind} if kind else None, headers=headers)
+    assert r.status_code == 200, r.text
+    return r.json()["items"]
+
+
+def next_frame(ws, pred=lambda f: True, max_msgs=2000):
+    for _ in range(max_msgs):
+        m = ws.receive_json()
+        if m.get("type") == "frame" and pred(m):
+            return m
+    raise AssertionError("no matching frame")
+
+
+def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_record(
+        live_client, therapist_headers, make_patient, app):
+    c, h = live_client, therapist_headers
+    patient = make_patient(h, body_mass_kg=82.0, upper_arm_length_mm=330.0)
+    s = create(c, h, patient["id"])
+    sid = s["id"]
+    assert s["state"] == "created" and s["config"]["sizing"]["body_mass_kg"] == 82.0
+    assert s["config"]["sizing"]["upper_arm_length_mm"] == 330.0
+    assert c.post(f"{API}/sessions/{sid}/pause", headers=h).status_code == 409
+
+    r = c.post(f"{API}/sessions/{sid}/start", headers=h)
+    assert r.status_code == 200, r.text
+    assert r.json()["state"] == "running"
+    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 409
+
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream?token={token(h)}") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        f1 = next_frame(ws)
+        for key in ("q_rad", "q_d_rad", "x_ee_m", "x0_m", "tau_h_nm", "tau_h_f_nm", "u_cmd", "u_applied",
+                    "safety", "game", "params"):
+            assert key in f1, key
+        # stream rate: frames advance 20 ms of loop time each (50 Hz)
+        f2 = next_frame(ws)
+        f3 = next_frame(ws)
+        assert f3["t_s"] - f2["t_s"] == pytest.approx(0.02, abs=0.0015)
+
+        # tune mid-run: the change is in the stream within 100 ms of the request, and in the events
+        t_req = time.monotonic()
+        r = c.patch(f"{API}/sessions/{sid}/params", json={"kp": 4.5}, headers=h)
+        rtt = time.monotonic() - t_req
+        assert r.status_code == 200, r.text
+        assert r.json()["params"]["kp"] == 4.5 and r.json()["params_version"] == 1
+        tuned = next_frame(ws, lambda f: f["params_version"] >= 1)
+        applied = [e for e in events(c, h, sid, "params.") if e["kind"] == "params.changed"][0]
+        first_new_frame_after_apply_s = tuned["t_s"] - applied["t_s"]
+        assert tuned["params"]["kp"] == 4.5
+        assert rtt + first_new_frame_after_apply_s < 0.1, (rtt, first_new_frame_after_apply_s)
+        assert applied["user_id"] is not None and applied["data"]["changed"]["kp"]["to"] == 4.5
+
+        # a bad value is refused, naming the parameter and its range
+        r = c.patch(f"{API}/sessions/{sid}/params", json={"kp": 1e6}, headers=h)
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"][-1] == "kp"
+        assert "500" in r.json()["detail"][0]["msg"]
+
+    r = c.post(f"{API}/sessions/{sid}/pause", headers=h)
+    assert r.status_code == 200 and r.json()["state"] == "paused"
+    r = c.post(f"{API}/sessions/{sid}/pause", headers=h)
+    assert r.status_code == 409 and "only a running session" in r.json()["detail"]
+    time.sleep(0.2)
+    assert c.post(f"{API}/sessions/{sid}/resume", headers=h).json()["state"] == "running"
+    time.sleep(0.3)
+    r = c.post(f"{API}/sessions/{sid}/stop", headers=h)
+    assert r.status_code == 200 and r.json()["state"] == "stopped"
+
+    mgr = app.state.session_manager
+    wait_for(lambda: not mgr.is_live(sid), what="the session process to end")
+    final = mgr.finished[sid]["final"]
+    row = c.get(f"{API}/sessions/{sid}", headers=h).json()
+    assert row["state"] == "stopped" and row["ended_at"] is not None and row["fault_reason"] is None
+    # samples on record equal the steps run, to the sample
+    samples = c.get(f"{API}/sessions/{sid}/samples", params={"format": "json"}, headers=h).json()
+    assert final["flushed"] and final["steps"] == row["steps_run"] == samples["n"] > 500
+    t = samples["data"]["t_s"]
+    assert t[0] == 0.0 and max(b - a for a, b in zip(t, t[1:])) == pytest.approx(0.001)
+    states = samples["data"]["state"]
+    assert 1 in states and states[-1] != 1                     # paused rows are there, tagged
+
+    kinds = [e["kind"] for e in events(c, h, sid)]
+    for k in ("state.created", "state.running", "params.changed", "state.paused", "state.stopped",
+              "game.spawn", "runtime.stats"):
+        assert k in kinds, k
+    assert kinds.index("state.paused") < kinds.index("state.stopped")
+
+    # CSV carries units in the header; windows and decimation
+    csv = c.get(f"{API}/sessions/{sid}/samples", params={"format": "csv", "t0_s": 0.1, "t1_s": 0.2,
+                                                          "decimate": 10}, headers=h)
+    lines = csv.text.strip().splitlines()
+    assert csv.headers["content-type"].startswith("text/csv")
+    assert lines[0].startswith("t_s [s],") and "q_0 [rad]" in lines[0] and "u_applied_0 [V]" in lines[0]
+    assert len(lines) == 1 + 11
+    assert c.get(f"{API}/sessions/{sid}/samples", params={"t0_s": 2, "t1_s": 1}, headers=h).status_code == 422
+
+    listed = c.get(f"{API}/patients/{patient['id']}/sessions", headers=h).json()
+    assert listed["total"] == 1 and listed["items"][0]["id"] == sid
+
+
+def test_estop_reaches_the_plant_within_20_ms_and_latches(live_client, therapist_headers, make_patient, app):
+    c, h = live_client, therapist_headers
+    sid = create(c, h, make_patient(h)["id"])["id"]
+    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
+    time.sleep(0.3)
+    r = c.post(f"{API}/sessions/{sid}/estop", headers=h)
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["state"] == "estopped"
+    assert 0 < body["result"]["latency_ms"] < 20.0, body["result"]
+    assert c.post(f"{API}/sessions/{sid}/resume", headers=h).status_code == 409
+    wait_for(lambda: not app.state.session_manager.is_live(sid), what="the session to end")
+    ev = events(c, h, sid, "safety.estop")
+    assert [e["kind"] for e in ev] == ["safety.estop", "safety.estop_applied"]
+    assert ev[1]["data"]["applied"] == [0.0, 0.0, 0.0]
+    row = c.get(f"{API}/sessions/{sid}", headers=h).json()
+    assert row["state"] == "estopped" and "e-stop" in row["fault_reason"]
+    for op in ("start", "pause", "stop", "estop"):
+        assert c.post(f"{API}/sessions/{sid}/{op}", headers=h).status_code == 409
+
+
+def test_watchdog_pauses_a_silent_session(live_client, therapist_headers, make_patient, app):
+    c, h = live_client, therapist_headers
+    sid = create(c, h, make_patient(h)["id"], safety={"heartbeat_timeout_s": 0.4})["id"]
+    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
+    mgr = app.state.session_manager
+    wait_for(lambda: mgr.live_info(sid)["state"] == "paused", timeout_s=5, what="the watchdog pause")
+    ev = events(c, h, sid, "safety.watchdog")
+    assert ev and "no heartbeat" in ev[0]["message"]
+    assert c.post(f"{API}/sessions/{sid}/stop", headers=h).json()["state"] == "stopped"
+
+
+def test_stream_auth_messages_and_hand_force(live_client, therapist_headers, other_therapist_headers,
+                                             make_patient, app):
+    c, h = live_client, therapist_headers
+    sid = create(c, h, make_patient(h)["id"])["id"]
+    # not live yet: hello, then end
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream?token={token(h)}") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        assert ws.receive_json() == {"type": "end", "state": "created"}
+    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream") as ws:          # no token at all
+        ws.send_text("hello?")
+        m = ws.receive_json()
+        assert m["type"] == "error" and m["status"] == 401
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream?token=garbage") as ws:
+        assert ws.receive_json()["status"] == 401
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream") as ws:          # another therapist's session
+        ws.send_json({"type": "auth", "token": token(other_therapist_headers)})
+        assert ws.receive_json()["status"] == 404
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream") as ws:          # token as the first message
+        ws.send_json({"type": "auth", "token": token(h)})
+        assert ws.receive_json()["type"] == "hello"
+        for bad in ("not json", "[1, 2]", '{"type": "fly"}', '{"type": "hand_force", "force_n": [1, 2]}',
+                    '{"type": "hand_force", "force_n": [1e9, 0, 0]}', '{"type": "params", "params": {"kp": -5}}',
+                    '{"type": "params"}'):
+            ws.send_text(bad)
+            m = ws.receive_json()
+            while m.get("type") != "error":
+                m = ws.receive_json()
+            assert m["status"] == 422, (bad, m)
+        ws.send_json({"type": "hand_force", "force_n": [0.0, 0.0, 10.0]})
+        f = next_frame(ws, lambda f: f["hand_force_n"] == [0.0, 0.0, 10.0])
+        assert f["state"] == "running"
+        ws.send_json({"type": "params", "params": {"kd": 0.1}, "id": 7})
+        m = ws.receive_json()
+        while m.get("type") != "ack":
+            m = ws.receive_json()
+        assert m["id"] == 7 and m["params"]["kd"] == 0.1
+        ws.send_json({"type": "estop"})
+        m = ws.receive_json()
+        while m.get("type") != "ack":
+            m = ws.receive_json()
+        assert m["state"] == "estopped" and m["latency_ms"] < 20
+    wait_for(lambda: not app.state.session_manager.is_live(sid), what="the session to end")
+    kinds = [e["kind"] for e in events(c, h, sid)]
+    assert "hand_force.start" in kinds and "safety.estop" in kinds
+
+
+def test_create_rejects_bad_input_naming_the_field(live_client, therapist_headers, make_patient):
+    c, h = live_client, therapist_headers
+    pid = make_patient(h)["id"]
+    cases = [
+        ({"device": "pam9"}, "device"),
+        ({"mode": "dance"}, "mode"),
+        ({"trajectory": {"kind": "spiral"}}, "trajectory"),
+        ({"trajectory": {"kind": "sine", "amplitude_deg": 80, "offset_deg": 20}}, "trajectory"),
+        ({"params": {"kp": "high"}}, "params"),
+        ({"safety": {"deviation_max_m": 3.0}}, "safety"),
+        ({"game": {"radius_m": -1}}, "game"),
+        ({"plant": {"warp": 9}}, "plant"),
+        ({"duration_s": -1}, "duration_s"),
+        ({"colour": "blue"}, "colour"),
+        ({"patient_id": 0}, "patient_id"),
+    ]
+    for override, field in cases:
+        r = c.post(f"{API}/sessions", json={**PASSIVE_BODY, "patient_id": pid, **override}, headers=h)
+        assert r.status_code == 422, (override, r.text)
+        assert field in r.json()["detail"][0]["loc"], (override, r.json())
+    # NaN smuggled into a free-form table
+    r = c.post(f"{API}/sessions", content=b'{"patient_id": %d, "device": "pam3", "mode": "passive", '
+                                          b'"params": {"kp": NaN}}' % pid,
+               headers={**h, "Content-Type": "application/json"})
+    assert r.status_code == 422
+
+
+def test_sessions_of_other_therapists_are_404(live_client, therapist_headers, other_therapist_headers,
+                                              make_patient):
+    c, h, o = live_client, therapist_headers, other_therapist_headers
+    pid = make_patient(h)["id"]
+    r = c.post(f"{API}/sessions", json={**PASSIVE_BODY, "patient_id": pid}, headers=o)
+    assert r.status_code == 404
+    sid = create(c, h, pid)["id"]
+    assert c.get(f"{API}/sessions/{sid}", headers=o).status_code == 404
+    assert c.get(f"{API}/sessions/{sid}/events", headers=o).status_code == 404
+    assert c.get(f"{API}/sessions/{sid}/samples", headers=o).status_code == 404
+    assert c.get(f"{API}/patients/{pid}/sessions", headers=o).status_code == 404
+    for op in ("start", "pause", "resume", "stop", "estop"):
+        assert c.post(f"{API}/sessions/{sid}/{op}", headers=o).status_code == 404
+    assert c.patch(f"{API}/sessions/{sid}/params", json={"kp": 1}, headers=o).status_code == 404
+    assert c.get(f"{API}/sessions/999999", headers=h).status_code == 404
+    assert c.get(f"{API}/sessions/{sid}").status_code == 401
+    assert c.patch(f"{API}/sessions/{sid}/params", json={"kp": 1}, headers=h).status_code == 409
+    assert c.patch(f"{API}/sessions/{sid}/params", json=[1, 2], headers=h).status_code == 422
+    assert c.patch(f"{API}/sessions/{sid}/params", json={}, headers=h).status_code == 422
