@@ -153,11 +153,21 @@ def _factories(app) -> dict | None:
     return f
 
 
+def _metrics_hook(app):
+    """Store a session's outcome metrics once its log is complete (`backend.outcomes_api.store_metrics`)."""
+    try:
+        from backend.outcomes_api import store_metrics  # noqa: PLC0415 - optional part
+    except ImportError:
+        return None
+    return lambda session_id: store_metrics(app.state.sessionmaker, session_id)
+
+
 @asynccontextmanager
 async def lifespan(app):
     """Mark sessions a previous server left running as interrupted; run and, at shutdown, end live ones."""
     settings = app.state.settings
-    mgr = SessionManager(settings.database_url, app.state.sessionmaker, factories=_factories(app))
+    mgr = SessionManager(settings.database_url, app.state.sessionmaker, factories=_factories(app),
+                         on_end=_metrics_hook(app))
     try:
         await run_in_threadpool(mgr.mark_interrupted)
     except Exception as exc:  # noqa: BLE001 - an unmigrated database must not keep the server from starting

@@ -121,7 +121,10 @@ class LiveSession:
 
 class SessionManager:
     def __init__(self, database_url: str, sessionmaker, *, factories: dict | None = None,
-                 stream_hz: float = 50.0) -> None:
+                 stream_hz: float = 50.0, on_end=None) -> None:
+        """`on_end(session_id)`: called in a worker thread once a session's process has gone and its log is
+        complete (the outcome metrics are computed there)."""
+        self.on_end = on_end
         self.database_url = database_url
         self.sessionmaker = sessionmaker
         self.factories = factories
@@ -349,6 +352,9 @@ class SessionManager:
 
     def _on_exit(self, live: LiveSession) -> None:
         self._on_exit_sync(live)
+        if self.on_end is not None:
+            threading.Thread(target=self._call_on_end, args=(live.session_id,), daemon=True,
+                             name=f"session-{live.session_id}-end").start()
         if live.ready is not None and not live.ready.done():
             live.ready.set_exception(CommandRefused(503, "the session process exited before it ran"))
         for fut in live.pending.values():
@@ -359,6 +365,12 @@ class SessionManager:
             sub.closed = True
             sub.wake.set()
         live.ended.set()
+
+    def _call_on_end(self, session_id: int) -> None:
+        try:
+            self.on_end(session_id)
+        except Exception as exc:  # noqa: BLE001 - an end hook must not take the runtime down
+            log.error("end hook of session %s failed: %s", session_id, exc)
 
     def _on_exit_sync(self, live: LiveSession) -> None:
         if self.live.get(live.session_id) is live:

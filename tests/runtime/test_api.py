@@ -118,6 +118,11 @@ def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_recor
     assert len(lines) == 1 + 11
     assert c.get(f"{API}/sessions/{sid}/samples", params={"t0_s": 2, "t1_s": 1}, headers=h).status_code == 422
 
+    # outcome metrics are stored once the log is complete
+    metrics = wait_for(lambda: c.get(f"{API}/sessions/{sid}", headers=h).json()["metrics"], timeout_s=20,
+                       what="the outcome metrics")
+    assert isinstance(metrics, dict) and metrics
+
     listed = c.get(f"{API}/patients/{patient['id']}/sessions", headers=h).json()
     assert listed["total"] == 1 and listed["items"][0]["id"] == sid
 
