@@ -347,6 +347,9 @@ export class ApiClient {
   patchParams(id: number | string, params: Record<string, unknown>): Promise<unknown> {
     return this.request("PATCH", `/sessions/${enc(id)}/params`, { json: params });
   }
+  metrics(id: number | string): Promise<{ metrics: Record<string, unknown> | null; state?: string }> {
+    return this.request("GET", `/sessions/${enc(id)}/metrics`);
+  }
   async events(id: number | string): Promise<SessionEvent[]> {
     const r = await this.request<SessionEvent[] | Page<SessionEvent>>("GET", `/sessions/${enc(id)}/events`);
     return Array.isArray(r) ? r : r.items;

@@ -33,6 +33,8 @@ export interface PlotProps {
   /** fixed y range, or null to auto-scale */
   yRange?: [number, number] | null;
   class?: string;
+  /** x ticks on whole numbers only (session numbers) */
+  xIntegers?: boolean;
   /** vertical markers (events) at these x values */
   markers?: { x: number; color: string; label: string }[];
 }
@@ -59,7 +61,7 @@ export function Plot(props: PlotProps) {
           : { range: (_u, min, max) => (min == null || max == null ? [-1, 1] : uPlot.rangeNum(min, max, 0.1, true)) },
       },
       axes: [
-        { label: props.xLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 40 },
+        { label: props.xLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 40, ...(props.xIntegers ? { incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500] } : {}) },
         { label: props.yLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 56 },
       ],
       series: [

@@ -257,29 +257,28 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
           </div>
         </div>
       </div>
-      {estopNote && (state === "estopped" || busy === null) ? <Notice kind="warn">{estopNote}</Notice> : null}
+      {estopNote && !final ? <Notice kind="warn">{estopNote}</Notice> : null}
       <ErrorBanner error={actionError} />
 
-      <div class={`safety ${banner.level}`} role={banner.level === "stop" ? "alert" : "status"} data-testid="safety-banner" data-level={banner.level}>
+      <div class={`safety ${final && banner.level === "ok" ? "info" : banner.level}`} role={banner.level === "stop" ? "alert" : "status"} data-testid="safety-banner" data-level={banner.level}>
         {banner.level === "ok" && !final ? (
           tt("safety_ok")
         ) : (
           <>
-            {banner.level === "ok" && final ? tt(`state_${state}` as Key) : tt("safety_fired", { what: tt(whatKey) ?? banner.what })}
-            {lastSafety?.message || banner.why || endCause ? <span class="why">{tt("safety_why", { why: lastSafety?.message || banner.why || endCause || "" })}</span> : null}
+            {banner.level === "ok" ? tt(`state_${state}` as Key) + "." : tt("safety_fired", { what: tt(whatKey) })}
+            {banner.level !== "ok" && (lastSafety?.message || banner.why || endCause) ? <span class="why">{tt("safety_why", { why: lastSafety?.message || banner.why || endCause || "" })}</span> : null}
             {banner.level === "warn" && state === "paused" ? <span class="why">{tt("safety_reset_hint")}</span> : null}
+            {final && estopNote && state === "estopped" ? <span class="why">{estopNote}</span> : null}
+            {final ? (
+              <span class="why">
+                <Link href={`/sessions/${session.id}/review`} data-testid="go-review">
+                  {tt("go_review")} →
+                </Link>
+              </span>
+            ) : null}
           </>
         )}
       </div>
-
-      {final ? (
-        <Notice kind="info">
-          {tt(`state_${state}` as Key)}.{" "}
-          <Link href={`/sessions/${session.id}/review`} data-testid="go-review">
-            {tt("go_review")}
-          </Link>
-        </Notice>
-      ) : null}
 
       <div class="live-grid">
         <div class="live-main">

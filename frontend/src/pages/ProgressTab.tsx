@@ -57,6 +57,7 @@ export function ProgressTab({ patient }: { patient: Patient }) {
               data={[x, y] as never}
               height={180}
               xLabel={l === "zh" ? "训练序号" : "Session"}
+              xIntegers
               yLabel={v.unit}
             />
           );

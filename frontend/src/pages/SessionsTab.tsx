@@ -6,6 +6,7 @@ import { ErrorBanner, Field, Link, serverIssues, Spinner, StateBadge } from "../
 import { defaultParams } from "../gains";
 import { formatDateTime, formatDuration, formatRange, lang, useT, type Key } from "../i18n";
 import { formatMetric, KEY_METRICS, metricLabel } from "../metricsView";
+import { progressPoints } from "../progress";
 import { navigate, queryParam } from "../router";
 import { useStore } from "../store";
 import { controllersFor, DEVICES, MODES } from "./PlansTab";
@@ -40,9 +41,13 @@ export function SessionsTab({ patient }: { patient: Patient }) {
   const [showForm, setShowForm] = useState(!!planParam);
 
   useEffect(() => {
-    api
-      .listSessions(patient.id, { limit: 200 })
-      .then((p) => setSessions(p.items))
+    // the list carries the metrics stored at the end of each session; the progress route fills in any
+    // the runtime could not compute (it computes them from the stored log), so merge its numbers in
+    Promise.all([api.listSessions(patient.id, { limit: 200 }), api.progress(patient.id).catch(() => null)])
+      .then(([page, prog]) => {
+        const byId = new Map(progressPoints(prog).map((p) => [p.session_id, p.metrics]));
+        setSessions(page.items.map((s) => (s.metrics || !byId.has(String(s.id)) ? s : { ...s, metrics: byId.get(String(s.id)) })));
+      })
       .catch(setError);
     api
       .listPlans(patient.id)
