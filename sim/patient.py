@@ -40,7 +40,11 @@ from typing import Any
 
 import numpy as np
 
+from sim.trajectories import _jit, _nearest_polyline
+
 __all__ = ["PatientParams", "PROFILES", "VirtualPatient"]
+
+_NOISE_BLOCK = 4096
 
 INTENTS = ("along", "target")
 _JOINT_LEVER_M = 0.3     # hand force -> joint torque scale for joint-space references
@@ -156,21 +160,39 @@ class VirtualPatient:
     def reset(self) -> None:
         """Restart the patient's random processes from its seed (the same run again)."""
         p = self.params
+        n = self.dof
         self._rng = np.random.default_rng(self.seed)
         rng = self._rng
-        self._phase = rng.uniform(0, 2 * math.pi, self.dof)
-        self._trem_mod_phase = rng.uniform(0, 2 * math.pi, self.dof)
-        self._gain = np.ones(self.dof)
-        self._gain_state = np.zeros(self.dof)
+        # per-joint vectors for the kernel: 0 phase, 1 tremor modulation phase, 2 gain state, 3 gain,
+        # 4 jump torque, 5 q_rest, 6 joint-space target (x0, tangent, f live in _g)
+        self._v = np.zeros((7, n))
+        self._v[0] = rng.uniform(0, 2 * math.pi, n)
+        self._v[1] = rng.uniform(0, 2 * math.pi, n)
+        self._v[3] = 1.0
+        self._g = np.zeros((3, 3))            # x0, tangent, f
+        self._noise = np.zeros((_NOISE_BLOCK, n))
+        self._noise_i = _NOISE_BLOCK
         self._t_prev: float | None = None
         self._act = 0.0
         self._direction = 1.0
-        self._q_rest: np.ndarray | None = None
+        self._rest_set = False
         self._pause_until = -1.0
         self._next_pause = self._draw(p.pause_rate_hz, 0.0)
-        self._jump = np.zeros(self.dof)
         self._jump_until = -1.0
         self._next_jump = self._draw(p.jump_rate_hz, 0.0)
+        self._pp = np.array([p.force_n * p.strength, p.tremor_nm * p.strength, p.tremor_hz, p.spastic_nms,
+                             p.spastic_threshold_rad_s, p.passive_k_nm_rad, p.passive_b_nms, p.gain_wander,
+                             p.strength])
+        ref = self.reference
+        self._along = self._cartesian and p.intent == "along" and hasattr(ref, "P")
+        self._P = np.ascontiguousarray(ref.P, float) if self._along else np.zeros((2, 3))
+        self._S = np.ascontiguousarray(ref.S, float) if self._along else np.zeros(2)
+        self._L = float(ref.length_m) if self._cartesian else 0.0
+        self._closed = bool(getattr(ref, "closed", False))
+        # kernel scalars: direction, s_m, L, closed, mode, mag, jump_on, active, t, dt, noise row
+        self._sc = np.zeros(11)
+        self._sc[2] = self._L
+        self._sc[3] = 1.0 if self._closed else 0.0
 
     def _draw(self, rate: float, t: float) -> float:
         return math.inf if rate <= 0 else t + float(self._rng.exponential(1.0 / rate))
@@ -191,8 +213,8 @@ class VirtualPatient:
         self._replace = bool(replace)
 
     # ------------------------------------------------------------------ the torque
-    def activation(self, t_s: float) -> float:
-        """Current activation a(t) in [0, 1] (after the last `torque` call)."""
+    def activation(self, t_s: float | None = None) -> float:
+        """Activation a(t) in [0, 1] of the last `torque` call."""
         return self._act
 
     def torque(self, t_s: float, q: np.ndarray, qdot: np.ndarray, x_ee: np.ndarray, jac: np.ndarray) -> np.ndarray:
@@ -201,82 +223,134 @@ class VirtualPatient:
         t = float(t_s)
         dt = 0.001 if self._t_prev is None else min(max(t - self._t_prev, 0.0), 0.1)
         self._t_prev = t
-        if self._q_rest is None:
-            self._q_rest = np.array(q, float)
+        v = self._v
+        if not self._rest_set:
+            v[5] = q
+            self._rest_set = True
         tau = self._tau
-        tau[:] = 0.0
-        if not (self._f_ext_on and self._replace):
-            active = t < p.stop_after_s
-            self._update_events(t, dt, active)
-            if active and p.strength > 0:
-                self._intent_torque(t, q, x_ee, jac, tau)
-                if p.tremor_nm > 0:
-                    mod = 0.75 + 0.25 * np.sin(2 * math.pi * 0.3 * t + self._trem_mod_phase)
-                    tau += p.strength * p.tremor_nm * mod * np.sin(2 * math.pi * p.tremor_hz * t + self._phase)
-                if t < self._jump_until:
-                    tau += p.strength * self._jump
-            # passive terms act whatever the patient intends
-            if p.spastic_nms > 0:
-                excess = np.maximum(np.abs(qdot) - p.spastic_threshold_rad_s, 0.0)
-                tau -= p.spastic_nms * excess * np.sign(qdot)
-            if p.passive_k_nm_rad > 0 or p.passive_b_nms > 0:
-                tau -= p.passive_k_nm_rad * (q - self._q_rest) + p.passive_b_nms * qdot
+        if self._f_ext_on and self._replace:
+            tau[:] = jac.T @ self._f_ext
+            return tau.copy()
+        active = t < p.stop_after_s
+        # events (rare): pauses, jumps
+        if t >= self._next_pause:
+            self._pause_until = t + float(self._rng.exponential(p.pause_s))
+            self._next_pause = self._draw(p.pause_rate_hz, self._pause_until)
+        if t >= self._next_jump:
+            v[4] = p.jump_nm * self._rng.uniform(-1.0, 1.0, self.dof)
+            self._jump_until = t + float(self._rng.uniform(0.1, 0.4))
+            self._next_jump = self._draw(p.jump_rate_hz, self._jump_until)
+        if p.gain_wander > 0 and self._noise_i >= _NOISE_BLOCK:
+            self._noise[:] = self._rng.standard_normal(self._noise.shape)
+            self._noise_i = 0
+        # activation: ramp-in over 0.3 s, pauses, fatigue, stop; 60 ms first-order smoothing
+        if not active:
+            self._act = 0.0
+        else:
+            target = 0.0
+            if t >= self._pause_until:
+                target = min(1.0, t / 0.3)
+                if math.isfinite(p.fatigue_s):
+                    target *= p.fatigue_floor + (1.0 - p.fatigue_floor) * math.exp(-t / p.fatigue_s)
+            self._act += (target - self._act) * min(1.0, dt / 0.06)
+        # intent force at the hand (3,) N, or a joint-space intent torque
+        mode = 0
+        g = self._g
+        ref = self.reference
+        if active and self._act > 0.0 and ref is not None and p.strength > 0:
+            mag = self._pp[0] * self._act
+            if self._along:
+                mode = 1
+                self._sc[0] = self._direction
+            elif self._cartesian:
+                mode = 2
+                d = np.asarray(ref.x_ref(t), float) - x_ee
+                nrm = float(np.linalg.norm(d))
+                g[2] = d * (mag / max(nrm, 0.02))
+            else:
+                mode = 3
+                g[2, 0] = mag * _JOINT_LEVER_M
+                self._qref = np.asarray(ref.q_ref(t), float)
+        else:
+            mag = 0.0
+        if mode == 3:
+            v[6] = self._qref
+        k = self._noise_i
+        self._noise_i += 1
+        sc = self._sc
+        sc[0] = self._direction
+        sc[4] = mode
+        sc[5] = mag
+        sc[6] = 1.0 if (active and t < self._jump_until) else 0.0
+        sc[7] = 1.0 if active else 0.0
+        sc[8] = t
+        sc[9] = dt
+        sc[10] = min(k, _NOISE_BLOCK - 1)
+        _patient_kernel(self._pp, v, g, sc, self._P, self._S, q, qdot, x_ee, jac, self._noise, tau)
+        if mode == 1:
+            self._direction = self._sc[0]
         if self._f_ext_on:
             tau += jac.T @ self._f_ext
         return tau.copy()
 
-    def _update_events(self, t: float, dt: float, active: bool) -> None:
-        p = self.params
-        rng = self._rng
-        # pauses (Poisson starts, exponential lengths with mean pause_s)
-        if t >= self._next_pause:
-            self._pause_until = t + float(rng.exponential(p.pause_s))
-            self._next_pause = self._draw(p.pause_rate_hz, self._pause_until)
-        # jumps: a sudden torque step on every joint, random sign and size
-        if t >= self._next_jump:
-            self._jump = p.jump_nm * rng.uniform(-1.0, 1.0, self.dof)
-            self._jump_until = t + float(rng.uniform(0.1, 0.4))
-            self._next_jump = self._draw(p.jump_rate_hz, self._jump_until)
-        # per-joint gain wander: first-order filtered white noise, time constant 0.5 s, std gain_wander
-        if p.gain_wander > 0:
-            a = dt / 0.5
-            self._gain_state += -a * self._gain_state + math.sqrt(2 * a) * rng.standard_normal(self.dof)
-            self._gain = np.maximum(1.0 + p.gain_wander * self._gain_state, 0.0)
-        # activation: ramp-in, pauses, fatigue, stop; first-order smoothing with 60 ms
-        target = 0.0
-        if active and t >= self._pause_until:
-            target = min(1.0, t / 0.3)
-            if math.isfinite(p.fatigue_s):
-                target *= p.fatigue_floor + (1.0 - p.fatigue_floor) * math.exp(-t / p.fatigue_s)
-        if not active:
-            self._act = 0.0
-        else:
-            self._act += (target - self._act) * min(1.0, dt / 0.06)
 
-    def _intent_torque(self, t: float, q: np.ndarray, x_ee: np.ndarray, jac: np.ndarray, tau: np.ndarray) -> None:
-        p = self.params
-        ref = self.reference
-        if ref is None or self._act <= 0.0:
-            return
-        mag = p.force_n * p.strength * self._act
-        if self._cartesian:
-            f = self._f
-            if p.intent == "along":
-                s = ref.nearest_into(np.asarray(x_ee, float), self._x0, self._tan)
-                L = ref.length_m
-                if getattr(ref, "closed", False):
-                    self._direction = 1.0
-                elif self._direction > 0 and s >= L - 0.005:
-                    self._direction = -1.0
-                elif self._direction < 0 and s <= 0.005:
-                    self._direction = 1.0
-                f[:] = self._tan * (mag * self._direction)
-            else:
-                d = np.asarray(ref.x_ref(t), float) - x_ee
-                n = float(np.linalg.norm(d))
-                # full effort beyond 2 cm from the target, proportional inside
-                f[:] = d * (mag / max(n, 0.02))
-            tau += self._gain * (jac.T @ f)
-        else:
-            e = np.asarray(ref.q_ref(t), float) - q
-            tau += self._gain * (mag * _JOINT_LEVER_M) * np.tanh(e / 0.1)
+@_jit
+def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau):  # pragma: no cover - compiled
+    """The per-step arithmetic of VirtualPatient.torque (see the module docstring). Writes tau (n,) N m."""
+    n = q.shape[0]
+    L = sc[2]
+    closed = sc[3] > 0.5
+    mode = int(sc[4])
+    mag = sc[5]
+    jump_on = sc[6]
+    active = sc[7]
+    t = sc[8]
+    dt = sc[9]
+    noise = noise_block[int(sc[10])]
+    qref = v[6]
+    # gain wander: first-order filtered white noise, time constant 0.5 s
+    gw = pp[7]
+    if gw > 0.0:
+        a = dt / 0.5
+        sq = math.sqrt(2.0 * a)
+        for i in range(n):
+            v[2, i] += -a * v[2, i] + sq * noise[i]
+            gi = 1.0 + gw * v[2, i]
+            v[3, i] = gi if gi > 0.0 else 0.0
+    for i in range(n):
+        tau[i] = 0.0
+    if mode == 1:   # along the path: tangent at the nearest point, back and forth between the ends
+        s = _nearest_polyline(P, S, x, g[0], g[1])
+        sc[1] = s
+        direc = sc[0]
+        if not closed:
+            if direc > 0 and s >= L - 0.005:
+                direc = -1.0
+            elif direc < 0 and s <= 0.005:
+                direc = 1.0
+        sc[0] = direc
+        for r in range(3):
+            g[2, r] = g[1, r] * mag * direc
+    if mode == 1 or mode == 2:
+        for i in range(n):
+            tau[i] = v[3, i] * (J[0, i] * g[2, 0] + J[1, i] * g[2, 1] + J[2, i] * g[2, 2])
+    elif mode == 3:
+        for i in range(n):
+            tau[i] = v[3, i] * g[2, 0] * math.tanh((qref[i] - q[i]) / 0.1)
+    if active > 0.0:
+        trem = pp[1]
+        if trem > 0.0:
+            w = 2.0 * math.pi * pp[2] * t
+            for i in range(n):
+                mod = 0.75 + 0.25 * math.sin(2.0 * math.pi * 0.3 * t + v[1, i])
+                tau[i] += trem * mod * math.sin(w + v[0, i])
+        if jump_on > 0.0:
+            for i in range(n):
+                tau[i] += pp[8] * v[4, i]
+    # passive terms act whatever the patient intends
+    for i in range(n):
+        w_ = qdot[i]
+        ex = abs(w_) - pp[4]
+        if pp[3] > 0.0 and ex > 0.0:
+            tau[i] -= pp[3] * ex * (1.0 if w_ > 0 else -1.0)
+        tau[i] -= pp[5] * (q[i] - v[5, i]) + pp[6] * w_

@@ -1,0 +1,134 @@
+"""Human-robot admittance law of seed 001 (eq. 28-29), with the sign of the stiffness term corrected.
+
+Seed 001 eq. 28 relates the interaction torque to the end point's motion; solved for the joint velocities
+(eq. 29, DESIGN section 2 erratum: as printed the K1 term pushes the end point away from the path, while the
+text and Fig. 11/12 pull it back):
+
+    qdot_d = (tau_h + J^T F_g + K1 J^T (X0 - X)) / (K2 ||J||_F^2)
+
+tau_h (n,) N m filtered interaction torque; J (3, n) m/rad positional Jacobian; F_g (3,) N compensation
+force at the hand (world frame, z up; seed's F_gy = F_g[2], positive supports the arm); X (3,) m the end
+point; X0 (3,) m the nearest point of the reference path; K1 N/m stiffness toward the path; K2 N s/m
+damping. Since J J^T / ||J||_F^2 has eigenvalues in [0, 1], the end point moves at most as fast as
+(F + K1 (X0 - X)) / K2: K1/K2 (1/s) is the rate at which a deviation is corrected.
+
+The output is limited to +-qdot_max per joint (the device's rated speed), and ||J||_F^2 is floored at
+`jnorm2_min` m^2 (a singular, folded arm does not make the command blow up).
+
+`step(params, state, tau_h, J, x, x0, dt) -> (state, qdot_d, telemetry)`: no allocation; `qdot_d` is the
+state's buffer. Pure numpy (optionally compiled): no mujoco, no I/O, no clock.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers._jit import jit
+
+__all__ = ["AdmittanceParams", "AdmittanceState", "init_state", "step"]
+
+
+def _num(name, v, lo, hi, lo_open=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+        raise ValueError(f"{name} = {v!r} must be a finite number in {'(' if lo_open else '['}{lo}, {hi}]")
+    if (v <= lo if lo_open else v < lo) or v > hi:
+        raise ValueError(f"{name} = {v!r} is outside {'(' if lo_open else '['}{lo}, {hi}]")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class AdmittanceParams:
+    """K1 [0, 1e5] N/m (seed 0, 200, 800); K2 (0, 1e4] N s/m (seed 2); F_g (3,) N, each in [-100, 100]
+    (seed F_gy = F_g[2] in {-2, 0, 2}); qdot_max (n,) or scalar rad/s in (0, 50]; jnorm2_min (0, 1] m^2."""
+
+    K1: float = 800.0
+    K2: float = 2.0
+    F_g: tuple = (0.0, 0.0, 0.0)
+    qdot_max: float | tuple = 2.5
+    jnorm2_min: float = 1e-3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K1", _num("K1", self.K1, 0.0, 1e5))
+        object.__setattr__(self, "K2", _num("K2", self.K2, 0.0, 1e4, lo_open=True))
+        fg = np.asarray(self.F_g, dtype=float).reshape(-1) if not isinstance(self.F_g, (int, float)) else None
+        if fg is None or fg.shape != (3,) or not np.all(np.isfinite(fg)) or np.any(np.abs(fg) > 100.0):
+            raise ValueError(f"F_g = {self.F_g!r} must be 3 finite numbers in [-100, 100] N")
+        object.__setattr__(self, "F_g", tuple(float(v) for v in fg))
+        qm = np.atleast_1d(np.asarray(self.qdot_max, dtype=float))
+        if not np.all(np.isfinite(qm)) or np.any(qm <= 0) or np.any(qm > 50):
+            raise ValueError(f"qdot_max = {self.qdot_max!r} must be in (0, 50] rad/s")
+        object.__setattr__(self, "qdot_max", tuple(float(v) for v in qm) if qm.size > 1 else float(qm[0]))
+        object.__setattr__(self, "jnorm2_min", _num("jnorm2_min", self.jnorm2_min, 0.0, 1.0, lo_open=True))
+
+
+@dataclass
+class AdmittanceState:
+    """Buffers: qdot_d (n,) rad/s output; components (3, n) rad/s from tau_h, F_g, K1; f_g (3,) N in use;
+    qmax (n,) rad/s; scal (2,): [||J||_F^2, |X0 - X|]."""
+
+    qdot_d: np.ndarray
+    components: np.ndarray
+    f_g: np.ndarray
+    qmax: np.ndarray
+    scal: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+    def copy(self) -> "AdmittanceState":
+        return AdmittanceState(self.qdot_d.copy(), self.components.copy(), self.f_g.copy(), self.qmax.copy(),
+                               self.scal.copy())
+
+
+def init_state(params: AdmittanceParams, n: int) -> AdmittanceState:
+    st = AdmittanceState(np.zeros(n), np.zeros((3, n)), np.asarray(params.F_g, float).copy(), np.zeros(n))
+    st.qmax[:] = params.qdot_max
+    return st
+
+
+def apply_params(params: AdmittanceParams, state: AdmittanceState) -> None:
+    """Load new parameters into an existing state (bumpless: the law has no memory)."""
+    state.f_g[:] = params.F_g
+    state.qmax[:] = params.qdot_max
+
+
+@jit
+def _kernel(K1, K2, jn2_min, f_g, qmax, tau_h, J, x, x0, qd, comp, scal):  # pragma: no cover - compiled
+    n = tau_h.shape[0]
+    jn2 = 0.0
+    for r in range(3):
+        for c in range(n):
+            jn2 += J[r, c] * J[r, c]
+    if jn2 < jn2_min:
+        jn2 = jn2_min
+    inv = 1.0 / (K2 * jn2)
+    ex = x0[0] - x[0]
+    ey = x0[1] - x[1]
+    ez = x0[2] - x[2]
+    scal[0] = jn2
+    scal[1] = math.sqrt(ex * ex + ey * ey + ez * ez)
+    for c in range(n):
+        th = tau_h[c]
+        if not (th == th) or math.isinf(th):
+            th = 0.0
+        a = th * inv
+        b = (J[0, c] * f_g[0] + J[1, c] * f_g[1] + J[2, c] * f_g[2]) * inv
+        k = K1 * (J[0, c] * ex + J[1, c] * ey + J[2, c] * ez) * inv
+        comp[0, c] = a
+        comp[1, c] = b
+        comp[2, c] = k
+        v = a + b + k
+        if v > qmax[c]:
+            v = qmax[c]
+        elif v < -qmax[c]:
+            v = -qmax[c]
+        qd[c] = v
+
+
+def step(params: AdmittanceParams, state: AdmittanceState, tau_h: np.ndarray, J: np.ndarray, x: np.ndarray,
+         x0: np.ndarray, dt: float = 0.001):
+    """Eq. 29 (corrected). tau_h (n,) N m, J (3, n), x, x0 (3,) m -> (state, qdot_d (n,) rad/s, telemetry)."""
+    _kernel(params.K1, params.K2, params.jnorm2_min, state.f_g, state.qmax, tau_h, J, x, x0, state.qdot_d,
+            state.components, state.scal)
+    return state, state.qdot_d, {"qdot_d": state.qdot_d, "qdot_from_tau_h": state.components[0],
+                                 "qdot_from_F_g": state.components[1], "qdot_from_K1": state.components[2],
+                                 "jnorm2": state.scal[:1], "deviation_m": state.scal[1:]}

@@ -1,0 +1,429 @@
+"""Training modes: the control laws composed into what the therapist selects (DESIGN section 1).
+
+    mode = make_mode("active", "mfasmc", plant.describe(), {"K1": 800, "F_g": [0, 0, 2]}, kinematics=kin)
+    mode.start(obs, u_prev)                       # optional: bumpless hand-over from the previous mode
+    command, telemetry = mode.step(obs, ref, dt)  # every control period
+    mode.update_params({"K1": 200})               # validated; bumpless
+
+- passive: the robot drives the limb along the reference. `pid` (controllers.pid) on any device (seed 000
+  gains on pam3, a torque gain set on motors), `dim_ap` (controllers.dim_ap) on pam3.
+- active: MFA filter of tau_h (seed 001 eq. 33) -> admittance (eq. 29, sign corrected) -> MFASMC velocity
+  loop (eq. 9, 11, 15, 16). X0 is the reference path's point nearest the hand.
+- resistance: the active chain with the compensation force turned against the direction of progress:
+  F_g' = F_g - resistance_n * t * tanh(v_t / resistance_v0_m_s), t the path tangent at X0, v_t the hand's
+  speed along it (20 ms low-pass). Opposing the motion (not the path direction) means a patient who stops
+  is not pushed back; the tanh keeps the force continuous through zero speed.
+
+`ref` is the reference trajectory object (duck-typed, `sim.trajectories`): passive uses `q_ref(t)`; active
+and resistance use `nearest_into(x, x0_out, tangent_out)` of a Cartesian path (or, for a joint-space
+reference, the hand point of `q_ref(t)` as X0). Active modes need the device kinematics
+(`fk_jac_into(q, x_out, J_out)` or `fk(q)`/`jacobian(q)`), passed as `kinematics=` or in
+`device_desc.extra["kinematics"]`.
+
+Bumpless: every change (a mode's first step after `start(obs, u_prev)`, any `update_params`) is handed
+over by an offset u_prev - u_new that decays with `bumpless_s` (0.2 s): the command moves no faster than
+the new setting's own dynamics allow. MFASMC additionally starts its u_MFA at u_prev and PID its integral,
+so the offset they leave is small.
+
+Pure numpy (controllers are compiled where numba is present): no mujoco, no I/O, no clock; must not
+import sim or backend.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from controllers import admittance as adm
+from controllers import mfa_filter as mfa
+from controllers import mfasmc as smc
+from controllers._jit import jit
+
+__all__ = ["make_mode", "Mode", "MODES", "MOTOR_PID_GAINS", "PAM3_ACTIVE_DEFAULTS"]
+
+MODES = ("passive", "active", "resistance")
+CONTROLLERS = {"passive": ("pid", "dim_ap"), "active": ("mfasmc",), "resistance": ("mfasmc",)}
+
+# PID on motor devices, torque output (N m per rad of error): about 18-25 rad/s closed loop on the
+# shoulder, critically damped for the home-pose inertias of sim/models/motor5 (0.4-0.6 kg m^2 shoulder,
+# 0.15 elbow, 0.01 wrist); the integral takes the arm's weight.
+MOTOR_PID_GAINS = {"kp": (150.0, 150.0, 60.0, 8.0, 8.0), "ki": (150.0, 150.0, 60.0, 8.0, 8.0),
+                   "kd": (15.0, 15.0, 5.0, 0.3, 0.3), "error_unit": "rad", "d_filter_s": 0.002}
+
+# Active chain on pam3 (beyond both seeds): the input is valve voltage (0-10 V), a PAM only lifts and gravity
+# returns the joint. Phi2(0) in rad/s per V; Gamma scaled down accordingly (sim/models/pam3 inertias).
+PAM3_ACTIVE_DEFAULTS = {"Gamma": (0.5, 0.5, 0.5), "phi2_0": (0.5, 0.5, 0.5)}
+
+_ACTIVE_KEYS = {"sigma", "K1", "K2", "F_g", "mu", "eta", "lambda", "rho", "q", "epsilon", "Gamma", "phi1_0",
+                "phi2_0", "phi2_min", "delta", "qdot_max", "bumpless_s"}
+_RESIST_KEYS = _ACTIVE_KEYS | {"resistance_n", "resistance_v0_m_s"}
+_PID_KEYS = {"kp", "ki", "kd", "d_filter_s", "error_unit", "bumpless_s"}
+_DIMAP_KEYS = {"gamma", "n_operators", "eps", "w0", "bumpless_s"}
+
+
+def _float(name: str, v: Any, lo: float, hi: float) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v) \
+            or not (lo <= float(v) <= hi):
+        raise ValueError(f"{name} = {v!r} is outside [{lo}, {hi}]")
+    return float(v)
+
+
+class Mode:
+    """A running training mode. See the module docstring; build with `make_mode`."""
+
+    def __init__(self, mode: str, controller: str, desc: Any, params: dict, kinematics: Any = None):
+        self.mode = mode
+        self.controller = controller
+        self.desc = desc
+        self.dof = int(len(desc.joint_names))
+        self.kind = desc.actuator_kind
+        self.u_min = np.asarray(desc.u_min, float).copy()
+        self.u_max = np.asarray(desc.u_max, float).copy()
+        self.T = float(getattr(desc, "control_period_s", 0.001))
+        extra = getattr(desc, "extra", {}) or {}
+        self.kin = kinematics if kinematics is not None else extra.get("kinematics")
+        if mode != "passive" and self.kin is None:
+            raise ValueError(f"mode {mode!r} needs the device kinematics: pass kinematics= (fk/jacobian) or put "
+                             f"it in device_desc.extra['kinematics']")
+        self._command = np.zeros(self.dof)
+        self._offset = np.zeros(self.dof)
+        self._pending_u: np.ndarray | None = None
+        self._pending_steps = 0
+        self._params: dict = {}
+        self._telemetry: dict = {}
+        self._build(self._validate(params, initial=True))
+
+    # ------------------------------------------------------------------ parameters
+    def _defaults(self) -> dict:
+        d: dict[str, Any] = {"bumpless_s": 0.2}
+        if self.mode == "passive":
+            if self.controller == "pid":
+                if self.kind == "valve_voltage":
+                    d.update({"kp": 0.001, "ki": 0.2, "kd": 0.0, "error_unit": "deg", "d_filter_s": 0.005})
+                else:
+                    d.update({k: (list(v[: self.dof]) if isinstance(v, tuple) else v)
+                              for k, v in MOTOR_PID_GAINS.items()})
+            else:
+                d.update({"gamma": 0.00016, "n_operators": 6, "eps": 1e-4, "w0": 0.0})
+            return d
+        qmax = getattr(self.desc, "qdot_max", None)
+        d.update({"sigma": 0.05, "K1": 800.0, "K2": 2.0, "F_g": [0.0, 0.0, 0.0], "mu": 2.0, "eta": 1.0,
+                  "lambda": 2.0, "rho": 0.3, "q": 900.0, "epsilon": 10.0, "phi1_0": 1.0, "phi2_min": None,
+                  "delta": 0.05, "qdot_max": (list(np.asarray(qmax, float)) if qmax is not None else 2.5)})
+        if self.kind == "valve_voltage":
+            d["Gamma"] = list(PAM3_ACTIVE_DEFAULTS["Gamma"][: self.dof])
+            d["phi2_0"] = list(PAM3_ACTIVE_DEFAULTS["phi2_0"][: self.dof])
+        else:
+            gam = smc.SEED_GAMMA_5 if self.dof == 5 else smc.SEED_GAMMA_3 if self.dof == 3 else (1.0,) * self.dof
+            d["Gamma"] = list(gam)
+            d["phi2_0"] = list(smc.PHI2_0_5 if self.dof == 5 else smc.PHI2_0_3 if self.dof == 3
+                               else (1.0,) * self.dof)
+        if self.mode == "resistance":
+            d.update({"resistance_n": 5.0, "resistance_v0_m_s": 0.02})
+        return d
+
+    def _allowed(self) -> set:
+        if self.mode == "passive":
+            return _PID_KEYS if self.controller == "pid" else _DIMAP_KEYS
+        return _RESIST_KEYS if self.mode == "resistance" else _ACTIVE_KEYS
+
+    def _validate(self, params: dict, initial: bool = False) -> dict:
+        if not isinstance(params, dict):
+            raise ValueError(f"params must be a dict of gains by name, got {type(params).__name__}")
+        allowed = self._allowed()
+        for k in params:
+            if k not in allowed:
+                raise ValueError(f"unknown parameter {k!r} for {self.mode}/{self.controller} "
+                                 f"(valid: {', '.join(sorted(allowed))})")
+        merged = dict(self._defaults() if initial else self._params)
+        merged.update(params)
+        merged["bumpless_s"] = _float("bumpless_s", merged["bumpless_s"], 0.0, 10.0)
+        # build the law parameters now: this is where ranges are checked
+        self._law_params(merged)
+        return merged
+
+    def _law_params(self, p: dict):
+        n = self.dof
+        if self.mode == "passive":
+            if self.controller == "pid":
+                from controllers.pid import PidParams
+
+                return PidParams(kp=p["kp"], ki=p["ki"], kd=p["kd"], u_min=self.u_min, u_max=self.u_max,
+                                 error_unit=p["error_unit"], d_filter_s=p["d_filter_s"], dof=n)
+            from controllers.dim_ap import DimApParams
+
+            tmax = np.degrees(np.asarray(self.desc.q_max, float))
+            return DimApParams(theta_max_deg=tmax, n_operators=p["n_operators"], gamma=p["gamma"], eps=p["eps"],
+                               u_min=self.u_min, u_max=self.u_max, w0=p["w0"])
+        fp = mfa.MfaFilterParams(sigma=p["sigma"])
+        qm = p["qdot_max"]
+        ap = adm.AdmittanceParams(K1=p["K1"], K2=p["K2"], F_g=tuple(np.asarray(p["F_g"], float).reshape(-1))
+                                  if not isinstance(p["F_g"], (int, float)) else p["F_g"],
+                                  qdot_max=tuple(qm) if isinstance(qm, (list, tuple, np.ndarray)) else qm)
+        gam = np.atleast_1d(np.asarray(p["Gamma"], dtype=float))
+        if gam.size != n:
+            raise ValueError(f"Gamma must have {n} entries (one per joint), got {gam.size}")
+        sp = smc.MfasmcParams(Gamma=tuple(gam), mu=p["mu"], eta=p["eta"], lambda_=p["lambda"], rho=p["rho"],
+                              q=p["q"], epsilon=p["epsilon"], delta=p["delta"], T=self.T,
+                              u_min=tuple(self.u_min), u_max=tuple(self.u_max), phi1_0=p["phi1_0"],
+                              phi2_0=p["phi2_0"], phi2_min=p["phi2_min"])
+        extra = None
+        if self.mode == "resistance":
+            extra = (_float("resistance_n", p["resistance_n"], 0.0, 100.0),
+                     _float("resistance_v0_m_s", p["resistance_v0_m_s"], 1e-4, 1.0))
+        return fp, ap, sp, extra
+
+    def params_dict(self) -> dict:
+        """The parameters in force, by the seeds' names (JSON-friendly)."""
+        out = {}
+        for k, v in self._params.items():
+            out[k] = np.asarray(v).tolist() if isinstance(v, (tuple, list, np.ndarray)) else v
+        return out
+
+    def update_params(self, params: dict) -> None:
+        """Validate and apply new parameters at the next step, bumpless. Raises ValueError naming the key."""
+        merged = self._validate(params)
+        law = self._law_params(merged)
+        self._params = merged
+        if self.mode == "passive":
+            self._pp = law
+        else:
+            fp, ap, sp, extra = law
+            self._fp, self._ap = fp, ap
+            adm.apply_params(ap, self._ast)
+            smc.apply_params(sp, self._sst)
+            self._sp = sp
+            self._fg_base[:] = ap.F_g
+            if extra is not None:
+                self._res_n, self._res_v0 = extra
+            self._load_scalars()
+        self._pending_u = self._command.copy()
+        self._pending_steps = 2
+
+    # ------------------------------------------------------------------ lifecycle
+    def _build(self, p: dict) -> None:
+        self._params = p
+        law = self._law_params(p)
+        n = self.dof
+        if self.mode == "passive":
+            self._pp = law
+            self._pst = None
+            return
+        self._fp, self._ap, self._sp, extra = law
+        # one block of per-joint rows and one of 3-vectors, shared by the three laws' states so that the whole
+        # chain runs in one compiled call (see _active_kernel)
+        self._W = np.zeros((_NW, n))
+        self._G = np.zeros((5, 3))
+        self._P = np.zeros(_NP)
+        self._fst = mfa.MfaFilterState(self._W[_FD], self._W[_FYP], self._W[_FY])
+        self._ast = adm.AdmittanceState(self._W[_QD], self._W[_C0:_C0 + 3], self._G[3], self._W[_QMAX],
+                                        self._P[_JN2:_JN2 + 2])
+        adm.apply_params(self._ap, self._ast)
+        self._sst = smc.init_state(self._sp)
+        self._fg_base = self._G[4]
+        self._fg_base[:] = self._ap.F_g
+        self._res_n, self._res_v0 = extra if extra is not None else (0.0, 0.02)
+        self._W[_ULO] = self.u_min
+        self._W[_UHI] = self.u_max
+        self._load_scalars()
+        self._x, self._x0, self._tan = self._G[0], self._G[1], self._G[2]
+        self._J = np.zeros((3, n))
+        self._qbuf = np.zeros(n)
+        self._dt_cached = -1.0
+        self._fast_kin = hasattr(self.kin, "fk_jac_into")
+
+    def _load_scalars(self) -> None:
+        P = self._P
+        P[_SIG] = self._fp.sigma
+        P[_K1] = self._ap.K1
+        P[_K2] = self._ap.K2
+        P[_JMIN] = self._ap.jnorm2_min
+        P[_RON] = 1.0 if self.mode == "resistance" else 0.0
+        P[_RN] = self._res_n
+        P[_RV0] = self._res_v0
+        self._dt_cached = -1.0
+
+    def start(self, obs: Any, u_prev: np.ndarray | None = None) -> None:
+        """Take over from whatever drove the device: u_prev (dof,) is the command applied last."""
+        n = self.dof
+        u0 = np.zeros(n) if u_prev is None else np.clip(np.asarray(u_prev, float).reshape(n), self.u_min,
+                                                         self.u_max)
+        self._command[:] = u0
+        if self.mode == "passive":
+            self._pst = None
+            self._u0_for_init = u0
+        else:
+            self._W[_FD] = 0.0
+            self._W[_FYP] = 0.0 if obs is None else np.asarray(obs.tau_h, float)
+            self._W[_FY] = self._W[_FYP]
+            smc.set_bias(self._sst, u0)
+        self._pending_u = u0.copy() if u_prev is not None else None
+        self._pending_steps = 2
+
+    # ------------------------------------------------------------------ the step
+    def step(self, obs: Any, ref: Any, dt: float):
+        """One control period: obs (Observation), ref (trajectory), dt s -> (command (dof,), telemetry)."""
+        if self.mode != "passive":
+            return self._step_active(obs, ref, dt)
+        u, tel = self._step_passive(obs, ref, dt)
+        # bumpless hand-over: an offset that decays with bumpless_s
+        if self._pending_u is not None:
+            self._offset[:] = self._pending_u - u
+            self._pending_u = None
+        tb = self._params["bumpless_s"]
+        if tb > 0 and self._offset.any():
+            self._offset *= math.exp(-dt / tb)
+            if np.abs(self._offset).max() < 1e-9:
+                self._offset[:] = 0.0
+            np.add(u, self._offset, out=self._command)
+            np.clip(self._command, self.u_min, self.u_max, out=self._command)
+        else:
+            self._offset[:] = 0.0
+            np.clip(u, self.u_min, self.u_max, out=self._command)
+        tel["command"] = self._command
+        tel["bumpless_offset"] = self._offset
+        return self._command.copy(), tel
+
+    def _step_passive(self, obs, ref, dt):
+        q_ref = np.asarray(ref.q_ref(obs.t_s), float)
+        if self.controller == "pid":
+            from controllers import pid
+
+            if self._pst is None:
+                u0 = getattr(self, "_u0_for_init", None)
+                self._pst = pid.init_state(self._pp, self.dof, u0=u0)
+            self._pst, u, tel = pid.step(self._pp, self._pst, q_ref, np.asarray(obs.q, float), dt)
+        else:
+            from controllers import dim_ap
+
+            if self._pst is None:
+                self._pst = dim_ap.init_state(self._pp, self.dof, q_ref0=q_ref)
+            self._pst, u, tel = dim_ap.step(self._pp, self._pst, q_ref, np.asarray(obs.q, float), dt)
+        tel = {f"{self.controller}_{k}": v for k, v in tel.items()}
+        tel["q_ref"] = q_ref
+        return np.array(u, float), tel
+
+    def _step_active(self, obs, ref, dt):
+        x, J, x0, tan = self._x, self._J, self._x0, self._tan
+        q = obs.q
+        if self._fast_kin:
+            self._qbuf[:] = q
+            self.kin.fk_jac_into(self._qbuf, x, J)
+        else:
+            x[:] = self.kin.fk(q)
+            J[:] = self.kin.jacobian(q)
+        P = self._P
+        # X0 and the tangent
+        if hasattr(ref, "nearest_into"):
+            P[_SM] = ref.nearest_into(x, x0, tan)
+        elif getattr(ref, "cartesian", False):
+            p0, sm, t = ref.nearest(x)
+            x0[:] = p0
+            tan[:] = t
+            P[_SM] = sm
+        else:   # joint-space reference: the hand point of q_ref(t) (no tangent)
+            x0[:] = self.kin.fk(np.asarray(ref.q_ref(obs.t_s), float))
+            tan[:] = 0.0
+        if dt != self._dt_cached:
+            tb = self._params["bumpless_s"]
+            P[_DEC] = math.exp(-dt / tb) if tb > 0 else 0.0
+            self._dt_cached = dt
+        W = self._W
+        tau_h = obs.tau_h if obs.tau_h.dtype == np.float64 else np.asarray(obs.tau_h, float)
+        qdot = obs.qdot if obs.qdot.dtype == np.float64 else np.asarray(obs.qdot, float)
+        st = self._sst
+        if self._pending_u is not None:
+            # hand-over: hold the previous command for two steps (the law's first two outputs after a change
+            # both jump: eq. 15's s(k) sees a new target one step late), then let the offset decay
+            W[_OFF] = 0.0
+            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, tau_h, qdot, J, dt)
+            W[_OFF] = self._pending_u - W[_CMD]
+            W[_CMD] = np.clip(self._pending_u, self.u_min, self.u_max)
+            self._pending_steps -= 1
+            if self._pending_steps <= 0:
+                self._pending_u = None
+        else:
+            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, tau_h, qdot, J, dt)
+        self._command = W[_CMD]
+        tel = self._telemetry
+        if not tel:
+            tel.update({"tau_h_filtered": W[_FY], "qdot_d": W[_QD], "x": x, "x0": x0, "tangent": tan,
+                        "F_g": self._G[3], "s_m": P[_SM:_SM + 1], "v_t": P[_VT:_VT + 1],
+                        "deviation_m": P[_DEV:_DEV + 1], "qdot_from_tau_h": W[_C0], "qdot_from_F_g": W[_C0 + 1],
+                        "qdot_from_K1": W[_C0 + 2], "u_mfa": st.u_mfa, "u_sm": st.u_sm, "s": st.s,
+                        "phi2_diag": np.diagonal(st.Phi2), "mfasmc_counters": st.counters, "command": W[_CMD],
+                        "bumpless_offset": W[_OFF]})
+        return W[_CMD].copy(), tel
+
+
+# rows of the per-joint block W
+_FD, _FYP, _FY, _QMAX, _QD, _C0, _OFF, _CMD, _ULO, _UHI = 0, 1, 2, 3, 4, 5, 8, 9, 10, 11
+_NW = 12
+# scalars P
+_SIG, _K1, _K2, _JMIN, _RON, _RN, _RV0, _VT, _JN2, _DEV, _SM, _DEC = range(12)
+_NP = 12
+
+
+@jit
+def _active_kernel(P, W, G, spar, V, M, cnt, tau_h, qdot, J, dt):  # pragma: no cover - compiled
+    """The active/resistance chain in one call: filter (eq. 33) -> F_g' -> admittance (eq. 29) -> MFASMC
+    (eq. 9-16) -> command with the decaying bumpless offset. G rows: x, x0, tangent, F_g in use, F_g base."""
+    n = qdot.shape[0]
+    mfa._kernel(P[_SIG], W[_FD], W[_FYP], W[_FY], tau_h)
+    if P[_RON] > 0.5:
+        vt = 0.0
+        for r in range(3):
+            acc = 0.0
+            for c in range(n):
+                acc += J[r, c] * qdot[c]
+            vt += G[2, r] * acc
+        a = dt / 0.02
+        if a > 1.0:
+            a = 1.0
+        P[_VT] += a * (vt - P[_VT])
+        k = -P[_RN] * math.tanh(P[_VT] / P[_RV0])
+        for r in range(3):
+            G[3, r] = G[4, r] + k * G[2, r]
+    adm._kernel(P[_K1], P[_K2], P[_JMIN], G[3], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
+                P[_JN2:_JN2 + 2])
+    smc._kernel(spar, V, M, qdot, W[_QD], dt, cnt)
+    dec = P[_DEC]
+    for i in range(n):
+        off = W[_OFF, i] * dec
+        if abs(off) < 1e-9:
+            off = 0.0
+        W[_OFF, i] = off
+        c = V[8, i] + off          # mfasmc row _U
+        if c > W[_UHI, i]:
+            c = W[_UHI, i]
+        elif c < W[_ULO, i]:
+            c = W[_ULO, i]
+        W[_CMD, i] = c
+
+
+def make_mode(mode: str, controller: str | None, device_desc: Any, params: dict | None = None, *,
+              kinematics: Any = None, u0: np.ndarray | None = None) -> Mode:
+    """Build a training mode for a device (`PlantDescription`).
+
+    mode: "passive" | "active" | "resistance"; controller: "pid" | "dim_ap" (passive; dim_ap only on a
+    valve-driven device such as pam3) or "mfasmc" (active, resistance; None picks the default: pid/mfasmc).
+    params: gains by the seeds' names (DESIGN section 4 `[params]`); unknown names and out-of-range values
+    raise ValueError naming them. kinematics: required for active and resistance. u0: the command applied
+    now, for a bumpless start (same as calling `start(None, u0)`).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r} is not one of {', '.join(MODES)}")
+    if controller is None:
+        controller = CONTROLLERS[mode][0]
+    if controller not in CONTROLLERS[mode]:
+        raise ValueError(f"controller = {controller!r} is not valid for mode {mode!r} "
+                         f"(valid: {', '.join(CONTROLLERS[mode])})")
+    if controller == "dim_ap" and getattr(device_desc, "actuator_kind", None) != "valve_voltage":
+        raise ValueError("controller 'dim_ap' compensates PAM hysteresis: it needs a valve-driven device "
+                         f"(pam3), not {getattr(device_desc, 'device', '?')!r}")
+    m = Mode(mode, controller, device_desc, dict(params or {}), kinematics)
+    if u0 is not None:
+        m.start(None, u0)
+    return m

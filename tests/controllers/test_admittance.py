@@ -1,0 +1,92 @@
+"""Admittance law (seed 001 eq. 29, sign corrected): pull back to the path, free motion, F_g progress."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from controllers.admittance import AdmittanceParams, init_state, step
+from sim.devices.motor5 import motor_chain
+from sim.trajectories import make_trajectory
+
+KIN = motor_chain()
+PATH = make_trajectory({"kind": "line"}, "motor5", KIN)
+
+
+def _integrate(params, q0, n_steps, tau_h=None, dt=0.001):
+    """Kinematic closed loop: the joints follow qdot_d exactly (an ideal velocity loop)."""
+    st_ = init_state(params, 5)
+    q = q0.copy()
+    x0, tan = np.zeros(3), np.zeros(3)
+    out = []
+    for _ in range(n_steps):
+        x, J = KIN.fk_jac(q)
+        s = PATH.nearest_into(x, x0, tan)
+        _, qd, tel = step(params, st_, np.zeros(5) if tau_h is None else tau_h, J, x, x0, dt)
+        q = np.clip(q + qd * dt, KIN.q_min, KIN.q_max)
+        out.append((s, float(np.linalg.norm(x - x0))))
+    return q, np.array(out)
+
+
+def _off_path_start(offset_m=0.03):
+    q_mid = PATH.Q[len(PATH.Q) // 2]
+    x, J = KIN.fk_jac(q_mid)
+    _, _, t = PATH.nearest(x)
+    n = np.cross(t, [0.0, 1.0, 0.0])
+    n /= np.linalg.norm(n)
+    return q_mid + np.linalg.pinv(J) @ (offset_m * n)
+
+
+def test_k1_pulls_the_end_point_back_to_the_path():
+    q0 = _off_path_start()
+    _, log = _integrate(AdmittanceParams(K1=800, K2=2), q0, 1000)
+    assert log[0, 1] > 0.025
+    assert log[-1, 1] < 1e-3                     # back on the path
+    assert np.all(np.diff(log[:, 1]) <= 1e-9)    # monotonically
+
+
+def test_without_k1_the_end_point_stays_where_it_is():
+    q0 = _off_path_start()
+    q, log = _integrate(AdmittanceParams(K1=0, K2=2), q0, 1000)
+    assert np.allclose(q, q0)
+    assert log[-1, 1] == pytest.approx(log[0, 1])
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_compensation_force_along_the_tangent_makes_progress(sign):
+    q0 = PATH.Q[len(PATH.Q) // 2]
+    x, _ = KIN.fk_jac(q0)
+    _, s0, t = PATH.nearest(x)
+    _, log = _integrate(AdmittanceParams(K1=800, K2=2, F_g=tuple(sign * 2.0 * t)), q0, 300)
+    assert sign * (log[-1, 0] - s0) > 0.02       # moves along the path in the force's direction
+    assert log[:, 1].max() < 5e-3                # and stays near it (F_g's normal part / K1)
+
+
+def test_corrected_sign_differs_from_the_printed_one():
+    """As printed (eq. 29 with -K1) the stiffness term would push the point away; ours pulls it in."""
+    q0 = _off_path_start(0.01)
+    x, J = KIN.fk_jac(q0)
+    x0, _, _ = PATH.nearest(x)
+    _, qd, tel = step(AdmittanceParams(K1=800), init_state(AdmittanceParams(K1=800), 5), np.zeros(5), J, x, x0)
+    assert (J @ qd) @ (x0 - x) > 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0, 1e4), st.floats(0.01, 100), st.lists(st.floats(-50, 50), min_size=5, max_size=5),
+       st.lists(st.floats(-1, 1), min_size=3, max_size=3))
+def test_property_finite_and_within_speed_limits(K1, K2, tau, dx):
+    p = AdmittanceParams(K1=K1, K2=K2, F_g=(0, 0, 2), qdot_max=2.5)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(KIN.q_min, KIN.q_max)
+    x, J = KIN.fk_jac(q)
+    _, qd, _ = step(p, init_state(p, 5), np.array(tau), J, x, x + np.array(dx))
+    assert np.all(np.isfinite(qd)) and np.all(np.abs(qd) <= 2.5)
+    # a folded, singular arm does not blow up either
+    _, qd, _ = step(p, init_state(p, 5), np.array(tau), np.zeros((3, 5)), x, x + np.array(dx))
+    assert np.all(np.isfinite(qd))
+
+
+@pytest.mark.parametrize("kw, msg", [({"K1": -1}, r"K1.*\[0.0, 100000.0\]"), ({"K2": 0}, r"K2.*\(0.0"),
+                                     ({"F_g": (0, 0)}, "F_g"), ({"F_g": (0, 0, 500)}, "F_g"),
+                                     ({"qdot_max": 0}, "qdot_max")])
+def test_invalid_params_are_named(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        AdmittanceParams(**kw)

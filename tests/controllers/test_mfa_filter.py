@@ -1,0 +1,53 @@
+"""MFA filter (seed 001 eq. 33): equals a first-order low-pass from rest; validation; robustness."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from controllers.mfa_filter import MfaFilterParams, init_state, step
+
+
+@pytest.mark.parametrize("sigma", [0.05, 0.3, 1.0])
+def test_equals_first_order_low_pass_from_rest(sigma):
+    rng = np.random.default_rng(0)
+    x = np.cumsum(rng.normal(size=(2000, 3)), axis=0) + 5 * rng.normal(size=(2000, 3))   # tremor-like signal
+    p, s = MfaFilterParams(sigma), init_state(3)
+    lp = np.zeros(3)
+    for xk in x:
+        _, y, _ = step(p, s, xk)
+        lp = (1 - sigma) * lp + sigma * xk
+        assert np.allclose(y, lp, atol=1e-9 * (1 + np.abs(lp).max()))
+
+
+def test_smooths_jitter_and_keeps_the_mean():
+    # sigma = 0.05 at 1 kHz is a low-pass with its corner near 8 Hz: sensor jitter at 50 Hz is removed
+    t = np.arange(0, 3, 0.001)
+    raw = 1.0 + 0.5 * np.sin(2 * np.pi * 50 * t)
+    p, s = MfaFilterParams(0.05), init_state(1)
+    y = np.array([step(p, s, np.array([v]))[1][0] for v in raw])
+    tail = y[1000:]
+    assert abs(tail.mean() - 1.0) < 0.02
+    assert tail.std() < 0.2 * raw[1000:].std()
+
+
+def test_bumpless_start_and_lost_samples():
+    p, s = MfaFilterParams(0.05), init_state(2, y0=np.array([2.0, -1.0]))
+    _, y, _ = step(p, s, np.array([2.0, -1.0]))
+    assert np.allclose(y, [2.0, -1.0])
+    _, y, _ = step(p, s, np.array([np.nan, np.inf]))
+    assert np.all(np.isfinite(y)) and np.allclose(y, [2.0, -1.0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(0.001, 1.0), st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=50))
+def test_property_output_finite_and_bounded(sigma, xs):
+    p, s = MfaFilterParams(sigma), init_state(1)
+    lo, hi = min(xs + [0.0]), max(xs + [0.0])
+    for v in xs:
+        _, y, _ = step(p, s, np.array([v]))
+        assert np.isfinite(y).all() and lo - 1e-9 <= y[0] <= hi + 1e-9    # a convex combination (low-pass)
+
+
+@pytest.mark.parametrize("sigma", [0.0, -0.1, 1.5, float("nan"), True])
+def test_invalid_sigma_is_named_with_range(sigma):
+    with pytest.raises(ValueError, match=r"sigma.*\(0, 1\]"):
+        MfaFilterParams(sigma)

@@ -1,0 +1,165 @@
+"""Training modes (controllers/modes.py) on the MuJoCo motor5 plant: MFASMC tracking, bumpless changes,
+resistance direction, validation."""
+import numpy as np
+import pytest
+
+from controllers.modes import make_mode
+from sim.devices import kinematics, make_plant
+from sim.patient import VirtualPatient
+from sim.trajectories import make_trajectory
+
+
+@pytest.fixture(scope="module")
+def setup():
+    kin = kinematics("motor5")
+    plant = make_plant("motor5", seed=1)
+    desc = plant.describe()
+    path = make_trajectory({"kind": "line"}, desc, kin)
+    return plant, desc, kin, path
+
+
+def _hold_torque(plant):
+    return plant.data.qfrc_bias.copy()      # the torque that holds the arm still (gravity), N m
+
+
+def test_mfasmc_tracks_a_velocity_step_on_the_mujoco_plant(setup):
+    from controllers.mfasmc import MfasmcParams, init_state, step
+
+    plant, desc, _, path = setup
+    plant.set_patient(None)
+    obs = plant.reset(path.q_start())
+    p = MfasmcParams(u_min=tuple(desc.u_min), u_max=tuple(desc.u_max))
+    s = init_state(p, _hold_torque(plant))
+    yd = np.array([0.0, 0.3, -0.4, 0.5, -0.5])
+    log = []
+    for _ in range(1000):
+        _, u, _ = step(p, s, obs.qdot, yd, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        log.append(obs.qdot.copy())
+    err = np.abs(np.array(log) - yd)
+    # within 25 % of the step after 0.5 s (most joints within 3 %): what remains on the shoulder is the lag
+    # behind the arm's weight, which grows as it rises (a ramp disturbance of about 2 N m/s); the MFA law
+    # integrates it out at only rho phi2 / (||Phi2||^2 + lambda) per step, 40 N m per rad/s per second
+    assert np.all(err[500:].mean(axis=0) < 0.25 * np.abs(yd) + 0.01)
+    assert np.all(err[500:].max(axis=0) < 0.3 * np.abs(yd) + 0.02)
+    assert np.median(err[500:].mean(axis=0)) < 0.02
+
+
+def _run_active(setup, switch_at=None, update=None, n=1200, bumpless_s=0.2, mode="active", params=None):
+    plant, desc, kin, path = setup
+    patient = VirtualPatient("moderate", 5, path, seed=3, tremor_nm=0.0, jump_nm=0.0, pause_rate_hz=0.0)
+    plant.set_patient(patient)
+    obs = plant.reset(path.q_start())
+    m = make_mode(mode, "mfasmc", desc, {"bumpless_s": bumpless_s, **(params or {})}, kinematics=kin,
+                  u0=_hold_torque(plant))
+    us, tels = [], []
+    for k in range(n):
+        if k == switch_at:
+            m.update_params(update)
+        u, tel = m.step(obs, path, 0.001)
+        tels.append({key: np.array(v, copy=True) for key, v in tel.items()})
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        us.append(u)
+    plant.set_patient(None)
+    return np.array(us), tels, m
+
+
+def test_parameter_change_is_bumpless(setup):
+    change = {"F_g": [0.0, 0.0, 2.0], "K1": 200.0}
+    k = 600
+    us, _, m = _run_active(setup, switch_at=k, update=change)
+    du = np.abs(np.diff(us, axis=0))
+    before = du[k - 100:k - 1].max(axis=0)
+    at = du[k - 1:k + 2].max(axis=0)
+    assert np.all(at <= 3 * before + 0.05)
+    us_hard, _, _ = _run_active(setup, switch_at=k, update=change, bumpless_s=0.0)
+    jump_hard = np.abs(np.diff(us_hard, axis=0))[k - 1:k + 2].max()
+    assert jump_hard > 5 * at.max()             # without the hand-over the same change kicks the command
+    assert m.params_dict()["K1"] == 200.0 and m.params_dict()["F_g"] == [0.0, 0.0, 2.0]
+
+
+def test_mode_switch_from_passive_pid_to_active_is_bumpless(setup):
+    plant, desc, kin, path = setup
+    plant.set_patient(None)
+    obs = plant.reset(path.q_start())
+    passive = make_mode("passive", "pid", desc, {})
+    joint_ref = make_trajectory({"kind": "hold", "angles_deg": np.degrees(path.q_start()).tolist()}, desc, kin)
+    for _ in range(500):
+        u, _ = passive.step(obs, joint_ref, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+    active = make_mode("active", "mfasmc", desc, {}, kinematics=kin)
+    active.start(obs, u)
+    u2, tel = active.step(obs, path, 0.001)
+    assert np.allclose(u2, u, atol=1e-9)
+    off0 = np.abs(tel["bumpless_offset"]).max()
+    assert off0 > 0    # the offset carried it, and now decays
+    for _ in range(1500):
+        plant.write(u2)
+        plant.step()
+        obs = plant.read()
+        u2, tel = active.step(obs, path, 0.001)
+    assert np.abs(tel["bumpless_offset"]).max() < 1e-3 * off0 + 1e-9
+
+
+def test_passive_pid_tracks_a_joint_sine_on_motor5(setup):
+    plant, desc, kin, _ = setup
+    plant.set_patient(None)
+    ref = make_trajectory({"kind": "sine", "frequency_hz": 0.2, "amplitude_deg": 15, "joints": [1, 2],
+                           "offset_deg": [20, 40, 60, 0, 0]}, desc, kin)
+    obs = plant.reset(ref.q_ref(0.0))
+    m = make_mode("passive", "pid", desc, {}, u0=_hold_torque(plant))
+    err = []
+    for k in range(3000):
+        u, _ = m.step(obs, ref, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        err.append(ref.q_ref(obs.t_s) - obs.q)
+    assert np.degrees(np.sqrt(np.mean(np.square(err[1000:]), axis=0))).max() < 1.5
+
+
+def test_resistance_opposes_the_motion_along_the_path(setup):
+    _, tels, _ = _run_active(setup, mode="resistance", params={"resistance_n": 0.6}, n=1500)
+    fg_t = np.array([t["F_g"] @ t["tangent"] for t in tels[300:]])
+    vt = np.array([t["v_t"][0] for t in tels[300:]])
+    moving = np.abs(vt) > 0.005
+    assert moving.sum() > 100
+    assert np.all(fg_t[moving] * vt[moving] < 0)
+    assert np.abs(fg_t).max() <= 0.6 + 1e-9
+
+
+@pytest.mark.parametrize("mode, ctrl, params, msg", [
+    ("active", "mfasmc", {"K9": 1}, "K9"),
+    ("active", "mfasmc", {"K1": -5}, "K1"),
+    ("active", "mfasmc", {"Gamma": [1, 2]}, "Gamma"),
+    ("resistance", "mfasmc", {"resistance_n": 500}, "resistance_n"),
+    ("passive", "pid", {"kp": -1}, "kp"),
+    ("passive", "pid", {"sigma": 0.1}, "sigma"),
+    ("passive", "dim_ap", {}, "valve-driven"),
+    ("active", "pid", {}, "controller"),
+    ("tai_chi", None, {}, "mode"),
+])
+def test_invalid_modes_and_params_are_named(setup, mode, ctrl, params, msg):
+    _, desc, kin, _ = setup
+    with pytest.raises(ValueError, match=msg):
+        make_mode(mode, ctrl, desc, params, kinematics=kin)
+
+
+def test_update_params_rejects_and_keeps_the_old_ones(setup):
+    _, desc, kin, _ = setup
+    m = make_mode("active", None, desc, {"K1": 200}, kinematics=kin)
+    with pytest.raises(ValueError, match="epsilon"):
+        m.update_params({"epsilon": -3})
+    assert m.params_dict()["K1"] == 200 and m.params_dict()["epsilon"] == 10.0
+
+
+def test_active_needs_kinematics(setup):
+    _, desc, _, _ = setup
+    with pytest.raises(ValueError, match="kinematics"):
+        make_mode("active", "mfasmc", desc, {})
