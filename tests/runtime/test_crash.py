@@ -1,0 +1,133 @@
+"""The crash test: a real server (uvicorn subprocess) is killed with SIGKILL in the middle of a session.
+
+After a restart the session is `interrupted`, its log intact: at most one second of samples missing (the
+session process notices its server is gone, writes what it has and marks the session itself; the restarted
+server marks whatever is left running). On SQLite and PostgreSQL.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import httpx
+import pytest
+
+from tests.conftest import TEST_SECRET_KEY
+from tests.runtime.conftest import PASSIVE_BODY, wait_for
+from tests.runtime.fakes import FACTORIES
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(db_url: str, port: int, log_path) -> subprocess.Popen:
+    env = {**os.environ, "EXO_DATABASE_URL": db_url, "EXO_SECRET_KEY": TEST_SECRET_KEY,
+           "EXO_ENVIRONMENT": "test", "EXO_RUNTIME_FACTORIES": json.dumps(FACTORIES),
+           "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    log = open(log_path, "ab")
+    proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "--factory", "backend.app:create_app",
+                             "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"],
+                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+    base = f"http://127.0.0.1:{port}"
+
+    def up():
+        if proc.poll() is not None:
+            pytest.fail(f"server exited with {proc.returncode}; log: {open(log_path).read()[-3000:]}")
+        try:
+            return httpx.get(base + "/healthz", timeout=1.0).status_code == 200
+        except httpx.HTTPError:
+            return False
+    wait_for(up, timeout_s=60, interval_s=0.2, what="the server to start")
+    return proc
+
+
+@pytest.fixture
+def crash_db(db_kind, tmp_path, sqlite_url, create_pg_database):
+    if db_kind == "sqlite":
+        return sqlite_url(tmp_path)
+    from backend.db import upgrade
+
+    url = create_pg_database("exo_crash")
+    upgrade(url)
+    return url
+
+
+def test_kill_9_of_the_server_mid_session_loses_at_most_one_second(crash_db, tmp_path):
+    from backend.config import Settings
+    from backend.db import make_engine, make_sessionmaker
+    from backend.models import User
+    from backend.security import create_access_token, hash_password
+
+    settings = Settings(environment="test", database_url=crash_db, secret_key=TEST_SECRET_KEY, _env_file=None)
+    engine = make_engine(crash_db)
+    with make_sessionmaker(engine)() as db:
+        user = User(username="crash_t", role="therapist", password_hash=hash_password("correct-horse-battery"))
+        db.add(user)
+        db.commit()
+        db.refresh(user)
+    engine.dispose()
+    h = {"Authorization": f"Bearer {create_access_token(user, settings)}"}
+    port = free_port()
+    base = f"http://127.0.0.1:{port}/api/v1"
+    log_path = tmp_path / "server.log"
+    server = start_server(crash_db, port, log_path)
+    session_pid = None
+    try:
+        with httpx.Client(base_url=base, headers=h, timeout=30) as c:
+            pid = c.post("/patients", json={"name": "Crash Patient", "record_number": "CR-1"}).json()["id"]
+            sid = c.post("/sessions", json={**PASSIVE_BODY, "patient_id": pid}).json()["id"]
+            r = c.post(f"/sessions/{sid}/start")
+            assert r.status_code == 200, r.text
+            session_pid = r.json()["result"]["pid"]
+            time.sleep(1.5)
+            steps_before_kill = c.get(f"/sessions/{sid}").json()["live"]["stats"]["steps"]
+        server.send_signal(signal.SIGKILL)
+        server.wait(10)
+        t_kill = time.monotonic()
+
+        def gone():
+            try:
+                os.kill(session_pid, 0)
+                return False
+            except ProcessLookupError:
+                return True
+        wait_for(gone, timeout_s=15, what="the orphaned session process to end")
+        orphan_lived_s = time.monotonic() - t_kill
+
+        server = start_server(crash_db, port, log_path)
+        with httpx.Client(base_url=base, headers=h, timeout=30) as c:
+            row = c.get(f"/sessions/{sid}").json()
+            assert row["state"] == "interrupted", row
+            assert row["ended_at"] is not None and "server" in (row["fault_reason"] or "")
+            events = c.get(f"/sessions/{sid}/events").json()["items"]
+            stats = [e for e in events if e["kind"] == "runtime.stats"]
+            n = c.get(f"/sessions/{sid}/samples", params={"format": "json", "decimate": 1000}).json()
+            samples = c.get(f"/sessions/{sid}/samples", params={"format": "csv"}).text.strip().splitlines()
+        n_samples = len(samples) - 1
+        assert n_samples == row["steps_run"]
+        assert n["n"] == (n_samples + 999) // 1000
+        # the loop ran at least until the kill; everything it ran is on record, less at most one second
+        assert n_samples >= steps_before_kill
+        if stats:
+            assert stats[-1]["data"]["steps"] - n_samples <= 1000
+        t_last = float(samples[-1].split(",")[0])
+        assert t_last >= (steps_before_kill - 1) * 0.001
+        assert orphan_lived_s < 10
+    finally:
+        server.kill()
+        server.wait(10)
+        if session_pid is not None:
+            try:
+                os.kill(session_pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
