@@ -40,7 +40,10 @@ _DEG = 180.0 / math.pi
 
 
 def _vec(name, value, lo, hi, lo_open=False):
-    arr = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or a list of numbers, got {value!r}") from None
     bad = ~np.isfinite(arr) | (arr > hi) | ((arr <= lo) if lo_open else (arr < lo))
     if arr.size == 0 or bad.any():
         br = "(" if lo_open else "["

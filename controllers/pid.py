@@ -39,7 +39,10 @@ _UNITS = {"deg": 180.0 / math.pi, "rad": 1.0}
 
 
 def _vec(name: str, value, dof: int | None, lo: float, hi: float) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float)).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or a list of numbers, got {value!r}") from None
     if dof is not None and arr.shape[0] not in (1, dof):
         raise ValueError(f"{name} must be one number or {dof} numbers, got {arr.shape[0]}")
     if not np.all(np.isfinite(arr)) or np.any(arr < lo) or np.any(arr > hi):

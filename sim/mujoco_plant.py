@@ -83,10 +83,10 @@ def _finite(x):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _apply(tau_act, tau_ext, noise, k, qfrc, tau_h):  # pragma: no cover - compiled
-    """qfrc = actuator + external torque; tau_h = external torque + sensor noise row k."""
+def _apply(tau_act, tau_ext, tau_dist, noise, k, qfrc, tau_h):  # pragma: no cover - compiled
+    """qfrc = actuator + interaction + disturbance torque; tau_h = interaction torque + sensor noise row k."""
     for i in range(qfrc.shape[0]):
-        qfrc[i] = tau_act[i] + tau_ext[i]
+        qfrc[i] = tau_act[i] + tau_ext[i] + tau_dist[i]
         tau_h[i] = tau_ext[i] + noise[k, i]
 
 
@@ -147,6 +147,7 @@ class MujocoPlant:
         self._u = self._safe.copy()
         self._cmd_buf = np.zeros(dof)
         self._tau_ext = np.zeros(dof)        # patient + hand force, N m
+        self._tau_dist = np.zeros(dof)       # joint disturbance torque (not seen by the interaction sensors)
         self._tau_h = np.zeros(dof)          # measured interaction torque, N m
         self._tau_total = np.zeros(dof)
         self._jac = np.zeros((3, model.nv))
@@ -184,6 +185,7 @@ class MujocoPlant:
         self._act.reset()
         self._u[:] = self._safe
         self._tau_ext[:] = 0.0
+        self._tau_dist[:] = 0.0
         self._tau_h[:] = 0.0
         self._qfrc[:] = 0.0
         self._rng = np.random.default_rng(self._seed)
@@ -217,7 +219,7 @@ class MujocoPlant:
             self._external_torque()
         if self._noise_i >= _NOISE_BLOCK:
             self._refill_noise()
-        _apply(tau, self._tau_ext, self._noise, self._noise_i, self._qfrc, self._tau_h)
+        _apply(tau, self._tau_ext, self._tau_dist, self._noise, self._noise_i, self._qfrc, self._tau_h)
         self._noise_i += 1
         for _ in range(self._nsub):
             mujoco.mj_step2(m, d)
@@ -269,6 +271,17 @@ class MujocoPlant:
         if not self._has_force and self._patient is None:
             self._tau_ext[:] = 0.0
 
+    def set_joint_torque(self, tau_nm: np.ndarray | None) -> None:
+        """External disturbance torque on the joints, (dof,) N m (a bump on the frame, not through the
+        cuffs: the interaction sensors do not see it); None clears it."""
+        if tau_nm is None:
+            self._tau_dist[:] = 0.0
+            return
+        t = np.asarray(tau_nm, dtype=float).reshape(-1)
+        if t.shape != (self._dof,) or not np.all(np.isfinite(t)) or float(np.abs(t).max()) > 1000.0:
+            raise ValueError(f"tau_nm must be a finite ({self._dof},) vector within 1000 N m, got {tau_nm!r}")
+        self._tau_dist[:] = t
+
     def jacobian(self) -> np.ndarray:
         """Translational Jacobian of the hand site at the current state, (3, dof) m/rad (copy)."""
         mujoco.mj_jacSite(self.model, self.data, self._jac, None, self._sid)
@@ -276,7 +289,7 @@ class MujocoPlant:
 
     def actuator_torque(self) -> np.ndarray:
         """Joint torque of the actuators in the last step, (dof,) N m (copy)."""
-        return np.asarray(self._qfrc) - self._tau_ext
+        return np.asarray(self._qfrc) - self._tau_ext - self._tau_dist
 
     def true_tau_h(self) -> np.ndarray:
         """Interaction torque of the last step before sensor noise, (dof,) N m (copy)."""
