@@ -11,6 +11,7 @@ COMMAND_MODULES = [
     "sim.cli",               # simulate
     "benchmarks.cli",        # bench
     "backend.cli_client",    # client (headless client)
+    "backend.bridge.cli",    # device-emulator
 ]
 
 

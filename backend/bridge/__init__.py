@@ -7,3 +7,10 @@
 
 Nothing here imports the web application (`backend.app`, `backend.api`) or the database.
 """
+
+
+def contract_plant_factories() -> dict:
+    """Factories of bridge plants for the Plant contract suite (see `backend.bridge.contract`)."""
+    from backend.bridge.contract import contract_plant_factories as factories
+
+    return factories()

@@ -91,6 +91,7 @@ class ActuatorCode(IntEnum):
 class Capability(IntFlag):
     RESET = 0x01       # accepts RESET (simulated devices)
     SIMULATED = 0x02   # an emulator, not hardware
+    LOCKSTEP = 0x04    # simulated device stepping once per COMMAND APPLY instead of on its clock
 
 
 class FaultCode(IntEnum):
@@ -227,6 +228,7 @@ class Fault:
 @dataclass(frozen=True)
 class Reset:
     q0: tuple[float, ...] | None    # (dof,) rad, or None for the device's home pose
+    seed: int | None = None         # u32 simulation seed (sensor noise), or None to keep the current one
 
 
 Message = Union[Hello, Descriptor, State, Command, Heartbeat, Estop, Fault, Reset]
@@ -253,7 +255,7 @@ _STATE_HEAD = struct.Struct("<IIIB3xd")         # 24 bytes
 _COMMAND_HEAD = struct.Struct("<BB2x")          # 4 bytes
 _HEARTBEAT = struct.Struct("<B3xQ")             # 12 bytes
 _TEXT_MSG = struct.Struct("<HH32s")             # 36 bytes (ESTOP, FAULT)
-_RESET_HEAD = struct.Struct("<BB2x")            # 4 bytes
+_RESET_HEAD = struct.Struct("<BB2xI")           # 8 bytes: flags (bit 0 q0, bit 1 seed), n, pad, seed
 
 _state_structs: dict[int, struct.Struct] = {}
 _float_structs: dict[int, struct.Struct] = {}
@@ -370,12 +372,14 @@ def _encode_payload(msg: Message) -> tuple[MsgType, bytes]:
         return MsgType.FAULT, _TEXT_MSG.pack(_u(int(msg.code), 16, "code"), _u(msg.joint, 16, "joint"),
                                              _text(msg.detail, TEXT_BYTES, "detail"))
     if isinstance(msg, Reset):
+        flags = 0 if msg.seed is None else 2
+        seed = 0 if msg.seed is None else _u(msg.seed, 32, "seed")
         if msg.q0 is None:
-            return MsgType.RESET, _RESET_HEAD.pack(0, 0)
+            return MsgType.RESET, _RESET_HEAD.pack(flags, 0, seed)
         q0 = _finite(msg.q0, "q0")
         if not 1 <= len(q0) <= MAX_DOF:
             raise _enc_fail(f"RESET q0 must have 1-{MAX_DOF} values, got {len(q0)}")
-        return MsgType.RESET, _RESET_HEAD.pack(1, len(q0)) + _floats(len(q0)).pack(*q0)
+        return MsgType.RESET, _RESET_HEAD.pack(flags | 1, len(q0), seed) + _floats(len(q0)).pack(*q0)
     raise _enc_fail(f"not a protocol message: {type(msg).__name__}")
 
 
@@ -506,17 +510,19 @@ def _dec_fault(p: bytes) -> Fault:
 
 def _dec_reset(p: bytes) -> Reset:
     if len(p) < _RESET_HEAD.size:
-        raise BadPayload("RESET payload shorter than its 4-byte head")
-    has_q0, n = _RESET_HEAD.unpack_from(p)
-    if p[2:4] != b"\x00\x00" or has_q0 > 1 or (has_q0 == 0) != (n == 0) or n > MAX_DOF \
-            or len(p) != 4 + 8 * n:
-        raise BadPayload(f"RESET flag {has_q0} with {n} values in {len(p)} bytes is inconsistent")
+        raise BadPayload(f"RESET payload shorter than its {_RESET_HEAD.size}-byte head")
+    flags, n, seed = _RESET_HEAD.unpack_from(p)
+    has_q0 = flags & 1
+    if p[2:4] != b"\x00\x00" or flags > 3 or (has_q0 == 0) != (n == 0) or n > MAX_DOF \
+            or len(p) != _RESET_HEAD.size + 8 * n or (not flags & 2 and seed != 0):
+        raise BadPayload(f"RESET flags {flags} with {n} values in {len(p)} bytes is inconsistent")
+    seed_v = seed if flags & 2 else None
     if not has_q0:
-        return Reset(None)
-    q0 = _floats(n).unpack_from(p, 4)
+        return Reset(None, seed_v)
+    q0 = _floats(n).unpack_from(p, _RESET_HEAD.size)
     if not _all_finite(q0):
         raise BadPayload("RESET carries a non-finite number")
-    return Reset(q0)
+    return Reset(q0, seed_v)
 
 
 _DECODERS = {

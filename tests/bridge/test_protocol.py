@@ -39,7 +39,7 @@ VECTORS = {
     "estop": (8, 4_000_000, P.Estop(0, "button")),
     "fault": (1301, 2_301_000, P.Fault(P.FaultCode.WATCHDOG, P.NO_JOINT, "no COMMAND for 50 ms")),
     "reset": (3, 1_002_000, P.Reset(None)),
-    "reset_q0": (4, 1_003_000, P.Reset((0.1, 0.2, 0.3))),
+    "reset_q0": (4, 1_003_000, P.Reset((0.1, 0.2, 0.3), 7)),
 }
 
 
@@ -196,7 +196,7 @@ messages = st.one_of(
     states(), commands(), descriptors(), st.builds(P.Hello, u32),
     st.builds(P.Heartbeat, st.booleans(), st.integers(0, P.U64)),
     st.builds(P.Estop, u16, _text(P.TEXT_BYTES)), st.builds(P.Fault, u16, u16, _text(P.TEXT_BYTES)),
-    st.builds(P.Reset, st.none() | st.lists(finite, min_size=1, max_size=P.MAX_DOF).map(tuple)),
+    st.builds(P.Reset, st.none() | st.lists(finite, min_size=1, max_size=P.MAX_DOF).map(tuple), st.none() | u32),
 )
 
 
