@@ -305,8 +305,6 @@ class SessionManager:
             except RuntimeError:      # the event loop is closed (server exiting)
                 break
         live.process.join(5.0)
-        # outcome metrics (backend.outcomes_api), here in the reader thread: the log is complete, the event loop free
-        __import__("backend.outcomes_api").outcomes_api.store_metrics(self.sessionmaker, live.session_id)
         try:
             loop.call_soon_threadsafe(self._on_exit, live)
         except RuntimeError:
