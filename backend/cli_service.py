@@ -246,6 +246,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
                         ("EXO_BRIDGE_ADDR", args.bridge)):
         if value:
             os.environ[name] = value
+    os.environ.setdefault("EXO_VIEWER_PORT", "8081")  # the 3D view (backend/viewer.py) beside the server
     from backend.config import get_settings
 
     get_settings.cache_clear()

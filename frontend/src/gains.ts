@@ -13,13 +13,22 @@ export interface GainSpec {
   /** shown symbol, e.g. "K₁" */
   symbol: string;
   unit: string;
+  /** the slider's working range (what a therapist normally uses) */
   min: number;
   max: number;
   step: number;
   default: number;
+  /** what the controller accepts (controllers/*.py); typed values outside the slider range up to these go through */
+  validMin?: number;
+  validMax?: number;
+  /** bounds themselves excluded (e.g. K2 > 0) */
+  validMinOpen?: boolean;
+  validMaxOpen?: boolean;
   /** log-scaled slider (gains that span decades) */
   log?: boolean;
   integer?: boolean;
+  /** one value per joint (the API takes a list) */
+  perJoint?: boolean;
   /** a one-line meaning, English and Chinese */
   help: { en: string; zh: string };
   /** shown first, as large sliders */
@@ -28,35 +37,53 @@ export interface GainSpec {
 
 /** F_g is a vector at the hand (world frame, z up); F_g[2] is the seeds' F_gy (+ supports the arm). */
 export const FG_AXES = ["x", "y", "z"] as const;
-export const FG_RANGE = { min: -20, max: 20, step: 0.5, unit: "N" };
+export const FG_RANGE = { min: -20, max: 20, step: 0.5, unit: "N", validMin: -100, validMax: 100 };
 
+// valid ranges as controllers/admittance.py, mfa_filter.py, mfasmc.py (T = 1 ms), modes.py, pid.py, dim_ap.py check them
 const ACTIVE: GainSpec[] = [
-  { name: "K1", symbol: "K₁", unit: "N/m", min: 0, max: 2000, step: 10, default: 200, primary: true, help: { en: "stiffness pulling the hand back to the path", zh: "将手拉回路径的刚度" } },
-  { name: "K2", symbol: "K₂", unit: "N·s/m", min: 0.1, max: 50, step: 0.1, default: 2, primary: true, help: { en: "damping: higher is heavier to move", zh: "阻尼：越大越难推动" } },
-  { name: "sigma", symbol: "σ", unit: "", min: 0.001, max: 1, step: 0.001, default: 0.05, help: { en: "interaction-torque filter gain (low-pass)", zh: "交互力矩滤波增益（低通）" } },
-  { name: "mu", symbol: "μ", unit: "", min: 0.01, max: 100, step: 0.01, default: 2, log: true, help: { en: "MFASMC weight of the pseudo-Jacobian update", zh: "MFASMC 伪雅可比更新权重" } },
-  { name: "eta", symbol: "η", unit: "", min: 0.01, max: 2, step: 0.01, default: 1, help: { en: "MFASMC step of the pseudo-Jacobian estimate", zh: "MFASMC 伪雅可比估计步长" } },
-  { name: "lambda", symbol: "λ", unit: "", min: 0.01, max: 100, step: 0.01, default: 2, log: true, help: { en: "MFASMC control-input weight", zh: "MFASMC 控制输入权重" } },
-  { name: "rho", symbol: "ρ", unit: "", min: 0.01, max: 2, step: 0.01, default: 0.3, help: { en: "MFASMC step of the control law", zh: "MFASMC 控制律步长" } },
-  { name: "q", symbol: "q", unit: "", min: 1, max: 5000, step: 1, default: 900, log: true, help: { en: "sliding-surface reaching gain", zh: "滑模趋近增益" } },
-  { name: "epsilon", symbol: "ε", unit: "", min: 0, max: 100, step: 0.1, default: 10, help: { en: "switching gain of the sliding mode", zh: "滑模切换增益" } },
+  { name: "K1", symbol: "K₁", unit: "N/m", min: 0, max: 2000, step: 10, default: 800, validMin: 0, validMax: 1e5, primary: true, help: { en: "stiffness pulling the hand back to the path", zh: "将手拉回路径的刚度" } },
+  { name: "K2", symbol: "K₂", unit: "N·s/m", min: 0.1, max: 50, step: 0.1, default: 2, validMin: 0, validMax: 1e4, validMinOpen: true, primary: true, help: { en: "damping: higher is heavier to move", zh: "阻尼：越大越难推动" } },
+  { name: "sigma", symbol: "σ", unit: "", min: 0.001, max: 1, step: 0.001, default: 0.05, validMin: 0, validMax: 1, validMinOpen: true, help: { en: "interaction-torque filter gain (low-pass)", zh: "交互力矩滤波增益（低通）" } },
+  { name: "mu", symbol: "μ", unit: "", min: 0.01, max: 100, step: 0.01, default: 2, validMin: 0, validMax: 1e6, validMinOpen: true, log: true, help: { en: "MFASMC weight of the pseudo-Jacobian update", zh: "MFASMC 伪雅可比更新权重" } },
+  { name: "eta", symbol: "η", unit: "", min: 0.01, max: 2, step: 0.01, default: 1, validMin: 0, validMax: 2, validMinOpen: true, help: { en: "MFASMC step of the pseudo-Jacobian estimate", zh: "MFASMC 伪雅可比估计步长" } },
+  { name: "lambda", symbol: "λ", unit: "", min: 0.01, max: 100, step: 0.01, default: 2, validMin: 0, validMax: 1e6, validMinOpen: true, log: true, help: { en: "MFASMC control-input weight", zh: "MFASMC 控制输入权重" } },
+  { name: "rho", symbol: "ρ", unit: "", min: 0.01, max: 1, step: 0.01, default: 0.3, validMin: 0, validMax: 1, validMinOpen: true, help: { en: "MFASMC step of the control law", zh: "MFASMC 控制律步长" } },
+  { name: "q", symbol: "q", unit: "1/s", min: 1, max: 999, step: 1, default: 900, validMin: 0, validMax: 1000, validMinOpen: true, validMaxOpen: true, log: true, help: { en: "sliding-surface reaching rate (below 1/T)", zh: "滑模趋近速率（小于 1/T）" } },
+  { name: "epsilon", symbol: "ε", unit: "", min: 0, max: 100, step: 0.1, default: 10, validMin: 0, validMax: 1e4, help: { en: "switching gain of the sliding mode", zh: "滑模切换增益" } },
+  { name: "Gamma", symbol: "Γ", unit: "", min: 0.1, max: 200, step: 0.1, default: 1, validMin: 0, validMax: 1e4, validMinOpen: true, perJoint: true, help: { en: "sliding-mode weight of each joint", zh: "各关节滑模权重" } },
 ];
 
+const PID_HELP = {
+  kp: { en: "proportional gain", zh: "比例增益" },
+  ki: { en: "integral gain", zh: "积分增益" },
+  kd: { en: "derivative gain", zh: "微分增益" },
+};
+
+/** PID: one number for all joints (pam3, seed 000 gains per degree of error, valve volts) or one per joint (motors). */
 const PASSIVE_PID: GainSpec[] = [
-  { name: "kp", symbol: "kP", unit: "V/deg", min: 0, max: 1, step: 0.0001, default: 0.001, primary: true, help: { en: "proportional gain", zh: "比例增益" } },
-  { name: "ki", symbol: "kI", unit: "V/(deg·s)", min: 0, max: 5, step: 0.01, default: 0.2, primary: true, help: { en: "integral gain", zh: "积分增益" } },
-  { name: "kd", symbol: "kD", unit: "V·s/deg", min: 0, max: 1, step: 0.0001, default: 0, help: { en: "derivative gain", zh: "微分增益" } },
+  { name: "kp", symbol: "kP", unit: "", min: 0, max: 0.01, step: 0.0001, default: 0.001, validMin: 0, validMax: 1e6, primary: true, help: PID_HELP.kp },
+  { name: "ki", symbol: "kI", unit: "", min: 0, max: 1, step: 0.01, default: 0.2, validMin: 0, validMax: 1e6, primary: true, help: PID_HELP.ki },
+  { name: "kd", symbol: "kD", unit: "", min: 0, max: 0.01, step: 0.0001, default: 0, validMin: 0, validMax: 1e6, help: PID_HELP.kd },
 ];
 
 const PASSIVE_DIMAP: GainSpec[] = [
-  ...PASSIVE_PID,
-  { name: "gamma", symbol: "γ", unit: "", min: 0, max: 0.01, step: 0.00001, default: 0.00016, help: { en: "adaptation rate of the hysteresis weights", zh: "迟滞权重自适应速率" } },
+  { name: "gamma", symbol: "γ", unit: "", min: 0, max: 0.002, step: 0.00001, default: 0.00016, validMin: 0, validMax: 2, validMinOpen: true, validMaxOpen: true, primary: true, help: { en: "adaptation rate of the hysteresis weights", zh: "迟滞权重自适应速率" } },
+  { name: "eps", symbol: "ε", unit: "", min: 0, max: 0.01, step: 0.00001, default: 0.0001, validMin: 0, validMax: 1000, validMinOpen: true, help: { en: "projection threshold", zh: "投影阈值" } },
 ];
 
 const RESISTANCE: GainSpec[] = [
-  { name: "resistance_n", symbol: "F_r", unit: "N", min: 0, max: 40, step: 0.5, default: 5, primary: true, help: { en: "load against the direction of progress", zh: "与运动方向相反的阻力" } },
+  { name: "resistance_n", symbol: "F_r", unit: "N", min: 0, max: 40, step: 0.5, default: 5, validMin: 0, validMax: 100, primary: true, help: { en: "load against the direction of progress", zh: "与运动方向相反的阻力" } },
   ...ACTIVE,
 ];
+
+/** Unit of the PID gains from the mode's `error_unit` and the actuator (V for valves, N·m for motors). */
+export function pidUnit(name: string, errorUnit: string, actuatorUnit: string): string {
+  const e = errorUnit === "rad" ? "rad" : "deg";
+  if (name === "kp") return `${actuatorUnit}/${e}`;
+  if (name === "ki") return `${actuatorUnit}/(${e}·s)`;
+  if (name === "kd") return `${actuatorUnit}·s/${e}`;
+  return "";
+}
 
 export function gainsFor(mode: string, controller?: string | null): GainSpec[] {
   if (mode === "passive") return controller === "dim_ap" ? PASSIVE_DIMAP : PASSIVE_PID;
@@ -71,7 +98,7 @@ export function hasFg(mode: string): boolean {
 
 export function defaultParams(mode: string, controller?: string | null): Record<string, number | number[]> {
   const out: Record<string, number | number[]> = {};
-  for (const g of gainsFor(mode, controller)) out[g.name] = g.default;
+  for (const g of gainsFor(mode, controller)) if (!g.perJoint) out[g.name] = g.default;
   if (hasFg(mode)) out.F_g = [0, 0, 0];
   return out;
 }
@@ -109,13 +136,23 @@ export function roundTo(v: number, step: number): number {
   return Number((Math.round(v / step) * step).toFixed(decimals));
 }
 
-/** Checks a typed value; returns null when fine, else the range it must be in. */
+/** Checks a typed value against what the controller accepts (the slider range is only the usual span). */
 export function checkGain(g: GainSpec, raw: string): { value: number } | { error: "number" | "range" } {
   const v = Number(raw.replace(",", ".").trim());
   if (raw.trim() === "" || !Number.isFinite(v)) return { error: "number" };
-  if (v < g.min || v > g.max) return { error: "range" };
+  const lo = g.validMin ?? g.min;
+  const hi = g.validMax ?? g.max;
+  if ((g.validMinOpen ? v <= lo : v < lo) || (g.validMaxOpen ? v >= hi : v > hi)) return { error: "range" };
   if (g.integer && !Number.isInteger(v)) return { error: "number" };
   return { value: v };
+}
+
+/** "0 < K₂ ≤ 10000" style text of the valid range. */
+export function validRangeText(g: GainSpec): string {
+  const lo = g.validMin ?? g.min;
+  const hi = g.validMax ?? g.max;
+  const f = (x: number) => String(x).replace("-", "\u2212");
+  return `${f(lo)} ${g.validMinOpen ? "<" : "≤"} ${g.symbol} ${g.validMaxOpen ? "<" : "≤"} ${f(hi)}`;
 }
 
 /** The gains that differ between two parameter sets (what to PATCH). */

@@ -1,10 +1,10 @@
 import { describe, expect, it } from "vitest";
-import { changedParams, checkGain, defaultParams, fromSlider, gainsFor, mergeRanges, toSlider } from "../gains";
+import { changedParams, checkGain, defaultParams, fromSlider, gainsFor, mergeRanges, toSlider, validRangeText } from "../gains";
 
 describe("gains", () => {
   it("has the seeds' defaults for the active mode (seed 001 section 3.2)", () => {
     const p = defaultParams("active");
-    expect(p).toMatchObject({ K1: 200, K2: 2, sigma: 0.05, mu: 2, eta: 1, lambda: 2, rho: 0.3, q: 900, epsilon: 10, F_g: [0, 0, 0] });
+    expect(p).toMatchObject({ K1: 800, K2: 2, sigma: 0.05, mu: 2, eta: 1, lambda: 2, rho: 0.3, q: 900, epsilon: 10, F_g: [0, 0, 0] });
     expect(defaultParams("passive")).toEqual({ kp: 0.001, ki: 0.2, kd: 0 });
     expect(Object.keys(defaultParams("passive", "dim_ap"))).toContain("gamma");
   });
@@ -23,6 +23,10 @@ describe("gains", () => {
     const k2 = gainsFor("active").find((g) => g.name === "K2")!;
     expect(checkGain(k2, "3,5")).toEqual({ value: 3.5 });
     expect(checkGain(k2, "0")).toEqual({ error: "range" });
+    // typed values may go beyond the slider's span, up to what the controller accepts
+    expect(checkGain(k2, "500")).toEqual({ value: 500 });
+    expect(checkGain(k2, "20000")).toEqual({ error: "range" });
+    expect(validRangeText(k2)).toBe("0 < K₂ ≤ 10000");
     expect(checkGain(k2, "x")).toEqual({ error: "number" });
   });
 

@@ -11,13 +11,13 @@ import type uPlot from "uplot";
 import { ApiError, type SessionInfo } from "../api";
 import { api, token } from "../auth";
 import { ErrorBanner, Link, Notice, Spinner, StateBadge } from "../components";
-import { checkGain, FG_AXES, FG_RANGE, fromSlider, gainsFor, hasFg, roundTo, SLIDER_STEPS, toSlider, type GainSpec } from "../gains";
+import { checkGain, FG_AXES, FG_RANGE, fromSlider, gainsFor, hasFg, pidUnit, roundTo, SLIDER_STEPS, toSlider, validRangeText, type GainSpec } from "../gains";
 import { describeError, describeIssue, formatNumber, formatQuantity, formatRange, lang, trimNum, useT, type Key } from "../i18n";
 import { controlsFor, FINAL_STATES, frameRow, handForceFromKeys, HAND_KEYS, hud, isEstopKey, liveColumns, parseFrame, RingBuffer, safetyBanner, type Frame } from "../live/state";
 import { SessionStream, type ConnState } from "../live/stream";
 import { Plot, PALETTE, type SeriesDef } from "../plot";
 import { useStore } from "../store";
-import { pick } from "./PlansTab";
+import { paramsSummary, pick } from "./PlansTab";
 
 const WINDOW_S = 10;
 const STREAM_HZ = 50;
@@ -27,17 +27,6 @@ interface LiveEvent {
   t_s: number | null;
   kind: string;
   message: string;
-}
-
-/** All gain specs by name, so a parameter the mode reports is shown with its range whichever mode it is from. */
-function specByName(name: string, mode: string, controller?: string | null): GainSpec | null {
-  const own = gainsFor(mode, controller).find((g) => g.name === name);
-  if (own) return own;
-  for (const m of ["active", "resistance", "passive"]) {
-    const g = gainsFor(m, "dim_ap").find((x) => x.name === name);
-    if (g) return g;
-  }
-  return null;
 }
 
 function commandUnit(kind: string | undefined): string {
@@ -306,7 +295,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
               </div>
             </div>
           ) : null}
-          <GainsPanel sessionId={session.id} mode={mode} controller={controller} liveParams={frame?.params ?? (session.config as Record<string, any>)?.params ?? {}} paramsVersion={frame?.params_version ?? 0} enabled={controls.tune} lang={l} />
+          <GainsPanel sessionId={session.id} mode={mode} controller={controller} liveParams={frame?.params ?? (session.config as Record<string, any>)?.params ?? {}} paramsVersion={frame?.params_version ?? 0} enabled={controls.tune} lang={l} actuatorUnit={commandUnit(actuatorKind) === "V" ? "V" : "N·m"} dof={dof} />
           <HandPad stream={stream} enabled={controls.handForce && live} hasVirtualPatient={!!vp} />
           <section class="card shortcuts" aria-labelledby="sc-title">
             <h2 id="sc-title">{tt("shortcuts")}</h2>
@@ -420,21 +409,23 @@ function LivePlots({ buffer, dof, unit, jointNames }: { buffer: RingBuffer; dof:
 }
 
 // ---------------------------------------------------------------------------------------------- gains
-function GainsPanel(props: { sessionId: number | string; mode: string; controller: string | null; liveParams: Record<string, unknown>; paramsVersion: number; enabled: boolean; lang: string }) {
+function GainsPanel(props: { sessionId: number | string; mode: string; controller: string | null; liveParams: Record<string, unknown>; paramsVersion: number; enabled: boolean; lang: string; actuatorUnit: string; dof: number }) {
   const tt = useT();
   const { mode, controller, liveParams } = props;
   const [error, setError] = useState<{ name: string; err: unknown } | null>(null);
   const [pending, setPending] = useState<string | null>(null);
   const [modeBusy, setModeBusy] = useState(false);
 
-  const numeric = Object.entries(liveParams).filter(([, v]) => typeof v === "number") as [string, number][];
-  // the mode's gains in the order of the spec, then anything else the mode reports
-  const specs = gainsFor(mode, controller);
-  const ordered = [...specs.filter((g) => g.name in liveParams), ...numeric.filter(([k]) => !specs.some((g) => g.name === k)).map(([k]) => specByName(k, mode, controller) ?? ({ name: k, symbol: k, unit: "", min: -1e6, max: 1e6, step: 0.001, default: 0, help: { en: "", zh: "" } } as GainSpec))];
-  const shown = ordered.length ? ordered : specs;
-  const primary = shown.filter((g) => g.primary);
-  const others = shown.filter((g) => !g.primary);
-  const fg = Array.isArray(liveParams.F_g) ? (liveParams.F_g as number[]) : hasFg(mode) && !Object.keys(liveParams).length ? [0, 0, 0] : null;
+  const known = Object.keys(liveParams).length > 0;
+  const errorUnit = String(liveParams.error_unit ?? "deg");
+  const specs = gainsFor(mode, controller).map((g) => (["kp", "ki", "kd"].includes(g.name) ? { ...g, unit: pidUnit(g.name, errorUnit, props.actuatorUnit) } : g));
+  const present = specs.filter((g) => !known || g.name in liveParams);
+  const scalar = present.filter((g) => (known ? typeof liveParams[g.name] === "number" : !g.perJoint));
+  const vector = present.filter((g) => Array.isArray(liveParams[g.name]));
+  const primary = scalar.filter((g) => g.primary);
+  const others = scalar.filter((g) => !g.primary);
+  const fg = Array.isArray(liveParams.F_g) ? (liveParams.F_g as number[]) : hasFg(mode) && !known ? [0, 0, 0] : null;
+  const rest = Object.entries(liveParams).filter(([k, v]) => k !== "F_g" && v !== null && !specs.some((g) => g.name === k));
 
   async function apply(name: string, value: unknown) {
     setPending(name);
@@ -486,16 +477,78 @@ function GainsPanel(props: { sessionId: number | string; mode: string; controlle
       {primary.map((g) => (
         <GainControl key={g.name} spec={g} live={liveParams[g.name] as number | undefined} enabled={props.enabled} busy={pending === g.name} error={errFor(g.name)} onApply={(v) => apply(g.name, v)} primary />
       ))}
+      {vector.filter((g) => g.primary).map((g) => (
+        <VectorGainControl key={g.name} spec={g} live={liveParams[g.name] as number[]} enabled={props.enabled} busy={pending === g.name} error={errFor(g.name)} onApply={(v) => apply(g.name, v)} />
+      ))}
       {fg ? <FgControl live={fg} enabled={props.enabled} busy={pending === "F_g"} error={errFor("F_g")} onApply={(v) => apply("F_g", v)} /> : null}
-      {others.length ? (
+      {others.length || vector.some((g) => !g.primary) ? (
         <details class="others" open={primary.length === 0}>
           <summary>{pick({ en: "Other gains of the mode", zh: "本模式的其他参数" })}</summary>
           {others.map((g) => (
             <GainControl key={g.name} spec={g} live={liveParams[g.name] as number | undefined} enabled={props.enabled} busy={pending === g.name} error={errFor(g.name)} onApply={(v) => apply(g.name, v)} />
           ))}
+          {vector.filter((g) => !g.primary).map((g) => (
+            <VectorGainControl key={g.name} spec={g} live={liveParams[g.name] as number[]} enabled={props.enabled} busy={pending === g.name} error={errFor(g.name)} onApply={(v) => apply(g.name, v)} />
+          ))}
+          {rest.length ? (
+            <p class="small muted">
+              {pick({ en: "Fixed for this session: ", zh: "本次训练固定：" })}
+              <span class="mono">{paramsSummary(Object.fromEntries(rest))}</span>
+            </p>
+          ) : null}
         </details>
       ) : null}
     </section>
+  );
+}
+
+/** A gain with one value per joint (PID gains on motors, Γ): one number field per joint, applied together. */
+function VectorGainControl({ spec, live, enabled, busy, error, onApply }: { spec: GainSpec; live: number[]; enabled: boolean; busy: boolean; error: string | null; onApply: (v: number[]) => void }) {
+  const tt = useT();
+  const [draft, setDraft] = useState<(string | null)[]>(() => live.map(() => null));
+  const [local, setLocal] = useState<string | null>(null);
+  function commit() {
+    const next: number[] = [];
+    for (let i = 0; i < live.length; i++) {
+      const raw = draft[i] ?? String(live[i]);
+      const r = checkGain(spec, raw);
+      if ("error" in r) {
+        setLocal(`${tt("joint_n", { n: i + 1 })}: ${r.error === "number" ? tt("v_number") : validRangeText(spec)}`);
+        return;
+      }
+      next.push(r.value);
+    }
+    setLocal(null);
+    setDraft(live.map(() => null));
+    if (next.some((v, i) => v !== live[i])) onApply(next);
+  }
+  const msg = local ?? error;
+  return (
+    <div class="gain vector" data-gain={spec.name}>
+      <span class="vlabel" id={`vg-${spec.name}`} title={pick(spec.help)}>
+        {spec.symbol}
+      </span>
+      <div class="vfields" role="group" aria-labelledby={`vg-${spec.name}`}>
+        {live.map((v, i) => (
+          <input
+            class="num-entry"
+            inputMode="decimal"
+            aria-label={`${spec.symbol} ${tt("joint_n", { n: i + 1 })}`}
+            value={draft[i] ?? trimNum(v)}
+            disabled={!enabled || busy}
+            data-live-value={String(v)}
+            onInput={(e) => setDraft(draft.map((d, j) => (j === i ? e.currentTarget.value : d)))}
+            onKeyDown={(e) => e.key === "Enter" && commit()}
+            onBlur={() => draft.some((d) => d !== null) && commit()}
+          />
+        ))}
+      </div>
+      <div class="hint">
+        {spec.unit ? `${spec.unit} · ` : ""}
+        {validRangeText(spec)} · {pick(spec.help)}
+      </div>
+      {msg ? <div class="error" role="alert">{msg}</div> : null}
+    </div>
   );
 }
 
@@ -511,7 +564,7 @@ function GainControl({ spec, live, enabled, busy, error, onApply, primary }: { s
   function commit(raw: string) {
     const r = checkGain(spec, raw);
     if ("error" in r) {
-      setLocal(r.error === "number" ? tt("v_number") : tt("v_out_of_range", { range: formatRange(spec.min, spec.max, spec.unit) }));
+      setLocal(r.error === "number" ? tt("v_number") : `${tt("v_out_of_range", { range: "" }).replace(/\s*\.$/, "")} ${validRangeText(spec)}`);
       return;
     }
     setLocal(null);
@@ -556,7 +609,7 @@ function GainControl({ spec, live, enabled, busy, error, onApply, primary }: { s
       />
       <div class="hint" id={`${id}-hint`}>
         {spec.unit ? `${spec.unit} · ` : ""}
-        {tt("range_hint", { min: trimNum(spec.min), max: trimNum(spec.max) })} · {pick(spec.help)}
+        {validRangeText(spec)} · {pick(spec.help)}
       </div>
       {msg ? (
         <div class="error" id={`${id}-err`} role="alert">
@@ -572,11 +625,11 @@ function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; en
   const [draft, setDraft] = useState<(string | null)[]>([null, null, null]);
   const [local, setLocal] = useState<string | null>(null);
   const tt = useT();
-  const spec = (axis: string): GainSpec => ({ name: `F_g.${axis}`, symbol: `F_g ${axis}`, unit: "N", min: FG_RANGE.min, max: FG_RANGE.max, step: FG_RANGE.step, default: 0, help: { en: "", zh: "" } });
+  const spec = (axis: string): GainSpec => ({ name: `F_g.${axis}`, symbol: `F_g ${axis}`, unit: "N", min: FG_RANGE.min, max: FG_RANGE.max, step: FG_RANGE.step, default: 0, validMin: FG_RANGE.validMin, validMax: FG_RANGE.validMax, help: { en: "", zh: "" } });
   function commit(i: number, raw: string) {
     const r = checkGain(spec(FG_AXES[i]), raw);
     if ("error" in r) {
-      setLocal(tt("v_out_of_range", { range: formatRange(FG_RANGE.min, FG_RANGE.max, "N") }));
+      setLocal(tt("v_out_of_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") }));
       return;
     }
     setLocal(null);
@@ -601,7 +654,7 @@ function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; en
           </div>
         );
       })}
-      <div class="hint">{tt("range_hint", { min: trimNum(FG_RANGE.min), max: trimNum(FG_RANGE.max) })} N</div>
+      <div class="hint">{tt("valid_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") })}</div>
       {local || error ? <div class="error" role="alert">{local || error}</div> : null}
     </fieldset>
   );

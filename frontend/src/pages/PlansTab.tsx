@@ -3,7 +3,7 @@ import { useEffect, useState } from "preact/hooks";
 import { ApiError, type Patient, type Plan, type PlanWrite } from "../api";
 import { api } from "../auth";
 import { ErrorBanner, Field, Link, Notice, serverIssues, Spinner } from "../components";
-import { defaultParams, FG_AXES, FG_RANGE, gainsFor, hasFg } from "../gains";
+import { checkGain, FG_AXES, FG_RANGE, gainsFor, hasFg, validRangeText } from "../gains";
 import { describeIssue, formatDateTime, formatRange, lang, trimNum, useT, type Key } from "../i18n";
 import { formToTraj, TRAJ_FIELD_LABELS, TRAJ_FIELDS, TRAJ_LABELS, TRAJECTORY_KINDS, trajToForm, type TrajForm } from "../trajectory";
 import { useStore } from "../store";
@@ -171,20 +171,22 @@ function PlanEditor({ patient, plan, onDone }: { patient: Patient; plan: Plan | 
   const [sessions, setSessions] = useState(String(plan?.sessions_prescribed ?? 10));
   const [notes, setNotes] = useState(plan?.notes ?? "");
   const [traj, setTraj] = useState<TrajForm>(trajToForm(plan?.trajectory ?? { kind: "line" }));
-  const [params, setParams] = useState<Record<string, string>>(() => paramsToForm(plan?.params ?? defaultParams(plan?.mode ?? "active")));
+  // empty fields are left out: the mode then uses its own defaults (the seeds' values), shown as placeholders
+  const [params, setParams] = useState<Record<string, string>>(() => paramsToForm(plan?.params ?? {}));
   const [error, setError] = useState<unknown>(null);
   const [local, setLocal] = useState<Record<string, string>>({});
   const [busy, setBusy] = useState(false);
 
   const ctrls = controllersFor(mode, device);
-  const gains = gainsFor(mode, controller || ctrls[0]);
+  // per-joint gains (and PID gains on the motor devices, which are per joint) keep the device's defaults here
+  const gains = gainsFor(mode, controller || ctrls[0]).filter((g) => !g.perJoint && !(mode === "passive" && device !== "pam3" && ["kp", "ki", "kd"].includes(g.name)));
 
   function changeMode(m: string) {
     setMode(m);
     if (controller && !controllersFor(m, device).includes(controller)) setController("");
-    // keep what was typed for gains the new mode shares; fill the others with the seeds' defaults
-    const defs = paramsToForm(defaultParams(m));
-    setParams((old) => Object.fromEntries(Object.keys(defs).map((k) => [k, old[k] ?? defs[k]])));
+    // keep what was typed for the gains the new mode shares
+    const names = new Set([...gainsFor(m, "dim_ap"), ...gainsFor(m)].map((g) => g.name));
+    setParams((old) => Object.fromEntries(Object.entries(old).filter(([k]) => names.has(k) || (hasFg(m) && k.startsWith("F_g.")))));
   }
 
   async function submit(e: Event) {
@@ -196,16 +198,15 @@ function PlanEditor({ patient, plan, onDone }: { patient: Patient; plan: Plan | 
     for (const g of gains) {
       const raw = (params[g.name] ?? "").trim();
       if (!raw) continue;
-      const v = Number(raw.replace(",", "."));
-      if (!Number.isFinite(v)) issues[`params.${g.name}`] = tt("v_number");
-      else if (v < g.min || v > g.max) issues[`params.${g.name}`] = tt("v_out_of_range", { range: formatRange(g.min, g.max, g.unit) });
-      else p[g.name] = v;
+      const r = checkGain(g, raw);
+      if ("error" in r) issues[`params.${g.name}`] = r.error === "number" ? tt("v_number") : validRangeText(g);
+      else p[g.name] = r.value;
     }
-    if (hasFg(mode)) {
+    if (hasFg(mode) && FG_AXES.some((a) => (params[`F_g.${a}`] ?? "").trim() !== "")) {
       const fg = FG_AXES.map((a) => Number((params[`F_g.${a}`] ?? "0").replace(",", ".") || 0));
       fg.forEach((v, i) => {
         if (!Number.isFinite(v)) issues[`params.F_g.${FG_AXES[i]}`] = tt("v_number");
-        else if (v < FG_RANGE.min || v > FG_RANGE.max) issues[`params.F_g.${FG_AXES[i]}`] = tt("v_out_of_range", { range: formatRange(FG_RANGE.min, FG_RANGE.max, "N") });
+        else if (v < FG_RANGE.validMin || v > FG_RANGE.validMax) issues[`params.F_g.${FG_AXES[i]}`] = tt("v_out_of_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") });
       });
       p.F_g = fg;
     }
@@ -306,19 +307,20 @@ function PlanEditor({ patient, plan, onDone }: { patient: Patient; plan: Plan | 
       </fieldset>
       <fieldset class="subgroup">
         <legend>{tt("f_params")}</legend>
+        <p class="hint">{pick({ en: "Leave a field empty to use the mode's default (shown in grey: the seeds' values).", zh: "留空则使用该模式的默认值（灰色显示，即文献参数）。" })}</p>
         <div class="grid4">
           {gains.map((g) => (
-            <Field label={`${g.symbol}`} name={`params.${g.name}`} errors={errs(`params.${g.name}`)} hint={<>{g.unit ? `${g.unit} · ` : ""}{formatRange(g.min, g.max, "")} · {pick(g.help)}</>}>
+            <Field label={`${g.symbol}`} name={`params.${g.name}`} errors={errs(`params.${g.name}`)} hint={<>{g.unit ? `${g.unit} · ` : ""}{validRangeText(g)} · {pick(g.help)}</>}>
               {({ id, describedBy, invalid }) => (
-                <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" value={params[g.name] ?? ""} onInput={(e) => setParams({ ...params, [g.name]: e.currentTarget.value })} />
+                <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" placeholder={trimNum(g.default)} value={params[g.name] ?? ""} onInput={(e) => setParams({ ...params, [g.name]: e.currentTarget.value })} />
               )}
             </Field>
           ))}
           {hasFg(mode)
             ? FG_AXES.map((a) => (
-                <Field label={`F_g ${a}`} name={`params.F_g.${a}`} errors={errs(`params.F_g.${a}`)} hint={<>N · {formatRange(FG_RANGE.min, FG_RANGE.max, "")}{a === "z" ? ` · ${pick({ en: "+ supports the arm", zh: "正值托举手臂" })}` : ""}</>}>
+                <Field label={`F_g ${a}`} name={`params.F_g.${a}`} errors={errs(`params.F_g.${a}`)} hint={<>N · {formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "")}{a === "z" ? ` · ${pick({ en: "+ supports the arm", zh: "正值托举手臂" })}` : ""}</>}>
                   {({ id, describedBy, invalid }) => (
-                    <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" value={params[`F_g.${a}`] ?? "0"} onInput={(e) => setParams({ ...params, [`F_g.${a}`]: e.currentTarget.value })} />
+                    <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" placeholder="0" value={params[`F_g.${a}`] ?? ""} onInput={(e) => setParams({ ...params, [`F_g.${a}`]: e.currentTarget.value })} />
                   )}
                 </Field>
               ))

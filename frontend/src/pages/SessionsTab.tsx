@@ -3,7 +3,6 @@ import { useEffect, useState } from "preact/hooks";
 import type { Patient, Plan, SessionInfo } from "../api";
 import { api } from "../auth";
 import { ErrorBanner, Field, Link, serverIssues, Spinner, StateBadge } from "../components";
-import { defaultParams } from "../gains";
 import { formatDateTime, formatDuration, formatRange, lang, useT, type Key } from "../i18n";
 import { formatMetric, KEY_METRICS, metricLabel } from "../metricsView";
 import { progressPoints } from "../progress";
@@ -157,7 +156,7 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
         mode,
         ...(plan
           ? { plan_id: plan.id, controller: plan.controller ?? undefined, params: plan.params, trajectory: plan.trajectory }
-          : { controller: controllersFor(mode, device)[0], params: defaultParams(mode), trajectory: { kind: mode === "passive" ? "decaying_sine" : "line" } }),
+          : { controller: controllersFor(mode, device)[0], trajectory: mode === "passive" ? { kind: "sine", frequency_hz: 0.1, amplitude_deg: 10, offset_deg: 20 } : { kind: "line" } }),
         virtual_patient: vp ? { profile: vp, ...(Number.isFinite(s) ? { strength: s } : {}) } : null,
       };
       const session = await api.createSession(body);
