@@ -95,6 +95,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             body["detail"] = "database is not at the migration head: run `exo db upgrade`"
         return JSONResponse(body, status.HTTP_200_OK if ok else status.HTTP_503_SERVICE_UNAVAILABLE)
 
+    @app.api_route("/api/{path:path}", methods=["POST", "PUT", "PATCH", "DELETE"], include_in_schema=False)
+    def no_such_api_route(path: str) -> JSONResponse:
+        # Without this, the web app's GET catch-all below would make these 405 instead of 404.
+        return JSONResponse({"detail": "not found"}, status.HTTP_404_NOT_FOUND)
+
     @app.get("/{path:path}", include_in_schema=False)
     def web_app(path: str):
         if path == "api" or path.startswith("api/"):

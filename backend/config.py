@@ -30,8 +30,9 @@ class Settings(BaseSettings):
     #: SQLAlchemy URL. The default is an embedded SQLite file under `var/` relative to the working directory;
     #: PostgreSQL as `postgresql+psycopg://user:pass@host:5432/db`.
     database_url: str = "sqlite:///var/exo.db"
-    #: Connection pool of the PostgreSQL engine (per server process).
-    db_pool_size: int = Field(default=10, ge=1, le=200)
+    #: Connection pool of the PostgreSQL engine (per server process). Sized near the worker-thread count
+    #: (40) so that bursts do not open and close overflow connections, which costs more than the queries.
+    db_pool_size: int = Field(default=20, ge=1, le=200)
     db_max_overflow: int = Field(default=20, ge=0, le=200)
     #: HS256 key for the access tokens.
     secret_key: str = DEV_SECRET_KEY

@@ -51,6 +51,7 @@ def test_web_app_is_served_with_spa_fallback(tmp_path, settings):
         assert "root:" not in c.get("/..%2F..%2F..%2Fetc%2Fpasswd").text
         assert c.get("/api/v1/nothing-here").status_code == 404
         assert c.get("/api/v1/nothing-here").headers["content-type"].startswith("application/json")
+        assert c.post("/api/v1/nothing-here", json={}).status_code == 404
         assert c.get("/openapi.json").json()["info"]["title"] == "ExoRehab"
     app.state.engine.dispose()
 

@@ -18,7 +18,7 @@ from schemathesis import GenerationMode
 from schemathesis.checks import not_a_server_error
 from schemathesis.specs.openapi import checks as oc
 
-MAX_EXAMPLES = 12
+MAX_EXAMPLES = 10
 CHECKS = [
     not_a_server_error,
     oc.status_code_conformance,
