@@ -14,6 +14,9 @@ f_c Coulomb torque, f_s static (breakaway) torque, qdot_s Stribeck speed, kappa 
 viscous coefficient. The friction is applied explicitly (as a force, once per 1 ms step), so sgn is
 regularised to tanh(qdot / v_eps); `v_eps` is chosen per joint so that the friction slope at rest,
 f_s / v_eps, stays below what one explicit step of the joint's inertia can take (see `stable_v_eps`).
+With `coulomb_by_model=True` the hook leaves the Coulomb term f_c to the physics engine (MuJoCo's
+`frictionloss`, an implicit dry-friction constraint that lets a loaded joint stick; the motor devices do
+this) and applies only the Stribeck excess and the viscous term.
 Parameter values are in `sim/models/motor5/README.md` ("Friction"): seed 001 Fig. 9 shows the shape of
 the curve but no numbers, so they are our estimates for geared servo joints.
 
@@ -97,7 +100,8 @@ def stable_v_eps(f_s: float, inertia_kg_m2: float, dt: float, floor: float = 0.0
 
 @njit(cache=True, nogil=True)
 def _motor_kernel(par, u, qdot, braking, tau, applied):  # pragma: no cover - compiled
-    """par (n, 8): tau_max f_c f_s qdot_s kappa nu v_eps brake; writes tau (joint) and applied (motor)."""
+    """par (n, 9): tau_max f_c f_s qdot_s kappa nu v_eps brake coulomb_in_hook; writes tau (joint) and
+    applied (motor). With coulomb_in_hook = 0 the physics engine applies f_c as dry friction."""
     n = u.shape[0]
     for i in range(n):
         tmax = par[i, 0]
@@ -113,7 +117,8 @@ def _motor_kernel(par, u, qdot, braking, tau, applied):  # pragma: no cover - co
             m = -tmax
         w = qdot[i]
         aw = abs(w / par[i, 3])
-        fcs = (par[i, 1] + (par[i, 2] - par[i, 1]) * math.exp(-(aw ** par[i, 4]))) * math.tanh(w / par[i, 6])
+        fcs = (par[i, 8] * par[i, 1] + (par[i, 2] - par[i, 1]) * math.exp(-(aw ** par[i, 4]))) \
+            * math.tanh(w / par[i, 6])
         applied[i] = m
         tau[i] = m - fcs - par[i, 5] * w
 
@@ -128,6 +133,7 @@ class MotorActuation:
 
     joints: tuple[JointFriction, ...]
     friction_scale: float = 1.0
+    coulomb_by_model: bool = False
     kind: str = field(default="motor_torque", init=False)
 
     def __post_init__(self) -> None:
@@ -139,7 +145,7 @@ class MotorActuation:
         self.dof = n
         self.u_max = np.array([j.tau_max for j in self.joints], float)
         self.u_min = -self.u_max
-        self._par = np.zeros((n, 8))
+        self._par = np.zeros((n, 9))
         self._tau = np.zeros(n)
         self._applied = np.zeros(n)
         self._set_par()
@@ -150,7 +156,8 @@ class MotorActuation:
     def _set_par(self) -> None:
         s = self.friction_scale
         for i, j in enumerate(self.joints):
-            self._par[i] = (j.tau_max, s * j.f_c, s * j.f_s, j.qdot_s, j.kappa, s * j.nu, j.v_eps, j.brake_damping)
+            self._par[i] = (j.tau_max, s * j.f_c, s * j.f_s, j.qdot_s, j.kappa, s * j.nu, j.v_eps, j.brake_damping,
+                            0.0 if self.coulomb_by_model else 1.0)
 
     def set_friction_scale(self, scale: float) -> None:
         if not (0.0 <= scale <= 10.0) or not math.isfinite(scale):
@@ -181,6 +188,11 @@ class MotorActuation:
         return np.zeros(self.dof)
 
     def friction(self, qdot: np.ndarray) -> np.ndarray:
-        """Friction torque (dof,) N m the joints would see at qdot (regularised, as simulated)."""
+        """Friction torque (dof,) N m the joints see at a non-zero speed qdot (regularised sign), Coulomb part
+        included whether this hook or the physics engine applies it."""
         p = self._par
         return stribeck_friction(qdot, p[:, 1], p[:, 2], p[:, 3], p[:, 4], p[:, 5], p[:, 6])
+
+    def coulomb(self) -> np.ndarray:
+        """Coulomb torques f_c (dof,) N m (scaled): what `coulomb_by_model` hands to the physics engine."""
+        return self._par[:, 1].copy()

@@ -106,7 +106,7 @@ PROFILES: dict[str, PatientParams] = {
     # a limp arm carried by the robot: only tissue stiffness and damping
     "passive": PatientParams(force_n=0.0, passive_k_nm_rad=0.3, passive_b_nms=0.05),
     # seed 001 Fig. 10: irregular torques with tremor, pauses and jumps, stopping at 4.5 s
-    "seed_fig10": PatientParams(force_n=0.6, tremor_nm=0.04, tremor_hz=6.0, pause_rate_hz=0.5, pause_s=0.3,
+    "seed_fig10": PatientParams(force_n=0.8, tremor_nm=0.04, tremor_hz=6.0, pause_rate_hz=0.5, pause_s=0.3,
                                 jump_rate_hz=0.8, jump_nm=0.12, gain_wander=0.35, stop_after_s=4.5),
     # a moderately impaired arm: steadier, tires over a session
     "moderate": PatientParams(force_n=1.0, tremor_nm=0.02, tremor_hz=5.0, pause_rate_hz=0.1, pause_s=0.5,
