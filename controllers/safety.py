@@ -23,7 +23,7 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
    A joint found beyond its hard limit by more than `range_trip_rad` trips ``fault``.
 4. Joint speed: above `speed_soft_fraction * qdot_max` a command that would accelerate the joint
    further in its direction of motion is cut (motors: capped at a braking torque; a PAM pulling the
-   way the joint moves: its valve bled down by 5 % a period, since its pressure lags the command;
+   way the joint moves: its valve command halved every period, since its pressure lags the command;
    a PAM whose joint falls against its pull: not vented faster than it already is); above `overspeed_trip_factor * qdot_max` the supervisor trips ``fault``.
 5. Deviation stop (seed 001 section 3.2: "偏离过多时应该停止训练并重新评价患者病情", when the end point
    leaves the path too far, stop the training and reassess): if the distance between the end point
@@ -31,7 +31,9 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
    ``stopped`` (latched). The seed gives no number; our default is 0.10 m (10 cm: the paths of
    001 Fig. 11/12 stay within a few centimetres of the reference with K1 >= 200, and 10 cm is
    about a hand's width), settable within [0.01, 0.5] m. A warning event is logged at
-   `deviation_warn_fraction` of it.
+   `deviation_warn_fraction` of it. The stop arms once the end point has been within the limit
+   (after start and after every reset): "leaving" the path needs having been on it, and a PAM arm
+   starts at rest on its stops, away from most paths, while the controller brings it there.
 6. Heartbeat watchdog: the runtime calls `heartbeat(t_s)` whenever a controlling client shows
    signs of life; `heartbeat_timeout_s` (default 5 s) without one trips ``paused``.
 7. E-stop: `estop(t_s, cause)` trips ``estop``, latched until an explicit `reset()`.
@@ -57,13 +59,13 @@ __all__ = ["SafetyLimits", "SafetySupervisor", "SAFE_STATES", "EVENT_KINDS"]
 SAFE_STATES = ("estop", "fault", "stopped", "paused")
 EVENT_KINDS = (
     "nonfinite", "saturation", "joint_limit", "range_trip", "speed_limit", "overspeed",
-    "deviation_warning", "deviation_stop", "watchdog", "estop", "reset",
+    "deviation_unarmed", "deviation_warning", "deviation_stop", "watchdog", "estop", "reset",
 )
 
 DEFAULT_QDOT_MAX_RAD_S = 3.0
 # Above the soft speed limit a PAM pulling in its direction of motion has its valve command multiplied by
-# this every period (time constant about 20 ms at 1 kHz).
-PAM_SPEED_BLEED = 0.95
+# this every period (halved each millisecond: its pressure lags the valve, so the cut must be quick).
+PAM_SPEED_BLEED = 0.5
 
 
 def _check_range(name: str, value: Any, lo: float, hi: float, *, allow_none: bool = False) -> None:
@@ -215,6 +217,8 @@ class SafetySupervisor:
         self._vsoft_l = (limits.speed_soft_fraction * self.qdot_max).tolist()
         self._vtrip_l = (limits.overspeed_trip_factor * self.qdot_max).tolist()
         self._dev_warned = False
+        self._dev_armed = False
+        self._dev_unarmed_noted = False
         self.last_deviation_m: float | None = None
         self.intervening: tuple[str, ...] = ()
         self.counts: dict[str, int] = {}
@@ -246,6 +250,8 @@ class SafetySupervisor:
         """Clear a latched trip (explicit operator action). Also restarts the heartbeat clock."""
         self.last_heartbeat_t_s = float(t_s)
         self._dev_warned = False
+        self._dev_armed = False
+        self._dev_unarmed_noted = False
         for key in self._active:
             self._active[key] = [False] * self.dof
         if self.state == "ok":
@@ -330,7 +336,15 @@ class SafetySupervisor:
         if x0l is not None:
             dev = math.sqrt((x[0] - x0l[0]) ** 2 + (x[1] - x0l[1]) ** 2 + (x[2] - x0l[2]) ** 2)
             self.last_deviation_m = dev
-            if lim.deviation_stop and self.state == "ok":
+            if lim.deviation_stop and self.state == "ok" and not self._dev_armed:
+                if dev <= lim.deviation_max_m:
+                    self._dev_armed = True
+                elif not self._dev_unarmed_noted:
+                    self._dev_unarmed_noted = True
+                    events.append(self._event(t_s, "deviation_unarmed",
+                                              f"end point {dev * 1000:.0f} mm from the path: the deviation stop "
+                                              "arms once it has reached the path", {"deviation_m": dev}))
+            if lim.deviation_stop and self.state == "ok" and self._dev_armed:
                 if dev > lim.deviation_max_m:
                     events.append(self._trip(t_s, "stopped", "deviation_stop",
                                              f"end point {dev * 1000:.0f} mm from the path "

@@ -28,8 +28,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -116,16 +115,35 @@ def make_virtual_patient(spec: dict | None, desc, trajectory, kin, seed: int):
     return VirtualPatient(profile, desc.dof, trajectory, seed, **spec)
 
 
-@dataclass
-class Reference:
-    """What the mode is asked to follow at reference time `t_s` (joint and, when Cartesian, path)."""
+class SessionReference:
+    """The session's trajectory as the mode, the patient and the game see it: on the session's reference
+    clock, which stands still while the session is paused. Evaluated at plant time t_s, it answers for
+    t_s - offset_s (the time spent paused); everything else (nearest_into, P, length_m, cartesian, ...)
+    is the trajectory's own. q_ref is computed once per plant time (the loop and the mode both ask)."""
 
-    t_s: float
-    q: np.ndarray                       # (dof,) rad
-    qdot: np.ndarray                    # (dof,) rad/s
-    trajectory: Any = None
-    x_ref: np.ndarray | None = None     # (3,) m, the paced target on a Cartesian path
-    extra: dict = field(default_factory=dict)
+    def __init__(self, trajectory) -> None:
+        self._traj = trajectory
+        self.offset_s = 0.0
+        self._t = None
+        self._q = None
+
+    def q_ref(self, t_s: float) -> np.ndarray:
+        if t_s != self._t:
+            self._t = t_s
+            self._q = np.asarray(self._traj.q_ref(t_s - self.offset_s), dtype=float)
+        return self._q.copy()
+
+    def qdot_ref(self, t_s: float) -> np.ndarray:
+        return self._traj.qdot_ref(t_s - self.offset_s)
+
+    def x_ref(self, t_s: float) -> np.ndarray:
+        return self._traj.x_ref(t_s - self.offset_s)
+
+    def s_of_t(self, t_s: float):
+        return self._traj.s_of_t(t_s - self.offset_s)
+
+    def __getattr__(self, name):
+        return getattr(self._traj, name)
 
 
 class SessionLoop:
@@ -163,11 +181,11 @@ class SessionLoop:
             self.cartesian = bool(getattr(self.trajectory, "cartesian", False))
             self.mode_name = spec["mode"]
             self.controller = spec.get("controller")
+            self.ref = SessionReference(self.trajectory)
             with _Stage("params"):
-                self.mode = resolve(f.make_mode)(self.mode_name, self.controller, self.desc,
-                                                 dict(spec.get("params") or {}))
+                self.mode = self._make_mode(self.mode_name, self.controller, dict(spec.get("params") or {}))
             with _Stage("virtual_patient"):
-                self.patient = resolve(f.make_patient)(spec.get("virtual_patient"), self.desc, self.trajectory,
+                self.patient = resolve(f.make_patient)(spec.get("virtual_patient"), self.desc, self.ref,
                                                        self.kin, self.seed)
             if self.patient is not None and hasattr(self.plant, "set_patient"):
                 self.plant.set_patient(self.patient)
@@ -182,20 +200,17 @@ class SessionLoop:
         self.ramp_s = float(spec.get("ramp_s", RAMP_S_DEFAULT))
         self.settle_s = float(spec.get("settle_s", SETTLE_S_DEFAULT))
         self.duration_s = spec.get("duration_s")
-        q0 = self.trajectory.q_start() if hasattr(self.trajectory, "q_start") else None
+        # start pose (as sim.scenario): a PAM arm cannot hold a pose on vented valves, so it starts at rest
+        # on its stops; a motor arm starts at the reference's first point
+        q0 = None
+        if self.desc.actuator_kind != "valve_voltage":
+            q0 = np.clip(np.asarray(self.trajectory.q_ref(0.0), float), self.desc.q_min, self.desc.q_max)
         self.obs = self.plant.reset(q0)
 
         self.columns = columns_for(self.dof, self.desc.actuator_kind)
         self.buffer = SampleBuffer(self.columns, CHUNK_MAX_SAMPLES)
         self.chunks: list[tuple[float, np.ndarray]] = []
         self._chunk_t0 = 0.0
-        (self._sl_q, self._sl_qd, self._sl_qdes, self._sl_x, self._sl_x0, self._sl_th, self._sl_thf,
-         self._sl_uc, self._sl_ua, self._sl_act, self._sl_hf) = self.buffer.slices(
-            "q", "qdot", "q_d", "x_ee", "x0", "tau_h", "tau_h_f", "u_cmd", "u_applied", "actuator", "hand_force")
-        ix = self.buffer.index
-        self._i_t, self._i_rt, self._i_state, self._i_safety = ix["t_s"], ix["ref_t_s"], ix["state"], ix["safety"]
-        self._i_s, self._i_dev, self._i_score, self._i_late = (ix["s_m"], ix["deviation_m"], ix["game_score"],
-                                                               ix["lateness_ms"])
 
         self.state = "created"
         self.end_cause: str | None = None
@@ -212,7 +227,9 @@ class SessionLoop:
         self.last_cmd = np.zeros(self.dof)
         self.last_applied = self._ramp_from.copy()
         self.last_telemetry: dict = {}
-        self.q_d = np.zeros(self.dof)
+        self.q_d = np.full(self.dof, np.nan)
+        self.qdot_d = np.full(self.dof, np.nan)
+        self._nan_dof = np.full(self.dof, np.nan)
         self.x0 = np.asarray(self.obs.x_ee, float).copy()
         self.s_m = 0.0
         self.deviation_m = float("nan")
@@ -222,6 +239,19 @@ class SessionLoop:
         self._pending_events: list[dict] = []
 
     # ------------------------------------------------------------------ construction helpers
+    def _make_mode(self, mode: str, controller: str | None, params: dict):
+        return resolve(self.factories.make_mode)(mode, controller, self.desc, params, kinematics=self.kin)
+
+    def _hand_over(self) -> None:
+        """Bumpless: the mode takes over from the command applied last (modes with `start`), else the
+        loop blends from it over ramp_s."""
+        if hasattr(self.mode, "start"):
+            self.mode.start(self.obs, self.last_applied.copy())
+            self._ramp_t0 = -1e9
+        else:
+            self._ramp_from = self.last_applied.copy()
+            self._ramp_t0 = self.t_s
+
     def _make_game(self) -> TouchBallGame | None:
         if not self.game_config.enabled:
             return None
@@ -264,15 +294,11 @@ class SessionLoop:
             raise CommandError(409, f"session is {self.state}: only a created session can start")
         self.state = "running"
         self.supervisor.reset(self.t_s)
-        self._begin_ramp()
+        self._hand_over()
         self._event("state.running", "session started", {"previous": "created"}, user_id)
         if self.game is not None:
             for e in self.game.start(self.ref_t_s, self.obs.x_ee):
                 self._game_event(e)
-
-    def _begin_ramp(self) -> None:
-        self._ramp_from = self.last_applied.copy()
-        self._ramp_t0 = self.t_s
 
     def _finish(self, state: str, cause: str, user_id: int | None = None, data: dict | None = None) -> None:
         prev = self.state
@@ -323,7 +349,8 @@ class SessionLoop:
                 raise CommandError(409, f"session is {st}: only a paused session can be resumed")
             self.supervisor.reset(self.t_s, who=str(who))
             self.state = "running"
-            self._begin_ramp()
+            self.ref.offset_s = self.t_s - self.ref_t_s
+            self._hand_over()
             self._event("state.running", "resumed", {"previous": st}, who)
             return {"state": self.state}
         if op == "stop":
@@ -368,14 +395,16 @@ class SessionLoop:
             mode_name = new_mode or self.mode_name
             ctrl = new_ctrl if new_ctrl is not None else (self.controller if new_mode in (None, self.mode_name)
                                                           else None)
-            merged = {**old, **params}
+            # the new mode keeps the gains it shares with the old one, plus what the request sets
             try:
-                mode = resolve(self.factories.make_mode)(mode_name, ctrl, self.desc, merged)
+                probe = self._make_mode(mode_name, ctrl, {})
+                shared = {k: v for k, v in old.items() if k in probe.params_dict()}
+                mode = self._make_mode(mode_name, ctrl, {**shared, **params})
             except (ValueError, TypeError, KeyError) as exc:
-                raise CommandError(422, str(exc).strip("'\""), _field_of(str(exc), merged)) from None
+                raise CommandError(422, str(exc).strip("'\""), _field_of(str(exc), {"mode": 1, **params})) from None
             prev_mode = self.mode_name
             self.mode, self.mode_name, self.controller = mode, mode_name, ctrl
-            self._begin_ramp()
+            self._hand_over()
             self.params_version += 1
             self._event("mode.changed", f"mode {prev_mode} -> {mode_name}",
                         {"previous": prev_mode, "mode": mode_name, "controller": ctrl,
@@ -395,12 +424,6 @@ class SessionLoop:
         return {"state": self.state, "params": _jsonable(new), "params_version": self.params_version}
 
     # ------------------------------------------------------------------ the step
-    def _reference(self) -> Reference:
-        t = self.ref_t_s
-        tr = self.trajectory
-        x_ref = tr.x_ref(t) if self.cartesian else None
-        return Reference(t_s=t, q=tr.q_ref(t), qdot=tr.qdot_ref(t), trajectory=tr, x_ref=x_ref)
-
     def step(self, lateness_ms: float = 0.0) -> None:
         """One control period. Raises nothing for plant errors: they fault the session."""
         if self.done:
@@ -413,32 +436,28 @@ class SessionLoop:
             self._hand_force_until = -1.0
             self.hand_force = np.zeros(3)
             if hasattr(self.plant, "set_hand_force"):
-                self.plant.set_hand_force(self.hand_force)
+                self.plant.set_hand_force(None)
             self._event("hand_force.end", "hand force expired (no update)", {})
         x0 = None
         if running:
-            ref = self._reference()
             try:
-                cmd, tel = self.mode.step(obs, ref, self.dt)
+                cmd, tel = self.mode.step(obs, self.ref, self.dt)
             except (ValueError, FloatingPointError, ArithmeticError) as exc:
                 cmd, tel = np.full(self.dof, np.nan), {"error": str(exc)}
-            self.last_telemetry = tel if isinstance(tel, dict) else {}
+            tel = tel if isinstance(tel, dict) else {}
+            self.last_telemetry = tel
             cmd = np.asarray(cmd, dtype=float)
-            qd = self.last_telemetry.get("q_d")
-            self.q_d = np.asarray(qd, float).reshape(self.dof) if qd is not None else ref.q
-            thf = self.last_telemetry.get("tau_h_f")
-            self.tau_h_f = np.asarray(thf, float) if thf is not None else np.asarray(obs.tau_h, float)
-            x0 = self._x0(obs, ref)
-            # bumpless: blend from the command before the start / resume / switch
-            a = (t - self._ramp_t0) / self.ramp_s if self.ramp_s > 0 else 1.0
-            if a < 1.0 and np.all(np.isfinite(cmd)):
-                cmd = self._ramp_from + max(a, 0.0) * (cmd - self._ramp_from)
+            self._take_telemetry(obs, tel, t)
+            x0 = self.x0
+            if self._ramp_t0 > -1e8:     # modes without their own hand-over: blend from the last command
+                a = (t - self._ramp_t0) / self.ramp_s if self.ramp_s > 0 else 1.0
+                if a < 1.0 and np.all(np.isfinite(cmd)):
+                    cmd = self._ramp_from + max(a, 0.0) * (cmd - self._ramp_from)
         else:
             cmd = self.supervisor.safe_command(obs)
         self.last_cmd = cmd
-        # The deviation stop guards the modes in which the patient moves the arm; in passive mode the
-        # robot drives the path itself (its tracking is the controller's business, its range the guards').
-        guard_x0 = x0 if (self.state == "running" and self.mode_name != "passive") else None
+        # The deviation stop is about leaving a path: only a Cartesian reference gives one (as sim.scenario).
+        guard_x0 = x0 if (running and self.cartesian) else None
         applied, sev = self.supervisor.filter(t, obs, cmd, guard_x0)
         if sev:
             self._from_safety(sev)
@@ -467,22 +486,35 @@ class SessionLoop:
                 self.done = True
             self.settle_left -= 1
 
-    def _x0(self, obs, ref: Reference) -> np.ndarray:
-        tel = self.last_telemetry
-        if tel.get("x0") is not None:
-            x0 = np.asarray(tel["x0"], float)
-            self.s_m = float(tel.get("s_m", self.s_m))
+    def _take_telemetry(self, obs, tel: dict, t: float) -> None:
+        """q_d, qdot_d, filtered tau_h and X0 from the mode's telemetry (`controllers.modes` names), or from
+        the reference where the mode does not say."""
+        qr = tel.get("q_ref")
+        if qr is not None:
+            self.q_d = np.asarray(qr, float)
+        elif self.mode_name == "passive":
+            self.q_d = self.ref.q_ref(t)
+        else:
+            self.q_d = self._nan_dof          # active modes follow the patient, not a joint target
+        qd = tel.get("qdot_d")
+        self.qdot_d = np.array(qd, float) if qd is not None else self._nan_dof
+        thf = tel.get("tau_h_filtered")
+        self.tau_h_f = np.array(thf, float) if thf is not None else obs.tau_h
+        x0 = tel.get("x0")
+        if x0 is not None:
+            self.x0 = np.array(x0, float)
+            sm = tel.get("s_m")
+            if sm is not None:
+                self.s_m = float(np.asarray(sm).ravel()[0])
         elif self.cartesian:
             x0, s, _ = self.trajectory.nearest(obs.x_ee)
+            self.x0 = x0
             self.s_m = float(s)
         else:
-            # joint trajectories: the reference point now (the joint path traced in space)
-            x0 = np.asarray(self.kin.fk(ref.q), float)
-            self.s_m = 0.0
-        self.x0 = x0
-        d = obs.x_ee - x0
+            # a joint trajectory: the reference point now (the joint path traced in space)
+            self.x0 = np.asarray(self.kin.fk(self.ref.q_ref(t)), float)
+        d = obs.x_ee - self.x0
         self.deviation_m = math.sqrt(float(d @ d))
-        return x0
 
     def _after_safety(self) -> None:
         sup = self.supervisor.state
@@ -533,7 +565,8 @@ class SessionLoop:
         r = self.buffer.row()
         # one assignment of the whole row (in `columns_for` order): far cheaper than a slice per signal
         r[:] = ([t, self.ref_t_s, STATE_CODES.get(st, 2), SAFETY_CODES[self.supervisor.state]]
-                + obs.q.tolist() + obs.qdot.tolist() + self.q_d.tolist() + obs.x_ee.tolist() + self.x0.tolist()
+                + obs.q.tolist() + obs.qdot.tolist() + self.q_d.tolist() + self.qdot_d.tolist()
+                + obs.x_ee.tolist() + self.x0.tolist()
                 + [self.s_m, self.deviation_m] + obs.tau_h.tolist() + self.tau_h_f.tolist()
                 + self.last_cmd.tolist() + self.last_applied.tolist() + obs.actuator.tolist()
                 + self.hand_force.tolist()
@@ -548,6 +581,7 @@ class SessionLoop:
             "t_s": round(self.t_s, 6), "ref_t_s": round(self.ref_t_s, 6), "step": self.steps,
             "state": self.state, "mode": self.mode_name, "controller": self.controller,
             "q_rad": _jsonable(o.q), "qdot_rad_s": _jsonable(o.qdot), "q_d_rad": _jsonable(self.q_d),
+            "qdot_d_rad_s": _jsonable(self.qdot_d),
             "x_ee_m": _jsonable(o.x_ee), "x0_m": _jsonable(self.x0), "s_m": self.s_m,
             "deviation_m": _jsonable(self.deviation_m),
             "tau_h_nm": _jsonable(o.tau_h), "tau_h_f_nm": _jsonable(self.tau_h_f),

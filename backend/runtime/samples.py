@@ -28,7 +28,7 @@ def columns_for(dof: int, actuator_kind: str) -> list[str]:
     def vec(name, n):
         return [f"{name}_{i}" for i in range(n)]
     return (["t_s", "ref_t_s", "state", "safety"]
-            + vec("q", dof) + vec("qdot", dof) + vec("q_d", dof)
+            + vec("q", dof) + vec("qdot", dof) + vec("q_d", dof) + vec("qdot_d", dof)
             + vec("x_ee", 3) + vec("x0", 3) + ["s_m", "deviation_m"]
             + vec("tau_h", dof) + vec("tau_h_f", dof)
             + vec("u_cmd", dof) + vec("u_applied", dof) + vec("actuator", dof)
@@ -40,7 +40,7 @@ def units_for(columns: list[str], actuator_kind: str) -> dict[str, str]:
     u_unit = "V" if actuator_kind == "valve_voltage" else "N m"
     a_unit = "MPa" if actuator_kind == "valve_voltage" else "N m"
     table = {"t_s": "s", "ref_t_s": "s", "state": "code", "safety": "code", "q": "rad", "qdot": "rad/s",
-             "q_d": "rad", "x_ee": "m", "x0": "m", "s_m": "m", "deviation_m": "m", "tau_h": "N m",
+             "q_d": "rad", "qdot_d": "rad/s", "x_ee": "m", "x0": "m", "s_m": "m", "deviation_m": "m", "tau_h": "N m",
              "tau_h_f": "N m", "u_cmd": u_unit, "u_applied": u_unit, "actuator": a_unit, "hand_force": "N",
              "game_score": "count", "lateness_ms": "ms"}
     out = {}

@@ -49,13 +49,14 @@ class PDMode:
 
     def step(self, obs, ref, dt):
         p = self.params
-        u = np.asarray(p["u0"], float) + p["kp"] * (ref.q - obs.q) + p["kd"] * (ref.qdot - obs.qdot)
-        if p["nan_after_s"] is not None and ref.t_s >= p["nan_after_s"]:
+        q_ref, qdot_ref = ref.q_ref(obs.t_s), ref.qdot_ref(obs.t_s)
+        u = np.asarray(p["u0"], float) + p["kp"] * (q_ref - obs.q) + p["kd"] * (qdot_ref - obs.qdot)
+        if p["nan_after_s"] is not None and obs.t_s >= p["nan_after_s"]:
             u = np.full(self.desc.dof, np.nan)
-        return np.clip(u, self.desc.u_min - 1.0, self.desc.u_max + 1.0), {"q_d": ref.q}
+        return np.clip(u, self.desc.u_min - 1.0, self.desc.u_max + 1.0), {"q_ref": q_ref}
 
 
-def make_mode(mode, controller, desc, params):
+def make_mode(mode, controller, desc, params, kinematics=None):
     if controller not in (None, "pd"):
         raise ValueError(f"controller must be 'pd' here, got {controller!r}")
     return PDMode(mode, desc, params or {})

@@ -156,21 +156,51 @@ def test_joint_limit_guard_vents_the_elbow():
 
 
 def test_deviation_stop_in_active_mode_from_a_hand_force():
-    loop = make(mode="active", safety={"heartbeat_timeout_s": None, "deviation_max_m": 0.03})
+    """The real active chain (controllers.modes) on motor5: with K1 = 0 nothing pulls the hand back, and a
+    sideways hand force takes it off the path until the supervisor stops the training."""
+    spec = {"device": "motor5", "mode": "active", "trajectory": {"kind": "line"}, "params": {"K1": 0.0},
+            "safety": {"heartbeat_timeout_s": None, "deviation_max_m": 0.05}, "game": {"enabled": False}}
+    loop = SessionLoop(spec)
     loop.start()
-    run(loop, 50)
-    loop.apply({"op": "hand_force", "force_n": [0.0, -60.0, -60.0]})
     for _ in range(3000):
+        if loop.steps % 100 == 0 and loop.state == "running":
+            loop.apply({"op": "hand_force", "force_n": [0.0, -10.0, 0.0]})
         loop.step()
         if loop.state != "running":
             break
-        if loop.steps % 200 == 0:
-            loop.apply({"op": "hand_force", "force_n": [0.0, -60.0, -60.0]})
     assert loop.state == "stopped"
     ev = loop.take_events()
     stop = [e for e in ev if e["kind"] == "safety.deviation_stop"]
-    assert stop and stop[0]["data"]["deviation_m"] > 0.03
+    assert stop and stop[0]["data"]["deviation_m"] > 0.05
     assert [e["kind"] for e in ev if e["kind"].startswith("hand_force")][0] == "hand_force.start"
+    # after the stop the motors only brake: tau = clip(-b qdot), b = 2 N m s/rad, in every logged row
+    run(loop, 100)
+    loop.flush()
+    rows = np.concatenate([r for _, r in loop.take_chunks()])
+    c = loop.columns
+    after = rows[:, c.index("safety")] == 2
+    qd = rows[after][:, [c.index(f"qdot_{j}") for j in range(5)]]
+    ua = rows[after][:, [c.index(f"u_applied_{j}") for j in range(5)]]
+    assert after.sum() >= 100
+    assert np.allclose(ua, np.clip(-2.0 * qd, loop.desc.u_min, loop.desc.u_max))
+
+
+def test_real_modes_run_and_switch_bumplessly():
+    spec = {"device": "motor5", "mode": "passive", "trajectory": {"kind": "line"}, "params": {},
+            "safety": {"heartbeat_timeout_s": None}, "virtual_patient": {"profile": "moderate"}}
+    loop = SessionLoop(spec)
+    loop.start()
+    run(loop, 800)
+    assert loop.state == "running" and np.all(np.isfinite(loop.q_d))
+    before = loop.last_applied.copy()
+    loop.apply({"op": "params", "params": {"mode": "active", "K1": 200.0}})
+    loop.step()
+    jump = np.abs(loop.last_applied - before)
+    assert np.all(jump <= 0.05 * (loop.desc.u_max - loop.desc.u_min)), jump
+    run(loop, 800)
+    assert loop.state == "running" and loop.mode_name == "active"
+    assert loop.mode.params_dict()["K1"] == 200.0 and np.all(np.isfinite(loop.qdot_d))
+    assert loop.deviation_m < 0.05
 
 
 def test_watchdog_pauses_a_silent_session():

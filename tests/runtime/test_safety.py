@@ -185,9 +185,9 @@ def test_pam_speed_limit_holds_the_valve():
     sup = SafetySupervisor(pam_desc())
     sup.filter(0.0, obs(MID_PAM), [5.0, 5.0, 5.0], None)
     u, _ = sup.filter(0.001, obs(MID_PAM, (1.95, -1.95, 0)), [9.0, 1.0, 9.0], None)
-    assert u[0] == pytest.approx(4.75) and u[1] == 5.0 and u[2] == 9.0    # bled, held, untouched
+    assert u[0] == pytest.approx(2.5) and u[1] == 5.0 and u[2] == 9.0     # bled, held, untouched
     u, _ = sup.filter(0.002, obs(MID_PAM, (1.95, -1.95, 0)), [9.0, 1.0, 9.0], None)
-    assert u[0] == pytest.approx(4.75 * 0.95)
+    assert u[0] == pytest.approx(1.25)
 
 
 def test_overspeed_trips():
@@ -201,7 +201,7 @@ def test_deviation_warns_then_stops_and_latches():
     sup = SafetySupervisor(motor_desc(), SafetyLimits(deviation_max_m=0.05))
     x0 = np.array([0.3, 0.0, 0.0])
     _, ev = sup.filter(0.0, obs(MID_MOTOR, x=x0 + [0, 0.02, 0]), [1, 1, 1], x0)
-    assert ev == [] and sup.last_deviation_m == pytest.approx(0.02)
+    assert ev == [] and sup.last_deviation_m == pytest.approx(0.02) and sup._dev_armed
     _, ev = sup.filter(0.001, obs(MID_MOTOR, x=x0 + [0, 0.04, 0]), [1, 1, 1], x0)
     assert kinds(ev) == ["deviation_warning"]
     _, ev = sup.filter(0.002, obs(MID_MOTOR, x=x0 + [0, 0.041, 0]), [1, 1, 1], x0)
@@ -211,6 +211,21 @@ def test_deviation_warns_then_stops_and_latches():
     assert ev[0]["values"]["deviation_m"] == pytest.approx(0.06) and np.allclose(u, 0)
     u, ev = sup.filter(0.004, obs(MID_MOTOR, x=x0), [1, 1, 1], x0)   # back on the path: still stopped
     assert sup.state == "stopped" and np.allclose(u, 0) and ev == []
+
+
+def test_deviation_stop_arms_once_the_path_is_reached():
+    sup = SafetySupervisor(motor_desc(), SafetyLimits(deviation_max_m=0.05))
+    x0 = np.array([0.3, 0.0, 0.0])
+    _, ev = sup.filter(0.0, obs(MID_MOTOR, x=x0 + [0, 0.3, 0]), [1, 1, 1], x0)    # starts far away
+    assert kinds(ev) == ["deviation_unarmed"] and sup.state == "ok"
+    _, ev = sup.filter(0.001, obs(MID_MOTOR, x=x0 + [0, 0.2, 0]), [1, 1, 1], x0)
+    assert ev == [] and sup.state == "ok"
+    sup.filter(0.002, obs(MID_MOTOR, x=x0 + [0, 0.01, 0]), [1, 1, 1], x0)         # reaches the path: armed
+    _, ev = sup.filter(0.003, obs(MID_MOTOR, x=x0 + [0, 0.2, 0]), [1, 1, 1], x0)
+    assert kinds(ev) == ["deviation_stop"] and sup.state == "stopped"
+    sup.reset(0.004)                                                               # disarmed again
+    sup.filter(0.005, obs(MID_MOTOR, x=x0 + [0, 0.2, 0]), [1, 1, 1], x0)
+    assert sup.state == "ok"
 
 
 def test_deviation_stop_can_be_disabled_and_needs_a_path():
