@@ -15,6 +15,7 @@ from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import OAuth2PasswordBearer
 from sqlalchemy.orm import Session
 
@@ -26,9 +27,11 @@ TOKEN_URL = "/api/v1/auth/token"
 oauth2_scheme = OAuth2PasswordBearer(tokenUrl=TOKEN_URL, auto_error=False)
 
 
-# The two below are `async` only so that FastAPI calls them on the event loop instead of hopping to a worker
-# thread: neither does I/O (a session connects lazily, in the route's thread; routes commit, which hands
-# the connection back, so close() has nothing left to release in the common case).
+# `async` so that FastAPI runs these on the event loop instead of hopping to a worker thread for each:
+# neither does I/O on the common path. A session connects lazily, in the route's thread; routes commit,
+# which hands the connection back, so closing has nothing to release. A session still in a transaction
+# (a read-only route, an error) is closed in a worker thread: its rollback is I/O and must never block
+# the event loop that also carries the live-session streams.
 async def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
@@ -38,7 +41,10 @@ async def get_db(request: Request) -> AsyncIterator[Session]:
     try:
         yield session
     finally:
-        session.close()
+        if session.in_transaction():
+            await run_in_threadpool(session.close)
+        else:
+            session.close()
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]

@@ -92,8 +92,7 @@ def list_patients(db: SessionDep, user: CurrentUser, q: Search = None, limit: Li
 @router.post("", response_model=PatientPublic, status_code=status.HTTP_201_CREATED)
 def create_patient(body: PatientCreate, db: SessionDep, user: CurrentUser) -> Patient:
     """Create a patient record owned by you."""
-    if db.scalar(select(Patient.id).where(Patient.record_number == body.record_number)) is not None:
-        raise _record_number_taken(body.record_number)
+    # The unique constraint is the check (no look-up first): a taken record number fails the flush -> 409.
     patient = Patient(**body.model_dump(), owner_id=user.id)
     db.add(patient)
     try:

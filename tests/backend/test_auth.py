@@ -68,7 +68,8 @@ def test_repeated_failures_lock_the_account_and_success_resets(client, app, ther
         assert login(client, "therapist1", "wrong-password").status_code == 401
     r = login(client, "therapist1", TEST_PASSWORD)  # even the right password waits out the lock
     assert r.status_code == 429
-    assert int(r.headers["retry-after"]) >= int(settings.login_lockout_s)
+    # The full lock, less the time the test itself took since the last failure.
+    assert settings.login_lockout_s - 10 <= int(r.headers["retry-after"]) <= settings.login_lockout_s + 1
     assert "locked" in r.json()["detail"]
     with app.state.sessionmaker() as s:
         user = s.get(User, therapist.id)
