@@ -83,3 +83,8 @@ def test_database_url_option_and_unreachable_wait(tmp_path):
 def test_bad_configuration_is_a_clear_error(tmp_path):
     r = exo("db", "upgrade", cwd=tmp_path, EXO_DATABASE_URL="mysql://x")
     assert r.returncode != 0 and "database_url" in r.stderr
+
+
+def test_serve_refuses_a_bridge_plant_without_an_address(tmp_path):
+    r = exo("serve", "--plant", "bridge", "--port", "1", cwd=tmp_path)
+    assert r.returncode != 0 and "bridge_addr" in r.stderr
