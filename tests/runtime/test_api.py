@@ -252,3 +252,44 @@ def test_sessions_of_other_therapists_are_404(live_client, therapist_headers, ot
     assert c.patch(f"{API}/sessions/{sid}/params", json={"kp": 1}, headers=h).status_code == 409
     assert c.patch(f"{API}/sessions/{sid}/params", json=[1, 2], headers=h).status_code == 422
     assert c.patch(f"{API}/sessions/{sid}/params", json={}, headers=h).status_code == 422
+
+
+def test_real_active_session_tuned_live_and_switched_to_passive(client, therapist_headers, make_patient, app):
+    """The real controllers (controllers.modes) on motor3 with a virtual patient: K1 and F_g tuned over the
+    stream, then the mode switched over PATCH; both logged with who, both visible in the stream."""
+    c, h = client, therapist_headers
+    pid = make_patient(h)["id"]
+    r = c.post(f"{API}/sessions", json={"patient_id": pid, "device": "motor3", "mode": "active",
+                                        "trajectory": {"kind": "line"}, "virtual_patient": {"profile": "moderate"},
+                                        "params": {"K1": 800, "K2": 2}}, headers=h)
+    assert r.status_code == 201, r.text
+    sid = r.json()["id"]
+    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
+    with c.websocket_connect(f"{API}/sessions/{sid}/stream?token={token(h)}") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        f = next_frame(ws)
+        assert f["mode"] == "active" and f["params"]["K1"] == 800 and f["qdot_d_rad_s"][0] is not None
+        ws.send_json({"type": "params", "params": {"K1": 200, "F_g": [0, 0, 2]}, "id": 1})
+        m = ws.receive_json()
+        while m.get("type") != "ack":
+            m = ws.receive_json()
+        assert m["params"]["K1"] == 200 and m["params"]["F_g"] == [0, 0, 2]
+        f = next_frame(ws, lambda f: f["params_version"] >= 1)
+        assert f["params"]["K1"] == 200
+        ws.send_json({"type": "params", "params": {"K2": 0}})
+        m = ws.receive_json()
+        while m.get("type") != "error":
+            m = ws.receive_json()
+        assert m["status"] == 422 and m["field"] == "K2"
+        r = c.patch(f"{API}/sessions/{sid}/params", json={"mode": "passive"}, headers=h)
+        assert r.status_code == 200 and r.json()["mode"] == "passive", r.text
+        f = next_frame(ws, lambda f: f["mode"] == "passive")
+        assert f["state"] == "running" and f["q_d_rad"][0] is not None
+    assert c.post(f"{API}/sessions/{sid}/stop", headers=h).json()["state"] == "stopped"
+    wait_for(lambda: not app.state.session_manager.is_live(sid), what="the session to end")
+    ev = events(c, h, sid)
+    changed = [e for e in ev if e["kind"] == "params.changed"]
+    assert changed and changed[0]["data"]["changed"]["K1"] == {"from": 800.0, "to": 200.0}
+    assert changed[0]["user_id"] is not None
+    switch = [e for e in ev if e["kind"] == "mode.changed"]
+    assert switch and switch[0]["data"]["previous"] == "active" and switch[0]["data"]["mode"] == "passive"
