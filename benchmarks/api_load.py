@@ -248,9 +248,10 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
                 _client(i, base, token, t_start, t_end, period_s, period_s * i / clients, create_share,
                         results, errors) for i in range(clients)])
 
-        cpu0, wall0 = _process_tree_cpu_s(proc.pid), time.perf_counter()
+        cpu0, wall0, gen0 = _process_tree_cpu_s(proc.pid), time.perf_counter(), time.process_time()
         asyncio.run(main())
         cpu_s, wall_s = _process_tree_cpu_s(proc.pid) - cpu0, time.perf_counter() - wall0
+        gen_s = time.process_time() - gen0
         sampler.stop()
         measured = [r for r in results if r[1] >= warmup_s]
         out = {
@@ -263,6 +264,8 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
             "errors": len(errors), "error_kinds": sorted(set(errors))[:5],
             "server_cpu_ms_per_request": round(1000 * cpu_s / max(1, len(results)), 2),
             "server_cpu_share": round(cpu_s / wall_s, 2),
+            "load_generator_cpu_share": round(gen_s / wall_s, 2),
+            "machine_load_avg_1min": round(os.getloadavg()[0], 2),
             "server_peak_rss_mb": round(sampler.peak_total_kib / 1024, 1),
             "server_peak_rss_per_process_mb": round(sampler.peak_hwm_kib / 1024, 1),
         }
@@ -291,7 +294,9 @@ def _print(out: dict) -> None:
             print(f"{kind:8} {s['n']:>7} {s['rps']:>8} {s['p50_ms']:>8} {s['p90_ms']:>8} {s['p99_ms']:>8} "
                   f"{s['max_ms']:>8}")
     print(f"errors: {out['errors']} {out['error_kinds'] or ''}")
-    print(f"server CPU: {out['server_cpu_ms_per_request']} ms per request, {out['server_cpu_share']} cores busy")
+    print(f"server CPU: {out['server_cpu_ms_per_request']} ms per request, {out['server_cpu_share']} cores busy; "
+          f"load generator {out['load_generator_cpu_share']} cores; machine load average "
+          f"{out['machine_load_avg_1min']} at the end")
     print(f"server peak RSS: {out['server_peak_rss_mb']} MB total, {out['server_peak_rss_per_process_mb']} MB "
           f"largest process")
     print(f"target p99 < 50 ms at >= 300 req/s: {'met' if out['target_met'] else 'NOT met'}")
