@@ -53,15 +53,36 @@ def bench_path(kin, device: str):
                            device, kin)
 
 
+def hold_command(plant, mode_factory, q, hold_s: float = 2.0):
+    """The command that holds the arm at q: gravity torque on motors; on pam3 the valve voltages a passive
+    PID settles on after hold_s (the previous mode held the arm there), with no patient attached yet.
+    Returns (obs, command)."""
+    desc = plant.describe()
+    obs = plant.reset(q)
+    if desc.actuator_kind == "motor_torque":
+        return obs, plant.data.qfrc_bias.copy()
+    from sim.trajectories import make_trajectory
+
+    ref = make_trajectory({"kind": "hold", "angles_deg": np.degrees(q).tolist()}, desc)
+    pm = mode_factory("passive", "pid", desc, {})
+    u = np.zeros(desc.dof)
+    for _ in range(int(hold_s / DT)):
+        u, _ = pm.step(obs, ref, DT)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+    return obs, u
+
+
 def simulate(device: str, params: dict, *, mode: str = "active", profile: str = "seed_fig10",
              patient_kw: dict | None = None, duration_s: float = DURATION_S, seed: int = 7, path=None,
-             record: bool = True) -> dict:
+             record: bool = True, sizing: dict | None = None) -> dict:
     """One closed-loop run; returns time series (arrays) and the loop's wall time."""
     from controllers.modes import make_mode
     from sim.devices import Sizing, kinematics, make_plant
     from sim.patient import VirtualPatient
 
-    sizing = Sizing(**SEED_SIZING)
+    sizing = Sizing(**(SEED_SIZING if sizing is None else sizing))
     kin = kinematics(device, sizing)
     plant = make_plant(device, sizing=sizing, seed=seed)
     desc = plant.describe()
@@ -69,10 +90,11 @@ def simulate(device: str, params: dict, *, mode: str = "active", profile: str = 
     pkw = {"stop_after_s": STOP_S} if profile == "seed_fig10" else {}
     pkw.update(patient_kw or {})
     patient = VirtualPatient(profile, desc.dof, path, seed=seed, **pkw)
+    obs, hold = hold_command(plant, make_mode, path.q_start())
     plant.set_patient(patient)
-    obs = plant.reset(path.q_start())
-    hold = plant.data.qfrc_bias.copy()            # the previous mode held the arm here
-    m = make_mode(mode, "mfasmc", desc, params, kinematics=kin, u0=hold)
+    m = make_mode(mode, "mfasmc", desc, params, kinematics=kin)
+    m.start(obs, hold)
+    t_hold = obs.t_s
     n = int(round(duration_s / DT))
     dof = desc.dof
     t = np.zeros(n)
@@ -92,7 +114,7 @@ def simulate(device: str, params: dict, *, mode: str = "active", profile: str = 
         plant.write(u)
         plant.step()
         if record:
-            t[k] = obs.t_s
+            t[k] = obs.t_s - t_hold
             X[k] = tel["x"]
             S[k] = tel["s_m"][0]
             DEV[k] = tel["deviation_m"][0]

@@ -53,8 +53,12 @@ MOTOR_PID_GAINS = {"kp": (150.0, 150.0, 60.0, 8.0, 8.0), "ki": (150.0, 150.0, 60
                    "kd": (15.0, 15.0, 5.0, 0.3, 0.3), "error_unit": "rad", "d_filter_s": 0.002}
 
 # Active chain on pam3 (beyond both seeds): the input is valve voltage (0-10 V), a PAM only lifts and gravity
-# returns the joint. Phi2(0) in rad/s per V; Gamma scaled down accordingly (sim/models/pam3 inertias).
-PAM3_ACTIVE_DEFAULTS = {"Gamma": (0.5, 0.5, 0.5), "phi2_0": (0.5, 0.5, 0.5)}
+# returns the joint, and the valve and line lag the command by tens of ms. With the seed's motor values the
+# velocity loop limit-cycles between 0 and 10 V; the inner loop needs a slow MFA integral (rho phi2 /
+# (||Phi2||^2 + lambda) = 3 V/s per rad/s with Phi2(0) = 0.02 I rad/s per V) and a small sliding-mode gain,
+# and the admittance a stiffness the slow loop can follow (K1/K2 = 25 1/s instead of 400) and a speed cap.
+PAM3_ACTIVE_DEFAULTS = {"Gamma": (0.002, 0.002, 0.002), "phi2_0": (0.02, 0.02, 0.02), "K1": 50.0,
+                        "qdot_max": 0.5}
 
 _ACTIVE_KEYS = {"sigma", "K1", "K2", "F_g", "mu", "eta", "lambda", "rho", "q", "epsilon", "Gamma", "phi1_0",
                 "phi2_0", "phi2_min", "delta", "qdot_max", "bumpless_s"}
@@ -115,6 +119,8 @@ class Mode:
         if self.kind == "valve_voltage":
             d["Gamma"] = list(PAM3_ACTIVE_DEFAULTS["Gamma"][: self.dof])
             d["phi2_0"] = list(PAM3_ACTIVE_DEFAULTS["phi2_0"][: self.dof])
+            d["K1"] = PAM3_ACTIVE_DEFAULTS["K1"]
+            d["qdot_max"] = PAM3_ACTIVE_DEFAULTS["qdot_max"]
         else:
             gam = smc.SEED_GAMMA_5 if self.dof == 5 else smc.SEED_GAMMA_3 if self.dof == 3 else (1.0,) * self.dof
             d["Gamma"] = list(gam)
