@@ -12,8 +12,8 @@ from before metrics existed) gets them computed here from its stored samples and
 Scoping is the patients API's: a session of another therapist's patient answers 404. Every export writes an
 audit entry.
 
-Imports the backbone (`backend.deps`, `backend.models`, `backend.api.patients.get_patient_for`) and the
-outcome modules; never the session runtime (the chunk format is the model's, decoded here).
+Imports the backbone (`backend.deps`, `backend.models`; `backend.api.patients.get_patient_for` when a route
+runs, since `backend.api` includes this router) and the outcome modules; never the session runtime (the chunk format is the model's, decoded here).
 """
 from __future__ import annotations
 
@@ -28,8 +28,6 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend import audit, fhir, report
-from backend.api.common import ERROR_RESPONSES, PatientId
-from backend.api.patients import get_patient_for
 from backend.deps import CurrentUser, SessionDep
 from backend.models import (
     SESSION_FINAL_STATES,
@@ -39,13 +37,26 @@ from backend.models import (
     TrainingSession,
     User,
 )
-from backend.schemas.common import MAX_ID
+from backend.schemas.common import MAX_ID, ErrorResponse
 from sim.metrics import METRICS, compute_session_metrics
 
+# backend.api includes this router, so nothing from backend.api is imported at module level (a circle)
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorResponse, "description": "missing, malformed or expired token"},
+    404: {"model": ErrorResponse, "description": "no such record (or not yours)"},
+}
 router = APIRouter(tags=["outcomes"], responses=ERROR_RESPONSES)
 log = logging.getLogger("exorehab.outcomes")
 
 SessionId = Annotated[int, Path(ge=1, le=MAX_ID, description="session id")]
+PatientId = Annotated[int, Path(ge=1, le=MAX_ID, description="patient id")]
+
+
+def get_patient_for(db: Session, user: User, patient_id: int):
+    """The patients API's scoping (404 for another therapist's patient)."""
+    from backend.api.patients import get_patient_for as scoped
+
+    return scoped(db, user, patient_id)
 
 ACTUATOR_KIND = {"pam3": "valve_voltage", "motor5": "motor_torque", "motor3": "motor_torque"}
 JOINT_LABELS = {

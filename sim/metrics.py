@@ -526,12 +526,20 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
         q_ref = sig["q_ref"]
         if q_ref is not None and q_ref.ndim == 1:
             q_ref = q_ref[:, None]
-        if not usable(q_ref, dof):
-            missing(joint_metrics, "no finite joint reference (q_ref) of the same shape as q")
+        if q_ref is None or len(q_ref) != n or q_ref.ndim != 2 or q_ref.shape[1] != dof:
+            missing(joint_metrics, "no joint reference (q_ref) of the same shape as q on record")
         else:
-            err = q - q_ref
-            m["rmse_deg"] = np.degrees(rmse(err))
-            m["max_abs_error_deg"] = np.degrees(np.max(np.abs(err), axis=0))
+            # rows where the reference is defined: active and resistance modes have none (NaN), they follow
+            # the patient and are judged by the path metrics
+            rows = np.all(np.isfinite(q_ref), axis=1)
+            if not np.any(rows):
+                missing(joint_metrics, "no joint reference in this session (the active and resistance modes "
+                                       "follow the patient: see the path metrics)")
+            else:
+                err = q[rows] - q_ref[rows]
+                m["rmse_deg"] = np.degrees(rmse(err))
+                m["max_abs_error_deg"] = np.degrees(np.max(np.abs(err), axis=0))
+                m["joint_reference_coverage"] = float(np.mean(rows))
 
     # --- path ---------------------------------------------------------------------------------------
     hand_metrics = ("hand_path_length_m", "path_length_ratio", "sparc", "ldlj", "speed_peaks",

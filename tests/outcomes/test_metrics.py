@@ -195,3 +195,14 @@ def test_only_running_rows_count_and_motor_actuator_is_robot_torque():
     assert m["duration_s"] == pytest.approx(1.0)
     assert m["patient_work_share_pct"] == pytest.approx(25.0)
     assert M.compute_session_metrics(cols, [], 0.001)["patient_work_share_pct"] is None   # PAM: MPa, not N m
+
+
+def test_joint_rmse_only_where_a_reference_exists():
+    n = 1000
+    q = np.full((n, 1), np.radians(2.0))
+    q_ref = np.zeros((n, 1))
+    q_ref[:250] = np.nan                               # e.g. before a switch to a passive mode
+    m = M.compute_session_metrics({"q": q, "q_ref": q_ref}, [], 0.001)
+    assert m["rmse_deg"] == pytest.approx([2.0]) and m["joint_reference_coverage"] == 0.75
+    m = M.compute_session_metrics({"q": q, "q_ref": np.full((n, 1), np.nan)}, [], 0.001)
+    assert m["rmse_deg"] is None and "active" in m["unavailable"]["rmse_deg"]
