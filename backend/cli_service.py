@@ -234,7 +234,7 @@ def seed_demo(settings) -> tuple[bool, str]:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     settings = _settings(args)
-    seeded, message = seed_demo(settings)
+    _, message = seed_demo(settings)
     print(message)
     return 1 if not settings.may_seed_demo else 0
 

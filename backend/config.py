@@ -57,15 +57,15 @@ class Settings(BaseSettings):
     @field_validator("database_url")
     @classmethod
     def _known_database(cls, v: str) -> str:
-        if not (v.startswith("sqlite") or v.startswith("postgresql")):
+        if not v.startswith(("sqlite", "postgresql")):
             raise ValueError("database_url must be a sqlite:/// or postgresql+psycopg:// URL")
-        if v.startswith("postgresql://") or v.startswith("postgres://"):
+        if v.startswith(("postgresql://", "postgres://")):
             # psycopg 3 is the driver installed; the bare scheme would ask SQLAlchemy for psycopg2.
             v = "postgresql+psycopg://" + v.split("://", 1)[1]
         return v
 
     @model_validator(mode="after")
-    def _production_needs_a_secret(self) -> "Settings":
+    def _production_needs_a_secret(self) -> Settings:
         if self.environment == "production":
             key = self.secret_key.strip()
             if key.lower() in _PLACEHOLDER_SECRETS or len(key) < MIN_PRODUCTION_SECRET_LEN:

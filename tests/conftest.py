@@ -97,7 +97,7 @@ def pytest_sessionfinish(session, exitstatus) -> None:
     for name in _created_pg_databases:
         try:
             _admin_exec(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        except Exception:  # noqa: BLE001 - best effort; the name is unique, a leftover harms nothing
+        except Exception:  # noqa: BLE001, S110 - best effort; the name is unique, a leftover harms nothing
             pass
     _created_pg_databases.clear()
 

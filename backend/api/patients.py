@@ -119,7 +119,7 @@ def update_patient(patient_id: PatientId, body: PatientUpdate, db: SessionDep, u
     """Change the fields sent; `null` clears an optional field, `archived: false` restores a record."""
     patient = get_patient_for(db, user, patient_id)
     changes = body.model_dump(exclude_unset=True)
-    if "owner_id" in changes and changes["owner_id"] != patient.owner_id:
+    if changes.get("owner_id", patient.owner_id) != patient.owner_id:
         if not user.is_admin:
             raise HTTPException(status.HTTP_403_FORBIDDEN, detail="only an admin can hand a patient to "
                                                                   "another therapist")
@@ -127,9 +127,9 @@ def update_patient(patient_id: PatientId, body: PatientUpdate, db: SessionDep, u
         if owner is None or not owner.is_active:
             raise field_error(("body", "owner_id"), f"no active user with id {changes['owner_id']}")
     new_number = changes.get("record_number")
-    if new_number is not None and new_number != patient.record_number:
-        if db.scalar(select(Patient.id).where(Patient.record_number == new_number)) is not None:
-            raise _record_number_taken(new_number)
+    if (new_number is not None and new_number != patient.record_number
+            and db.scalar(select(Patient.id).where(Patient.record_number == new_number)) is not None):
+        raise _record_number_taken(new_number)
     for key, value in changes.items():
         setattr(patient, key, value)
     audit.record(db, user, "patient.update", "patient", patient.id, fields=sorted(changes))

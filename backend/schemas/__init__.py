@@ -5,11 +5,27 @@ Request bodies forbid unknown fields and refuse NaN/Inf, NUL characters and wron
 field)."""
 from backend.schemas.common import ErrorResponse
 from backend.schemas.patients import PatientCreate, PatientPublic, PatientsPublic, PatientUpdate
-from backend.schemas.plans import TrainingPlanCreate, TrainingPlanPublic, TrainingPlansPublic, TrainingPlanUpdate
+from backend.schemas.plans import (
+    TrainingPlanCreate,
+    TrainingPlanPublic,
+    TrainingPlansPublic,
+    TrainingPlanUpdate,
+)
 from backend.schemas.users import Token, UserCreate, UserPublic, UsersPublic, UserUpdate
 
 __all__ = [
-    "ErrorResponse", "PatientCreate", "PatientPublic", "PatientsPublic", "PatientUpdate", "Token",
-    "TrainingPlanCreate", "TrainingPlanPublic", "TrainingPlansPublic", "TrainingPlanUpdate", "UserCreate",
-    "UserPublic", "UsersPublic", "UserUpdate",
+    "ErrorResponse",
+    "PatientCreate",
+    "PatientPublic",
+    "PatientUpdate",
+    "PatientsPublic",
+    "Token",
+    "TrainingPlanCreate",
+    "TrainingPlanPublic",
+    "TrainingPlanUpdate",
+    "TrainingPlansPublic",
+    "UserCreate",
+    "UserPublic",
+    "UserUpdate",
+    "UsersPublic",
 ]

@@ -48,7 +48,7 @@ def _iso_date_only(v: Any) -> Any:
     if isinstance(v, str) and not _ISO_DATE.match(v):
         raise ValueError("must be a date written YYYY-MM-DD")
     if not isinstance(v, (str, dt.date)) or isinstance(v, dt.datetime):
-        raise ValueError("must be a date written YYYY-MM-DD")
+        raise ValueError("must be a date written YYYY-MM-DD")  # noqa: TRY004 - pydantic reports ValueError
     return v
 
 

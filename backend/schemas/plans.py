@@ -79,7 +79,7 @@ class TrainingPlanCreate(_PlanFields):
     notes: text(0, 10_000) | None = None
 
     @model_validator(mode="after")
-    def _fits(self) -> "TrainingPlanCreate":
+    def _fits(self) -> TrainingPlanCreate:
         try:
             check_combination(self.device, self.mode, self.controller)
         except ValueError as exc:

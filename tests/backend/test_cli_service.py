@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[2]
 def exo(*args, cwd, stdin=None, **env):
     full_env = {k: v for k, v in os.environ.items() if not k.startswith("EXO_")}
     full_env.update(env)
-    return subprocess.run([sys.executable, "-m", "backend.cli", *args], cwd=cwd, input=stdin,
+    return subprocess.run([sys.executable, "-m", "backend.cli", *args], check=False, cwd=cwd, input=stdin,
                           capture_output=True, text=True, env={**full_env, "PYTHONPATH": str(REPO)}, timeout=120)
 
 
