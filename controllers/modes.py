@@ -93,6 +93,7 @@ class Mode:
                              f"it in device_desc.extra['kinematics']")
         self._command = np.zeros(self.dof)
         self._offset = np.zeros(self.dof)
+        self._offset_on = False
         self._pending_u: np.ndarray | None = None
         self._pending_steps = 0
         self._params: dict = {}
@@ -216,6 +217,9 @@ class Mode:
         if self.mode == "passive":
             self._pp = law
             self._pst = None
+            self._ptel = None
+            self._qref_buf = np.zeros(n)
+            self._qdref_buf = np.zeros(n)
             return
         self._fp, self._ap, self._sp, extra = law
         # one block of per-joint rows and one of 3-vectors, shared by the three laws' states so that the whole
@@ -277,39 +281,50 @@ class Mode:
         # bumpless hand-over: an offset that decays with bumpless_s
         if self._pending_u is not None:
             self._offset[:] = self._pending_u - u
+            self._offset_on = True
             self._pending_u = None
         tb = self._params["bumpless_s"]
-        if tb > 0 and self._offset.any():
+        if tb > 0 and self._offset_on:
             self._offset *= math.exp(-dt / tb)
             if np.abs(self._offset).max() < 1e-9:
                 self._offset[:] = 0.0
+                self._offset_on = False
             np.add(u, self._offset, out=self._command)
             np.clip(self._command, self.u_min, self.u_max, out=self._command)
         else:
-            self._offset[:] = 0.0
+            if self._offset_on:
+                self._offset[:] = 0.0
+                self._offset_on = False
             np.clip(u, self.u_min, self.u_max, out=self._command)
         tel["command"] = self._command
         tel["bumpless_offset"] = self._offset
         return self._command.copy(), tel
 
     def _step_passive(self, obs, ref, dt):
-        q_ref = np.asarray(ref.q_ref(obs.t_s), float)
-        if self.controller == "pid":
-            from controllers import pid
-
-            if self._pst is None:
-                u0 = getattr(self, "_u0_for_init", None)
-                self._pst = pid.init_state(self._pp, self.dof, u0=u0)
-            self._pst, u, tel = pid.step(self._pp, self._pst, q_ref, np.asarray(obs.q, float), dt)
+        qr = self._qref_buf
+        if hasattr(ref, "ref_into"):
+            ref.ref_into(obs.t_s, qr, self._qdref_buf)
         else:
-            from controllers import dim_ap
-
-            if self._pst is None:
-                self._pst = dim_ap.init_state(self._pp, self.dof, q_ref0=q_ref)
-            self._pst, u, tel = dim_ap.step(self._pp, self._pst, q_ref, np.asarray(obs.q, float), dt)
-        tel = {f"{self.controller}_{k}": v for k, v in tel.items()}
-        tel["q_ref"] = q_ref
-        return np.array(u, float), tel
+            qr[:] = ref.q_ref(obs.t_s)
+        q = obs.q if obs.q.dtype == np.float64 else np.asarray(obs.q, float)
+        if self.controller == "pid":
+            from controllers import pid as law
+        else:
+            from controllers import dim_ap as law
+        if self._pst is None:
+            if self.controller == "pid":
+                self._pst = law.init_state(self._pp, self.dof, u0=getattr(self, "_u0_for_init", None))
+            else:
+                self._pst = law.init_state(self._pp, self.dof, q_ref0=qr)
+            self._ptel = None
+        self._pst, u, tel = law.step(self._pp, self._pst, qr, q, dt)
+        ptel = self._ptel
+        if ptel is None or any(ptel.get(f"{self.controller}_{k}") is not v for k, v in tel.items()):
+            # the laws return their state's buffers: name them once, refresh only if they change
+            ptel = {f"{self.controller}_{k}": v for k, v in tel.items()}
+            ptel["q_ref"] = qr
+            self._ptel = ptel
+        return u, ptel
 
     def _step_active(self, obs, ref, dt):
         x, J, x0, tan = self._x, self._J, self._x0, self._tan

@@ -59,6 +59,50 @@ DEFAULT_PHASE_DEG = -90.0        # start at the lowest point, like the seed 000 
 DEFAULT_SPEED_M_S = 0.05         # a slow, therapeutic reach
 
 
+try:  # compiled when numba is there (the references are evaluated every control step)
+    from numba import njit as _njit0
+
+    def _jit0(f):
+        return _njit0(cache=True, nogil=True)(f)
+except ImportError:  # pragma: no cover
+    def _jit0(f):
+        return f
+
+
+@_jit0
+def _joint_ref_kernel(kind, w, phase, amp, offset, decay_s, t, q_out, qd_out):  # pragma: no cover - compiled
+    """kind 0 sum of sines, 1 decaying sine, 2 triangle, 3 hold; amp (n_comp, dof) rad; writes q, qdot."""
+    n = offset.shape[0]
+    for j in range(n):
+        q_out[j] = offset[j]
+        qd_out[j] = 0.0
+    if kind == 3:
+        return
+    env = 1.0
+    denv = 0.0
+    if kind == 1:
+        env = math.exp(-t / decay_s)
+        denv = -env / decay_s
+    for c in range(w.shape[0]):
+        th = w[c] * t + phase[c]
+        if kind == 2:
+            sn = math.sin(th)
+            if sn > 1.0:
+                sn = 1.0
+            elif sn < -1.0:
+                sn = -1.0
+            val = (2.0 / math.pi) * math.asin(sn)
+            cs = math.cos(th)
+            der = (2.0 / math.pi) * w[c] * (1.0 if cs > 0 else (-1.0 if cs < 0 else 0.0))
+        else:
+            val = math.sin(th)
+            der = w[c] * math.cos(th)
+        for j in range(n):
+            a = amp[c, j]
+            q_out[j] += env * val * a
+            qd_out[j] += (env * der + denv * val) * a
+
+
 class TrajectoryError(ValueError):
     """A trajectory specification is invalid or unreachable; the message names the key or point."""
 
@@ -168,35 +212,28 @@ class JointTrajectory(Trajectory):
         self._phase = np.asarray(phases, float)   # (n_components,) rad
         self._decay_s = decay_s
 
-    def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        th = self._w * t + self._phase
-        if self.kind == "triangle":
-            # tri(x) = (2/pi) asin(sin x): a triangle wave of unit amplitude, same phase as sin x
-            val = (2.0 / np.pi) * np.arcsin(np.clip(np.sin(th), -1.0, 1.0))
-            der = (2.0 / np.pi) * self._w * np.sign(np.cos(th))
-        else:
-            val = np.sin(th)
-            der = self._w * np.cos(th)
-        return val, der
+        self._kcode = {"decaying_sine": 1, "sine": 0, "triangle": 2, "multisine": 0, "hold": 3}[kind]
+        self._amp_c = np.ascontiguousarray(self._amp)
+        self._out_q = np.zeros(dof)
+        self._out_qd = np.zeros(dof)
+        self._decay = float(decay_s) if decay_s else 0.0
+        _joint_ref_kernel(self._kcode, self._w, self._phase, self._amp_c, self._offset, self._decay, 0.0,
+                          self._out_q, self._out_qd)     # compile now
 
     def q_ref(self, t_s: float) -> np.ndarray:
-        if self.kind == "hold":
-            return self._offset.copy()
-        val, _ = self._shape(float(t_s))
-        q = self._offset + val @ self._amp
-        if self.kind == "decaying_sine":
-            env = math.exp(-float(t_s) / self._decay_s)
-            q = self._offset + env * (val @ self._amp)
-        return q
+        _joint_ref_kernel(self._kcode, self._w, self._phase, self._amp_c, self._offset, self._decay, float(t_s),
+                          self._out_q, self._out_qd)
+        return self._out_q.copy()
 
     def qdot_ref(self, t_s: float) -> np.ndarray:
-        if self.kind == "hold":
-            return np.zeros(self.dof)
-        val, der = self._shape(float(t_s))
-        if self.kind == "decaying_sine":
-            env = math.exp(-float(t_s) / self._decay_s)
-            return env * ((der - val / self._decay_s) @ self._amp)
-        return der @ self._amp
+        _joint_ref_kernel(self._kcode, self._w, self._phase, self._amp_c, self._offset, self._decay, float(t_s),
+                          self._out_q, self._out_qd)
+        return self._out_qd.copy()
+
+    def ref_into(self, t_s: float, q_out: np.ndarray, qdot_out: np.ndarray) -> None:
+        """Allocation-free q_ref and qdot_ref (dof,) at t_s."""
+        _joint_ref_kernel(self._kcode, self._w, self._phase, self._amp_c, self._offset, self._decay, float(t_s),
+                          q_out, qdot_out)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lowest, highest) (dof,) rad the reference can reach (envelope at t = 0)."""

@@ -1,0 +1,144 @@
+"""Closed-loop speed of every training mode on every device, against bare `mujoco.mj_step` on the same model.
+
+One closed-loop step is what a live session or `exo simulate` runs 1000 times per simulated second:
+`obs = plant.read()` -> `mode.step(obs, ref, dt)` (the control law, with its kinematics and nearest-point
+query) -> `plant.write(u)` -> `plant.step()` (actuation hook, virtual patient, sensors, physics, checks).
+Target (issue 4): every mode at 50x real time or faster, i.e. at most 20 us per 1 ms step, on one core.
+
+Measured in one process, interleaved in chunks so that the load of a shared machine hits every case alike;
+figures are medians over the chunks, and ratios are to the bare mj_step of the same model measured in the
+same chunk round. The controller alone (mode.step on a fixed observation) is printed too.
+Results: benchmarks/results/controller_speed.{json,md}.
+"""
+from __future__ import annotations
+
+import json
+import os
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "controller_speed"
+RESULTS = Path(__file__).resolve().parent / "results"
+CHUNK = 2000
+ROUNDS = 7
+TARGET_US = 20.0
+
+
+def _cases():
+    return [("motor5", "passive", "pid"), ("motor5", "active", "mfasmc"), ("motor5", "resistance", "mfasmc"),
+            ("motor3", "passive", "pid"), ("motor3", "active", "mfasmc"), ("motor3", "resistance", "mfasmc"),
+            ("pam3", "passive", "pid"), ("pam3", "passive", "dim_ap"), ("pam3", "active", "mfasmc"),
+            ("pam3", "resistance", "mfasmc")]
+
+
+class _Case:
+    def __init__(self, device, mode, controller):
+        import mujoco
+
+        from controllers.modes import make_mode
+        from sim.devices import kinematics, make_plant
+        from sim.patient import VirtualPatient
+        from sim.trajectories import make_trajectory
+
+        self.name = f"{device} {mode}/{controller}"
+        self.device, self.mode, self.controller = device, mode, controller
+        kin = kinematics(device)
+        self.plant = make_plant(device, seed=1)
+        desc = self.plant.describe()
+        path = make_trajectory({"kind": "line", "speed_m_s": 0.05}, desc, kin)
+        if mode == "passive":
+            self.ref = make_trajectory({"kind": "sine", "frequency_hz": 0.1, "amplitude_deg": 10,
+                                        "offset_deg": np.degrees(path.q_start()).tolist()}, desc, kin)
+            profile = "passive"
+        else:
+            self.ref = path
+            profile = "moderate"
+        self.patient = VirtualPatient(profile, desc.dof, self.ref, seed=2)
+        self.plant.set_patient(self.patient)
+        self.obs = self.plant.reset(self.ref.q_start())
+        self.modeobj = make_mode(mode, controller, desc, {}, kinematics=kin)
+        self.modeobj.start(self.obs, self.plant.data.qfrc_bias.copy() if desc.actuator_kind == "motor_torque"
+                           else np.full(desc.dof, 3.0))
+        self.bare_model = self.plant.model
+        self.bare_data = mujoco.MjData(self.bare_model)
+        self.bare_data.qpos[:] = self.ref.q_start()
+        self._mj_step = mujoco.mj_step
+        self.t = {"bare": [], "loop": [], "ctrl": []}
+        self.steps = 0
+
+    def chunk(self):
+        m, d, step = self.bare_model, self.bare_data, self._mj_step
+        t0 = time.perf_counter()
+        for _ in range(CHUNK):
+            step(m, d)
+        t1 = time.perf_counter()
+        plant, mode, ref, obs = self.plant, self.modeobj, self.ref, self.obs
+        for _ in range(CHUNK):
+            u, _ = mode.step(obs, ref, 0.001)
+            plant.write(u)
+            plant.step()
+            obs = plant.read()
+        t2 = time.perf_counter()
+        for _ in range(CHUNK):
+            mode.step(obs, ref, 0.001)
+        t3 = time.perf_counter()
+        self.obs = obs
+        self.steps += CHUNK
+        self.t["bare"].append((t1 - t0) / CHUNK * 1e6)
+        self.t["loop"].append((t2 - t1) / CHUNK * 1e6)
+        self.t["ctrl"].append((t3 - t2) / CHUNK * 1e6)
+
+
+def run(write: bool = True) -> dict:
+    t_start = time.perf_counter()
+    cases = [_Case(*c) for c in _cases()]
+    for c in cases:           # warm-up: compiled kernels loaded, caches hot
+        c.chunk()
+        c.t = {"bare": [], "loop": [], "ctrl": []}
+    for _ in range(ROUNDS):
+        for c in cases:
+            c.chunk()
+    rows = {}
+    for c in cases:
+        bare = float(np.median(c.t["bare"]))
+        loop = float(np.median(c.t["loop"]))
+        ctrl = float(np.median(c.t["ctrl"]))
+        ratio = float(np.median(np.array(c.t["loop"]) / np.array(c.t["bare"])))
+        rows[c.name] = {"bare_mj_step_us": bare, "closed_loop_us": loop, "controller_us": ctrl,
+                        "closed_loop_over_bare": ratio, "closed_loop_steps_per_s": 1e6 / loop,
+                        "realtime_factor": 1000.0 / loop, "bare_steps_per_s": 1e6 / bare,
+                        "meets_50x": loop <= TARGET_US}
+    load = os.getloadavg()
+    out = {"name": NAME, "chunk_steps": CHUNK, "rounds": ROUNDS, "target_us": TARGET_US, "results": rows,
+           "load_average_1_5_15": load, "cpu_count": os.cpu_count(),
+           "all_meet_50x": all(r["meets_50x"] for r in rows.values()),
+           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           "bench_wall_s": time.perf_counter() - t_start}
+    text = _table(out)
+    print(text)
+    if write:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
+        (RESULTS / f"{NAME}.md").write_text(text + "\n")
+    return out
+
+
+def _table(out: dict) -> str:
+    lines = ["## Closed-loop speed per mode and device (median of chunks, one run)", "",
+             "| device mode/controller | bare mj_step (us) | closed loop (us/step) | x real time | loop / bare "
+             "| controller alone (us) | 50x target |", "|---|---|---|---|---|---|---|"]
+    for name, r in out["results"].items():
+        lines.append(f"| {name} | {r['bare_mj_step_us']:.2f} | {r['closed_loop_us']:.2f} | {r['realtime_factor']:.0f} | "
+                     f"{r['closed_loop_over_bare']:.1f} | {r['controller_us']:.2f} | "
+                     f"{'yes' if r['meets_50x'] else '**no**'} |")
+    la = out["load_average_1_5_15"]
+    lines.append(f"\nload average {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f} on {out['cpu_count']} cores while measured; "
+                 f"peak RSS {out['peak_rss_mb']:.0f} MB; {out['bench_wall_s']:.1f} s wall")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    run()
