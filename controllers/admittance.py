@@ -74,7 +74,7 @@ class AdmittanceState:
     qmax: np.ndarray
     scal: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
-    def copy(self) -> "AdmittanceState":
+    def copy(self) -> AdmittanceState:
         return AdmittanceState(self.qdot_d.copy(), self.components.copy(), self.f_g.copy(), self.qmax.copy(),
                                self.scal.copy())
 
@@ -98,8 +98,7 @@ def _kernel(K1, K2, jn2_min, f_g, qmax, tau_h, J, x, x0, qd, comp, scal):  # pra
     for r in range(3):
         for c in range(n):
             jn2 += J[r, c] * J[r, c]
-    if jn2 < jn2_min:
-        jn2 = jn2_min
+    jn2 = max(jn2, jn2_min)
     inv = 1.0 / (K2 * jn2)
     ex = x0[0] - x[0]
     ey = x0[1] - x[1]

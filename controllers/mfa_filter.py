@@ -47,7 +47,7 @@ class MfaFilterState:
     y_prev: np.ndarray
     y_f: np.ndarray
 
-    def copy(self) -> "MfaFilterState":
+    def copy(self) -> MfaFilterState:
         return MfaFilterState(self.d_hat.copy(), self.y_prev.copy(), self.y_f.copy())
 
 

@@ -44,8 +44,18 @@ import numpy as np
 
 from controllers._jit import jit
 
-__all__ = ["MfasmcParams", "MfasmcState", "init_state", "step", "set_bias", "apply_params", "SEED_GAMMA_5",
-           "SEED_GAMMA_3", "PHI2_0_5", "PHI2_0_3"]
+__all__ = [
+    "PHI2_0_3",
+    "PHI2_0_5",
+    "SEED_GAMMA_3",
+    "SEED_GAMMA_5",
+    "MfasmcParams",
+    "MfasmcState",
+    "apply_params",
+    "init_state",
+    "set_bias",
+    "step",
+]
 
 SEED_GAMMA_5 = (85.0, 25.0, 3.0, 1.0, 2.0)      # seed 001 3.2
 SEED_GAMMA_3 = (85.0, 25.0, 3.0)                # seed 001 3.3
@@ -185,7 +195,7 @@ class MfasmcState:
                           "phi2_diag": np.diagonal(self.Phi2), "phi1_diag": np.diagonal(self.Phi1),
                           "counters": self.counters}
 
-    def copy(self) -> "MfasmcState":
+    def copy(self) -> MfasmcState:
         c = MfasmcState(self.n, self.par.copy())
         c.V[:] = self.V
         c.M[:] = self.M
@@ -323,8 +333,7 @@ def _kernel(par, V, M, y, yd, dt, cnt):  # pragma: no cover - compiled
         pe[i] = acc
     k9 = par[_RHO] / (nrm + par[_LAM])
     qT = 1.0 - par[_Q] * dt
-    if qT < 0.0:
-        qT = 0.0
+    qT = max(qT, 0.0)
     eT = par[_EPS] * dt
     dl = par[_DEL]
     for i in range(n):

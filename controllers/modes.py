@@ -31,7 +31,6 @@ import sim or backend.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -41,7 +40,7 @@ from controllers import mfa_filter as mfa
 from controllers import mfasmc as smc
 from controllers._jit import jit
 
-__all__ = ["make_mode", "Mode", "MODES", "MOTOR_PID_GAINS", "PAM3_ACTIVE_DEFAULTS"]
+__all__ = ["MODES", "MOTOR_PID_GAINS", "PAM3_ACTIVE_DEFAULTS", "Mode", "make_mode"]
 
 MODES = ("passive", "active", "resistance")
 CONTROLLERS = {"passive": ("pid", "dim_ap"), "active": ("mfasmc",), "resistance": ("mfasmc",)}
@@ -81,7 +80,7 @@ class Mode:
         self.mode = mode
         self.controller = controller
         self.desc = desc
-        self.dof = int(len(desc.joint_names))
+        self.dof = len(desc.joint_names)
         self.kind = desc.actuator_kind
         self.u_min = np.asarray(desc.u_min, float).copy()
         self.u_max = np.asarray(desc.u_max, float).copy()
@@ -401,8 +400,7 @@ def _active_kernel(P, W, G, spar, V, M, cnt, tau_h, qdot, J, dt):  # pragma: no 
                 acc += J[r, c] * qdot[c]
             vt += G[2, r] * acc
         a = dt / 0.02
-        if a > 1.0:
-            a = 1.0
+        a = min(a, 1.0)
         P[_VT] += a * (vt - P[_VT])
         k = -P[_RN] * math.tanh(P[_VT] / P[_RV0])
         for r in range(3):

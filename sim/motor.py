@@ -41,7 +41,7 @@ except ModuleNotFoundError:  # pragma: no cover
             return args[0]
         return lambda f: f
 
-__all__ = ["JointFriction", "MotorActuation", "stribeck_friction", "stable_v_eps"]
+__all__ = ["JointFriction", "MotorActuation", "stable_v_eps", "stribeck_friction"]
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ import numpy as np
 
 from sim.trajectories import _jit, _nearest_polyline
 
-__all__ = ["PatientParams", "PROFILES", "VirtualPatient"]
+__all__ = ["PROFILES", "PatientParams", "VirtualPatient"]
 
 _NOISE_BLOCK = 4096
 
@@ -316,7 +316,7 @@ def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau):  # pra
         for i in range(n):
             v[2, i] += -a * v[2, i] + sq * noise[i]
             gi = 1.0 + gw * v[2, i]
-            v[3, i] = gi if gi > 0.0 else 0.0
+            v[3, i] = max(0.0, gi)
     for i in range(n):
         tau[i] = 0.0
     if mode == 1:   # along the path: tangent at the nearest point, back and forth between the ends

@@ -20,8 +20,8 @@ is passed in.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -612,7 +612,6 @@ def _make_cartesian(kind: str, spec: dict, device: Any, kin: Any) -> CartesianPa
     qa, qb = _default_poses(name, q_min, q_max)
     pa, pb = np.asarray(kin.fk(qa), float), np.asarray(kin.fk(qb), float)
     chord = pb - pa
-    mid = 0.5 * (pa + pb)
     closed = False
     labels: list[str]
     if kind in ("line", "waypoints"):

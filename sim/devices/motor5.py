@@ -16,7 +16,6 @@ Must not import backend. mujoco is imported only inside the builders, so the kin
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -82,8 +81,8 @@ def link_lengths(sizing: Any) -> tuple[float, float, dict]:
     """
     if sizing is None:
         return SEED_UPPER_ARM_M, SEED_FOREARM_M, {}
-    ua = float(getattr(sizing, "upper_arm_length_mm")) / 1000.0
-    fa = float(getattr(sizing, "forearm_length_mm")) / 1000.0
+    ua = float(sizing.upper_arm_length_mm) / 1000.0
+    fa = float(sizing.forearm_length_mm) / 1000.0
     clamped = {}
     ua_c = min(max(ua, UPPER_ARM_RANGE_M[0]), UPPER_ARM_RANGE_M[1])
     fa_c = min(max(fa, FOREARM_RANGE_M[0]), FOREARM_RANGE_M[1])

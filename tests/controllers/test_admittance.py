@@ -1,7 +1,8 @@
 """Admittance law (seed 001 eq. 29, sign corrected): pull back to the path, free motion, F_g progress."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controllers.admittance import AdmittanceParams, init_state, step
 from sim.devices.motor5 import motor_chain

@@ -1,7 +1,8 @@
 """MFA filter (seed 001 eq. 33): equals a first-order low-pass from rest; validation; robustness."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controllers.mfa_filter import MfaFilterParams, init_state, step
 

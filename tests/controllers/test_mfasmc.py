@@ -1,7 +1,8 @@
 """MFASMC (seed 001 eq. 9, 11, 15, 16): velocity-step tracking, inverse, reset, validation, properties."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controllers.mfasmc import SEED_GAMMA_3, SEED_GAMMA_5, MfasmcParams, init_state, step
 

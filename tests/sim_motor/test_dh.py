@@ -1,6 +1,7 @@
 """Modified D-H chain (sim/dh.py): folded fast path equals the row-by-row product; Jacobian analytic."""
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sim.devices.motor5 import SEED_TABLE_1, motor_chain
 from sim.dh import DHChain, DHRow

@@ -1,7 +1,8 @@
 """MotorActuation (sim/motor.py): saturation, seed 001 eq. 2 friction, braking, validation."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sim.motor import JointFriction, MotorActuation, stribeck_friction
 

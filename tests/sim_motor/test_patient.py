@@ -1,5 +1,4 @@
 """Virtual patient (sim/patient.py): determinism per seed, profiles, stop_after_s, hand force."""
-import math
 
 import numpy as np
 import pytest
