@@ -92,6 +92,9 @@ class PamLowering:
         if dof > 1:
             self.stage[-1] = 1
         self.u = self.u_min.copy()
+        self._u_min_l, self._u_max_l = self.u_min.tolist(), self.u_max.tolist()
+        self._q_min_l, self._q_max_l = self.q_min.tolist(), self.q_max.tolist()
+        self._pull_l, self._stage_l = self.pull.tolist(), self.stage.tolist()
 
     def enter(self, obs, last_applied: np.ndarray) -> None:
         # Start from the voltage that holds the present pressure (not the last command: a valve
@@ -100,17 +103,33 @@ class PamLowering:
         self.u = np.clip(self.u_min + p / self.p_max * (self.u_max - self.u_min), self.u_min, self.u_max)
 
     def command(self, obs, dt: float) -> np.ndarray:
-        q = np.asarray(obs.qdot, float)
-        v_down = -self.pull * q                                    # >0: lowering under gravity
-        pos = np.asarray(obs.q, float)
-        at_bottom = np.where(self.pull > 0, pos <= self.q_min + BOTTOM_BAND_RAD,
-                             pos >= self.q_max - BOTTOM_BAND_RAD) & (np.abs(q) < 0.05)
-        pending = self.u > self.u_min + 1e-9
-        current = self.stage[pending & ~at_bottom].min() if np.any(pending & ~at_bottom) else 0
-        rate = self.ramp * np.clip(1.0 - v_down / self.v_gov, 0.0, 1.0)
-        rate = np.where(self.stage == current, rate, 0.0)
-        rate = np.where(at_bottom, self.vent, rate)
-        self.u = np.clip(self.u - rate * dt, self.u_min, self.u_max)
+        # Plain floats: three joints, 1 kHz, numpy's per-call overhead would dominate.
+        qdot = obs.qdot.tolist()
+        pos = obs.q.tolist()
+        u = self.u.tolist()
+        dof = len(u)
+        u_lo, q_lo, q_hi = self._u_min_l, self._q_min_l, self._q_max_l
+        bottom = [False] * dof
+        current = None
+        for j in range(dof):
+            if self._pull_l[j] > 0:
+                at = pos[j] <= q_lo[j] + BOTTOM_BAND_RAD
+            else:
+                at = pos[j] >= q_hi[j] - BOTTOM_BAND_RAD
+            bottom[j] = at and abs(qdot[j]) < 0.05
+            if u[j] > u_lo[j] + 1e-9 and not bottom[j]:
+                st = self._stage_l[j]
+                current = st if current is None or st < current else current
+        for j in range(dof):
+            if bottom[j]:
+                rate = self.vent
+            elif self._stage_l[j] == (current if current is not None else 0):
+                v_down = -self._pull_l[j] * qdot[j]                  # >0: lowering under gravity
+                rate = self.ramp * min(1.0, max(0.0, 1.0 - v_down / self.v_gov))
+            else:
+                rate = 0.0
+            u[j] = min(self._u_max_l[j], max(u_lo[j], u[j] - rate * dt))
+        self.u = np.array(u)
         return self.u.copy()
 
     def finished(self) -> bool:
@@ -405,9 +424,9 @@ class DeviceCore:
         return self.state()
 
     def _track_rest(self) -> None:
-        speed = np.abs(np.asarray(self.obs.qdot, float))
-        self._max_safe_speed = np.maximum(self._max_safe_speed, speed)
-        if np.all(speed < REST_SPEED_RAD_S) and self.safe.finished():
+        speed = np.abs(self.obs.qdot)
+        np.maximum(self._max_safe_speed, speed, out=self._max_safe_speed)
+        if speed.max() < REST_SPEED_RAD_S and self.safe.finished():
             self._rest_ticks += 1
         else:
             self._rest_ticks = 0
@@ -426,8 +445,9 @@ class DeviceCore:
     def state(self) -> P.State:
         o = self.obs
         return P.State(self.tick_count & P.U32, self.status, self.last_command_seq, float(o.t_s),
-                       tuple(map(float, o.q)), tuple(map(float, o.qdot)), tuple(map(float, o.actuator)),
-                       tuple(map(float, o.tau_h)), tuple(map(float, o.x_ee)))
+                       tuple(np.asarray(o.q, float).tolist()), tuple(np.asarray(o.qdot, float).tolist()),
+                       tuple(np.asarray(o.actuator, float).tolist()), tuple(np.asarray(o.tau_h, float).tolist()),
+                       tuple(np.asarray(o.x_ee, float).tolist()))
 
 
 def parse_address(text: str) -> tuple[str, int]:

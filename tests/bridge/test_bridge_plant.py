@@ -1,0 +1,157 @@
+"""The bridge plant against a live emulator subprocess over loopback, in real time: handshake,
+arming, the device-clocked loop, and both ends failing (emulator killed, server killed)."""
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from backend.bridge.emulator import SAFE_LOWERING_SPEED_RAD_S
+from backend.bridge.plant import BridgeLinkError, BridgePlant
+from sim.plant import Plant, PlantError
+from tests.bridge.conftest import LENIENT, LENIENT_LINK, ROOT, TINY_PAM, drive, machine_is_quiet
+from tests.bridge.tiny_device import make_pam
+
+
+def test_handshake_describes_the_device_and_reset_arms_it(emulator_process):
+    emu = emulator_process(*TINY_PAM)
+    with BridgePlant(emu.address, expected_device="tiny_pam") as plant:
+        assert isinstance(plant, Plant)
+        d, ref = plant.describe(), make_pam().describe()
+        assert d.device == "tiny_pam" and d.joint_names == ref.joint_names
+        for field in ("q_min", "q_max", "u_min", "u_max", "qdot_max"):
+            np.testing.assert_array_equal(getattr(d, field), getattr(ref, field))
+        assert d.actuator_kind == "valve_voltage" and d.control_period_s == 0.001
+        assert d.extra["watchdog_s"] == 0.05 and d.extra["safe_speed_rad_s"] == SAFE_LOWERING_SPEED_RAD_S
+        assert plant.read().status != 0                  # disarmed until reset()
+        obs = plant.reset()
+        assert obs.status == 0
+        assert emu.names()[-3:] == ["connected", "reset", "armed"]
+    emu.wait_for("disarmed")                             # close() disarms
+
+
+def test_the_device_clocks_the_loop_and_commands_take_effect(emulator_process):
+    emu = emulator_process(*TINY_PAM, *LENIENT)
+    with BridgePlant(emu.address, **LENIENT_LINK) as plant:
+        plant.reset()
+        before = plant.counters()
+        t0 = plant.read().t_s
+        run = drive(plant, 1.5, command=[5.0, 5.0])
+        c = plant.counters()
+        ticks = round((plant.read().t_s - t0) / 0.001)
+    used = run["steps"] - (c["states_late"] - before["states_late"])
+    # every device period is used by one step, superseded before the loop read it, or lost
+    assert used + (c["states_skipped"] - before["states_skipped"]) + c["states_lost"] == ticks
+    assert run["rate_hz"] <= 1050                                        # never ahead of the device
+    if machine_is_quiet():
+        assert run["rate_hz"] >= 950, run["rate_hz"]
+        assert run["period_p50_s"] == pytest.approx(0.001, abs=0.0002)
+    last = run["obs"][-1]
+    np.testing.assert_allclose(last.actuator, [0.3, 0.3], atol=0.01)     # 5 V -> 0.3 MPa through the valve
+    assert c["states_lost"] <= 5 and c["dropped"] == 0            # loopback: nothing lost but a stall
+    assert c["commands_sent"] >= run["steps"]
+    assert 0.0 < c["rtt_p50_s"] < 0.0015
+    ticks = [o.t_s for o in run["obs"]]
+    assert all(b >= a for a, b in zip(ticks, ticks[1:]))                # device time never goes back
+
+
+def test_write_clips_replaces_non_finite_and_checks_the_shape(emulator_process):
+    emu = emulator_process(*TINY_PAM)
+    with BridgePlant(emu.address) as plant:
+        np.testing.assert_array_equal(plant.write(np.array([12.0, -1.0])), [10.0, 0.0])
+        np.testing.assert_array_equal(plant.write(np.array([np.nan, 4.0])), [0.0, 4.0])
+        with pytest.raises(ValueError, match="shape"):
+            plant.write(np.zeros(3))
+        with pytest.raises(ValueError, match="elbow"):
+            plant.reset(np.array([0.1, 9.0]))
+
+
+def test_a_wrong_or_absent_device_is_a_plant_error(emulator_process):
+    emu = emulator_process(*TINY_PAM)
+    with pytest.raises(PlantError, match="'tiny_pam', expected 'pam3'"):
+        BridgePlant(emu.address, expected_device="pam3")
+    emu.kill()
+    t0 = time.perf_counter()
+    with pytest.raises(PlantError, match="no device answered HELLO"):
+        BridgePlant(emu.address, connect_timeout_s=0.3)
+    assert time.perf_counter() - t0 < 1.0
+    with pytest.raises(ValueError, match="HOST:PORT"):
+        BridgePlant("localhost")
+
+
+def test_emulator_killed_mid_session_faults_the_plant_with_the_counts(emulator_process):
+    emu = emulator_process(*TINY_PAM)
+    plant = BridgePlant(emu.address)
+    plant.reset()
+    drive(plant, 0.3, command=[3.0, 3.0])
+    emu.proc.send_signal(signal.SIGKILL)
+    t_kill = time.perf_counter()
+    steps = 0
+    with pytest.raises(BridgeLinkError) as err:
+        while time.perf_counter() - t_kill < 2.0:
+            plant.write(np.array([3.0, 3.0]))
+            plant.step()
+            steps += 1
+    elapsed = time.perf_counter() - t_kill
+    assert elapsed < 0.5, elapsed
+    silent_ms = float(re.search(r"no STATE from \S+ for (\d+) ms", str(err.value)).group(1))
+    assert 50 <= silent_ms < 100                               # the 50 ms link timeout
+    assert "lost" in str(err.value) and "late" in str(err.value)
+    counts = err.value.counters
+    assert counts["states_late"] >= 10 and counts["states_received"] > 200
+    assert steps >= 10                                         # the loop kept stepping meanwhile
+    with pytest.raises(BridgeLinkError):                       # it stays failed
+        plant.step()
+    plant.close()
+
+
+# A server: arms the device, holds a command; says "ready" once it has run `settle_s` without a
+# fault (a scheduling stall of a loaded machine can trip the watchdog early: it then starts over).
+SERVER = """
+import sys, time, numpy as np
+from backend.bridge.plant import BridgePlant, BridgeLinkError
+plant = BridgePlant(("127.0.0.1", int(sys.argv[1])), expected_device=sys.argv[2])
+u = np.array([float(x) for x in sys.argv[3].split(",")])
+ready = False
+while True:
+    plant.reset()
+    t0 = time.perf_counter()
+    try:
+        while True:
+            plant.write(u)
+            plant.step()
+            if not ready and time.perf_counter() - t0 > float(sys.argv[4]):
+                print("ready", flush=True)
+                ready = True
+    except BridgeLinkError:
+        continue
+"""
+
+
+@pytest.mark.parametrize("device, hold, settle_s, rest_s", [
+    ("pam3", "2.5,2.5,0.0", 1.5, 20.0),
+])
+def test_server_killed_device_reports_watchdog_within_50_ms_and_lowers_slowly_to_rest(
+        emulator_process, device, hold, settle_s, rest_s):
+    emu = emulator_process("--device", device)
+    server = subprocess.Popen([sys.executable, "-c", SERVER, str(emu.address[1]), device, hold, str(settle_s)],
+                              cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert server.stdout.readline().strip() == "ready"
+        n_before = len(emu.events)
+        server.send_signal(signal.SIGKILL)
+        t_kill = time.perf_counter()
+        server.wait(timeout=5)
+        t_watchdog, watchdog = emu.wait_for_timed("watchdog", timeout_s=2.0, since=n_before)
+        assert 49.0 <= watchdog["since_command_ms"] <= 51.0            # device time: the contract
+        assert t_watchdog - t_kill < 0.2, t_watchdog - t_kill           # wall time, on a shared machine
+        rest = emu.wait_for("at_rest", timeout_s=rest_s, since=n_before)
+        assert max(rest["max_speed_rad_s"]) < SAFE_LOWERING_SPEED_RAD_S
+        assert max(abs(q) for q in rest["q_rad"]) < 0.05               # at the lower stops
+    finally:
+        server.kill()
