@@ -38,7 +38,9 @@ import numpy as np
 from controllers import admittance as adm
 from controllers import mfa_filter as mfa
 from controllers import mfasmc as smc
-from controllers._jit import jit
+from controllers._jit import drop_stale_cache, jit
+
+drop_stale_cache(__file__, mfa.__file__, adm.__file__, smc.__file__)
 
 __all__ = ["MODES", "MOTOR_PID_GAINS", "PAM3_ACTIVE_DEFAULTS", "Mode", "make_mode"]
 

@@ -40,7 +40,10 @@ from typing import Any
 
 import numpy as np
 
-from sim.trajectories import _jit, _nearest_polyline
+import sim.trajectories as _traj
+from sim.trajectories import _jit, _nearest_polyline, drop_stale_cache
+
+drop_stale_cache(__file__, _traj.__file__)
 
 __all__ = ["PROFILES", "PatientParams", "VirtualPatient"]
 

@@ -103,6 +103,34 @@ def _joint_ref_kernel(kind, w, phase, amp, offset, decay_s, t, q_out, qd_out):  
             qd_out[j] += (env * der + denv * val) * a
 
 
+def drop_stale_cache(module_file: str, *dependency_files: str) -> None:
+    """Remove numba's on-disk cache of `module_file`'s kernels if a file they call into is newer.
+
+    Numba keys a cached kernel on its own source file only; a kernel that calls compiled functions of
+    another module (the virtual patient calls the nearest-point query) would otherwise
+    keep running the old callee after that module is edited. Called at import, before anything compiles.
+    """
+    import glob
+    import os
+
+    folder = os.path.join(os.path.dirname(module_file), "__pycache__")
+    stem = os.path.splitext(os.path.basename(module_file))[0]
+    cached = glob.glob(os.path.join(folder, f"{stem}.*.nbi")) + glob.glob(os.path.join(folder, f"{stem}.*.nbc"))
+    if not cached:
+        return
+    try:
+        newest_dep = max(os.path.getmtime(f) for f in dependency_files)
+        oldest_cache = min(os.path.getmtime(f) for f in cached)
+    except OSError:
+        return
+    if newest_dep > oldest_cache:
+        for f in cached:
+            try:
+                os.remove(f)
+            except OSError:
+                pass
+
+
 class TrajectoryError(ValueError):
     """A trajectory specification is invalid or unreachable; the message names the key or point."""
 
