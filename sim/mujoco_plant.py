@@ -6,8 +6,8 @@ Generic over devices: `sim.devices.make_plant(name, ...)` builds one from a regi
 1. the actuation hook turns the applied command into joint torques:
    `actuation.torque(u: (dof,), q: (dof,) rad, qdot: (dof,) rad/s, dt: s) -> (dof,) N m`
    (the hook also has `kind`, `u_min`, `u_max`, `reset()`, `state() -> (dof,)`, `safe_command() -> (dof,)`);
-2. the virtual patient, when set, adds its joint torque `patient.torque(t_s, q, qdot, x_ee, jac)`, and the
-   external hand force set by `set_hand_force(f_world_n)` adds J^T f at the `hand` site;
+2. the virtual patient, when set, adds its joint torque `patient.torque(t_s, q, qdot, x_ee, jac)` (read-only
+   views valid during the call: a patient that keeps one copies it), and the external hand force set by `set_hand_force(f_world_n)` adds J^T f at the `hand` site;
 3. the sum goes into `data.qfrc_applied` and the physics advances by the control period (as many
    `model.opt.timestep` substeps as it takes, the torque held).
 
@@ -75,11 +75,18 @@ def _check(qpos, qvel, qacc, warn, qacc_max, qvel_max):  # pragma: no cover - co
 
 
 @njit(cache=True)
-def _finite(x):  # pragma: no cover - compiled
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
+def _external(tau_p, jac, f, has_force, ext):  # pragma: no cover - compiled
+    """ext = patient torque + J^T f (when has_force); False if the patient's torque is not finite."""
+    ok = True
+    for i in range(ext.shape[0]):
+        v = tau_p[i]
+        if not math.isfinite(v):
+            ok = False
+            v = 0.0
+        if has_force:
+            v += jac[0, i] * f[0] + jac[1, i] * f[1] + jac[2, i] * f[2]
+        ext[i] = v
+    return ok
 
 
 @njit(cache=True)
@@ -141,16 +148,25 @@ class MujocoPlant:
         self._qfrc = d.qfrc_applied
         self._warn = d.warning.number
         self._site = d.site_xpos[self._sid]
+        # read-only views handed to the patient (valid during the call; a patient that keeps one copies it)
+        self._ro = []
+        for arr in (self._qpos, self._qvel, self._site):
+            v = arr.view()
+            v.flags.writeable = False
+            self._ro.append(v)
         self._u_lo = np.asarray(desc.u_min, dtype=float).copy()
         self._u_hi = np.asarray(desc.u_max, dtype=float).copy()
         self._safe = np.asarray(actuation.safe_command(), dtype=float).copy()
         self._u = self._safe.copy()
         self._cmd_buf = np.zeros(dof)
         self._tau_ext = np.zeros(dof)        # patient + hand force, N m
+        self._zeros = np.zeros(dof)
         self._tau_dist = np.zeros(dof)       # joint disturbance torque (not seen by the interaction sensors)
         self._tau_h = np.zeros(dof)          # measured interaction torque, N m
         self._tau_total = np.zeros(dof)
         self._jac = np.zeros((3, model.nv))
+        self._jac_ro = self._jac.view()
+        self._jac_ro.flags.writeable = False
         self._f_hand = np.zeros(3)
         self._has_force = False
         self._patient = None
@@ -299,18 +315,16 @@ class MujocoPlant:
     def _external_torque(self) -> None:
         d = self.data
         mujoco.mj_jacSite(self.model, d, self._jac, None, self._sid)
-        ext = self._tau_ext
-        ext[:] = 0.0
+        tp = self._zeros
         if self._patient is not None:
-            tp = self._patient.torque(float(d.time), self._qpos.copy(), self._qvel.copy(), self._site.copy(),
-                                      self._jac.copy())
-            if not (isinstance(tp, np.ndarray) and tp.dtype == np.float64):
+            q_ro, qdot_ro, x_ro = self._ro
+            tp = self._patient.torque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
+            if type(tp) is not np.ndarray or tp.dtype != np.float64:
                 tp = np.asarray(tp, dtype=float)
-            if tp.shape != (self._dof,) or not _finite(tp):
-                raise PlantError(f"patient torque must be a finite ({self._dof},) vector, got {tp!r}")
-            ext += tp
-        if self._has_force:
-            ext += self._jac.T @ self._f_hand
+            if tp.shape != (self._dof,):
+                raise PlantError(f"patient torque must be a ({self._dof},) vector, got shape {tp.shape}")
+        if not _external(tp, self._jac, self._f_hand, self._has_force, self._tau_ext):
+            raise PlantError(f"patient torque must be finite, got {tp!r}")
 
     def _refill_noise(self) -> None:
         self._noise[:] = self._rng.standard_normal((_NOISE_BLOCK, self._dof))

@@ -47,9 +47,9 @@ PULLEY_R_M = 0.012
 PULLEY_PSI0_RAD = math.radians(10.0)
 PAM1_STROKE_M = 0.040                            # 20 % of the DMSP-20-200N's nominal length over [0, 47.7) deg
 
-# passive joint viscosity, N m s/rad: the relaxed human arm (shoulder ~0.5-1, elbow ~0.2-0.4 in the
-# literature on passive joint impedance) plus the exoskeleton's bearings (README "Damping")
-JOINT_DAMPING_NMS = (0.6, 0.6, 0.3)
+# joint viscosity, N m s/rad: the relaxed human arm (shoulder ~0.5-1, elbow ~0.2-0.4 in the literature on
+# passive joint impedance) plus bearings, the PAM1 cable and the muscle fittings (README "Damping")
+JOINT_DAMPING_NMS = (1.2, 1.2, 0.6)
 # exoskeleton links (our estimates: aluminium links, cuffs, valves' fittings; README "Masses")
 EXO_LINK1_KG = 1.2
 EXO_LINK2_KG = 0.9

@@ -1,0 +1,128 @@
+"""Seed 000 Fig. 15: triangle tracking with a push at the forearm, PID vs DIM+AP on pam3.
+
+All three joints track a 0.05 Hz triangle, 16 +/- 15 deg (the seed gives the amplitude; the offset is Table 3's),
+for 32 s from rest. At 25 s a push at the hand (the forearm's end): 5 N for 0.1 s (the seed gives no
+magnitude; this is a light tap that moves the elbow by a few degrees, as in the seed's figure), pointing down
+(-z, against the muscles' lift: the primary case the checks use) and, for robustness, up, backward (-x,
+toward the body) and forward (+x).
+
+Per joint and controller, against the same run without the push (so tracking lag and ripple cancel):
+swing = max |q_push - q_free| after the push; settle = time from the push until |q_push - q_free| stays
+within 0.5 deg. Seed: PID about 1.5 s and 3 deg on the elbow, visible swing on the shoulder; DIM+AP about
+1.2 s and 1.4 deg, no visible swing on the shoulder. Must hold: DIM+AP settles faster and swings less on the
+elbow (down push). Results: benchmarks/results/seed000_fig15.{json,md}, seed000_fig15_push.png.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from benchmarks.seed000_common import JOINT_LABELS, RESULTS, mpl, passive_run, peak_rss_mb
+
+NAME = "seed000_fig15"
+TRAJECTORY = {"kind": "triangle", "frequency_hz": 0.05, "amplitude_deg": 15.0, "offset_deg": 16.0}
+DURATION_S = 32.0
+PUSH_T_S = 25.0
+PUSH_S = 0.1
+PUSH_N = 5.0
+DIRECTIONS = {"down": (0.0, 0.0, -1.0), "up": (0.0, 0.0, 1.0), "backward": (-1.0, 0.0, 0.0),
+              "forward": (1.0, 0.0, 0.0)}
+BAND_DEG = 0.5
+SEED = {"pid": {"settle_s": 1.5, "elbow_swing_deg": 3.0}, "dim_ap": {"settle_s": 1.2, "elbow_swing_deg": 1.4}}
+
+
+def _response(free, pushed) -> dict:
+    d = np.degrees(pushed.samples["q"] - free.samples["q"])
+    t = free.samples["t_s"]
+    k0 = int(np.searchsorted(t, PUSH_T_S))
+    after = np.abs(d[k0:])
+    swing = after.max(axis=0)
+    settle = []
+    for j in range(d.shape[1]):
+        out = np.nonzero(after[:, j] > BAND_DEG)[0]
+        settle.append(float((out[-1] + 1) * (t[1] - t[0])) if len(out) else 0.0)
+    horizon = float(t[-1] - PUSH_T_S)
+    return {"swing_deg": swing.tolist(), "settle_s": settle,
+            "settled_within_run": [s < horizon - 0.5 for s in settle],
+            "t_peak_s": (after.argmax(axis=0) * (t[1] - t[0])).tolist()}
+
+
+def run(plots: bool = True, write: bool = True) -> dict:
+    t0 = time.perf_counter()
+    free = {c: passive_run(c, TRAJECTORY, DURATION_S) for c in ("pid", "dim_ap")}
+    res, pushed_runs = {}, {}
+    for name, direction in DIRECTIONS.items():
+        f = [PUSH_N * v for v in direction]
+        for c in ("pid", "dim_ap"):
+            r = passive_run(c, TRAJECTORY, DURATION_S,
+                            disturbances=[{"t_s": PUSH_T_S, "duration_s": PUSH_S, "force_n": f}])
+            res.setdefault(name, {})[c] = _response(free[c], r)
+            if name == "down":
+                pushed_runs[c] = r
+    down = res["down"]
+    checks = {
+        "elbow (down push): DIM+AP settles faster than PID":
+            bool(down["dim_ap"]["settle_s"][2] < down["pid"]["settle_s"][2]),
+        "elbow (down push): DIM+AP swings less than PID":
+            bool(down["dim_ap"]["swing_deg"][2] < down["pid"]["swing_deg"][2]),
+    }
+    out = {"name": NAME, "trajectory": TRAJECTORY, "duration_s": DURATION_S,
+           "push": {"t_s": PUSH_T_S, "duration_s": PUSH_S, "force_n": PUSH_N, "band_deg": BAND_DEG},
+           "seed": SEED, "results": res, "checks": checks, "all_checks_pass": all(checks.values()),
+           "peak_rss_mb": peak_rss_mb(), "bench_wall_s": time.perf_counter() - t0}
+    text = _table(out)
+    print(text)
+    if write:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        if plots:
+            out["plots"] = _plots(free, pushed_runs)
+        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
+        (RESULTS / f"{NAME}.md").write_text(text + "\n" + "".join(f"\n![{p}]({p})\n" for p in out.get("plots", [])))
+    return out
+
+
+def _table(out: dict) -> str:
+    p = out["push"]
+    lines = [f"## Seed 000 Fig. 15 reproduced: triangle 16 +/- 15 deg, 0.05 Hz; {p['force_n']:g} N push at the "
+             f"hand for {p['duration_s']:g} s at {p['t_s']:g} s", "",
+             "Swing = max |q_push - q_no_push| (deg); settle = time until it stays within "
+             f"{p['band_deg']} deg (s). Seed: PID ~1.5 s / ~3 deg elbow, DIM+AP ~1.2 s / ~1.4 deg.", "",
+             "| push | controller | swing abd / flex / elbow (deg) | settle abd / flex / elbow (s) |",
+             "|---|---|---|---|"]
+    for name, rows in out["results"].items():
+        for c, r in rows.items():
+            lines.append(f"| {name} | {'DIM+AP' if c == 'dim_ap' else 'PID'} | "
+                         + " / ".join(f"{v:.2f}" for v in r["swing_deg"]) + " | "
+                         + " / ".join(f"{v:.2f}" for v in r["settle_s"]) + " |")
+    lines += ["", "| check | holds |", "|---|---|"]
+    lines += [f"| {k} | {'yes' if v else 'NO'} |" for k, v in out["checks"].items()]
+    return "\n".join(lines)
+
+
+def _plots(free: dict, pushed: dict) -> list[str]:
+    plt = mpl()
+    fig, axes = plt.subplots(3, 1, figsize=(11, 8.5), sharex=True)
+    for row, j in enumerate((2, 1, 0)):           # the seed's panels: elbow, shoulder flexion, abduction
+        ax = axes[row]
+        s = pushed["pid"].samples
+        m = s["t_s"] >= 15.0
+        ax.plot(s["t_s"][m], np.degrees(s["q_ref"][m, j]), "k--", lw=1.1, label="reference")
+        for c, col, lab in (("pid", "tab:blue", "PID"), ("dim_ap", "tab:red", "DIM+AP")):
+            s = pushed[c].samples
+            ax.plot(s["t_s"][m], np.degrees(s["q"][m, j]), color=col, lw=1.0, label=lab)
+        ax.axvspan(PUSH_T_S, PUSH_T_S + PUSH_S, color="0.8")
+        ax.set_ylabel(f"{JOINT_LABELS[j].split(' ', 1)[1]} (deg)")
+        ax.legend(loc="upper left", fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle(f"pam3: triangle tracking, {PUSH_N:g} N push down at the hand at {PUSH_T_S:g} s (seed 000 Fig. 15)")
+    fig.tight_layout()
+    f = RESULTS / "seed000_fig15_push.png"
+    fig.savefig(f, dpi=80)
+    plt.close(fig)
+    return [f.name]
+
+
+if __name__ == "__main__":
+    run()
