@@ -92,8 +92,38 @@ class _Case:
         self.t["ctrl"].append((t3 - t2) / CHUNK * 1e6)
 
 
+def _breakdown(device: str = "motor5") -> dict:
+    """Where one motor5 active step goes: each part timed alone, as a multiple of bare mj_step."""
+    import mujoco
+
+    c = _Case(device, "active", "mfasmc")
+    plant, mode, ref = c.plant, c.modeobj, c.ref
+    obs = plant.read()
+    u, _ = mode.step(obs, ref, 0.001)
+    q, qd, x = obs.q, obs.qdot, obs.x_ee
+    J = plant.jacobian()
+    parts = {
+        "bare mj_step": lambda: mujoco.mj_step(c.bare_model, c.bare_data),
+        "plant.read": plant.read,
+        "plant.write": lambda: plant.write(u),
+        "plant.step (hook, patient, physics, checks)": plant.step,
+        "patient.torque alone": lambda: c.patient.torque(1.0, q, qd, x, J),
+        "mode.step (kinematics, X0, filter, admittance, MFASMC)": lambda: mode.step(obs, ref, 0.001),
+    }
+    res = {}
+    for _ in range(3):
+        for name, f in parts.items():
+            t0 = time.perf_counter()
+            for _ in range(CHUNK):
+                f()
+            res.setdefault(name, []).append((time.perf_counter() - t0) / CHUNK * 1e6)
+    med = {k: float(np.median(v)) for k, v in res.items()}
+    return {k: {"us": v, "x_bare": v / med["bare mj_step"]} for k, v in med.items()}
+
+
 def run(write: bool = True) -> dict:
     t_start = time.perf_counter()
+    breakdown = _breakdown()
     cases = [_Case(*c) for c in _cases()]
     for c in cases:           # warm-up: compiled kernels loaded, caches hot
         c.chunk()
@@ -113,6 +143,7 @@ def run(write: bool = True) -> dict:
                         "meets_50x": loop <= TARGET_US}
     load = os.getloadavg()
     out = {"name": NAME, "chunk_steps": CHUNK, "rounds": ROUNDS, "target_us": TARGET_US, "results": rows,
+           "breakdown_motor5_active": breakdown,
            "load_average_1_5_15": load, "cpu_count": os.cpu_count(),
            "all_meet_50x": all(r["meets_50x"] for r in rows.values()),
            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -134,6 +165,9 @@ def _table(out: dict) -> str:
         lines.append(f"| {name} | {r['bare_mj_step_us']:.2f} | {r['closed_loop_us']:.2f} | {r['realtime_factor']:.0f} | "
                      f"{r['closed_loop_over_bare']:.1f} | {r['controller_us']:.2f} | "
                      f"{'yes' if r['meets_50x'] else '**no**'} |")
+    lines += ["", "Where a motor5 active step goes (each part alone):", "", "| part | us | x bare mj_step |",
+              "|---|---|---|"]
+    lines += [f"| {k} | {v['us']:.2f} | {v['x_bare']:.1f} |" for k, v in out["breakdown_motor5_active"].items()]
     la = out["load_average_1_5_15"]
     lines.append(f"\nload average {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f} on {out['cpu_count']} cores while measured; "
                  f"peak RSS {out['peak_rss_mb']:.0f} MB; {out['bench_wall_s']:.1f} s wall")

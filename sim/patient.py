@@ -175,14 +175,10 @@ class VirtualPatient:
         self._g = np.zeros((3, 3))            # x0, tangent, f
         self._noise = np.zeros((_NOISE_BLOCK, n))
         self._noise_i = _NOISE_BLOCK
-        self._t_prev: float | None = None
-        self._act = 0.0
-        self._direction = 1.0
         self._rest_set = False
-        self._pause_until = -1.0
         self._next_pause = self._draw(p.pause_rate_hz, 0.0)
-        self._jump_until = -1.0
         self._next_jump = self._draw(p.jump_rate_hz, 0.0)
+        self._next_event = min(self._next_pause, self._next_jump)
         self._pp = np.array([p.force_n * p.strength, p.tremor_nm * p.strength, p.tremor_hz, p.spastic_nms,
                              p.spastic_threshold_rad_s, p.passive_k_nm_rad, p.passive_b_nms, p.gain_wander,
                              p.strength])
@@ -190,12 +186,29 @@ class VirtualPatient:
         self._along = self._cartesian and p.intent == "along" and hasattr(ref, "P")
         self._P = np.ascontiguousarray(ref.P, float) if self._along else np.zeros((2, 3))
         self._S = np.ascontiguousarray(ref.S, float) if self._along else np.zeros(2)
-        self._L = float(ref.length_m) if self._cartesian else 0.0
-        self._closed = bool(getattr(ref, "closed", False))
-        # kernel scalars: direction, s_m, L, closed, mode, mag, jump_on, active, t, dt, noise row
-        self._sc = np.zeros(11)
-        self._sc[2] = self._L
-        self._sc[3] = 1.0 if self._closed else 0.0
+        if ref is None or p.strength <= 0 or p.force_n <= 0:
+            self._mode = 0
+        elif self._along:
+            self._mode = 1
+        elif self._cartesian:
+            self._mode = 2
+        else:
+            self._mode = 3
+        # kernel scalars: 0 direction, 1 s_m (out), 2 L, 3 closed, 4 mode, 5 unused, 6 jump until,
+        # 7 stop_after_s, 8 t_prev (-1: none), 9 pause until, 10 noise row, 11 activation, 12 fatigue_s
+        # (-1: none), 13 fatigue_floor, 14 intent magnitude (out)
+        sc = np.zeros(15)
+        sc[0] = 1.0
+        sc[2] = float(ref.length_m) if self._cartesian else 0.0
+        sc[3] = 1.0 if bool(getattr(ref, "closed", False)) else 0.0
+        sc[4] = self._mode
+        sc[6] = -1.0
+        sc[7] = p.stop_after_s if math.isfinite(p.stop_after_s) else 1e300
+        sc[8] = -1.0
+        sc[9] = -1.0
+        sc[12] = p.fatigue_s if math.isfinite(p.fatigue_s) else -1.0
+        sc[13] = p.fatigue_floor
+        self._sc = sc
 
     def _draw(self, rate: float, t: float) -> float:
         return math.inf if rate <= 0 else t + float(self._rng.exponential(1.0 / rate))
@@ -218,97 +231,85 @@ class VirtualPatient:
     # ------------------------------------------------------------------ the torque
     def activation(self, t_s: float | None = None) -> float:
         """Activation a(t) in [0, 1] of the last `torque` call."""
-        return self._act
+        return float(self._sc[11])
 
     def torque(self, t_s: float, q: np.ndarray, qdot: np.ndarray, x_ee: np.ndarray, jac: np.ndarray) -> np.ndarray:
         """Human joint torque (dof,) N m at time t_s (see module docstring). Returns a fresh array."""
-        p = self.params
         t = float(t_s)
-        dt = 0.001 if self._t_prev is None else min(max(t - self._t_prev, 0.0), 0.1)
-        self._t_prev = t
         v = self._v
         if not self._rest_set:
             v[5] = q
             self._rest_set = True
         tau = self._tau
-        if self._f_ext_on and self._replace:
+        if self._replace and self._f_ext_on:
             tau[:] = jac.T @ self._f_ext
             return tau.copy()
-        active = t < p.stop_after_s
-        # events (rare): pauses, jumps
-        if t >= self._next_pause:
-            self._pause_until = t + float(self._rng.exponential(p.pause_s))
-            self._next_pause = self._draw(p.pause_rate_hz, self._pause_until)
-        if t >= self._next_jump:
-            v[4] = p.jump_nm * self._rng.uniform(-1.0, 1.0, self.dof)
-            self._jump_until = t + float(self._rng.uniform(0.1, 0.4))
-            self._next_jump = self._draw(p.jump_rate_hz, self._jump_until)
-        if p.gain_wander > 0 and self._noise_i >= _NOISE_BLOCK:
-            self._noise[:] = self._rng.standard_normal(self._noise.shape)
+        if t >= self._next_event:            # rare: a pause or a jump starts
+            self._events(t)
+        if self._noise_i >= _NOISE_BLOCK:
+            if self.params.gain_wander > 0:
+                self._noise[:] = self._rng.standard_normal(self._noise.shape)
             self._noise_i = 0
-        # activation: ramp-in over 0.3 s, pauses, fatigue, stop; 60 ms first-order smoothing
-        if not active:
-            self._act = 0.0
-        else:
-            target = 0.0
-            if t >= self._pause_until:
-                target = min(1.0, t / 0.3)
-                if math.isfinite(p.fatigue_s):
-                    target *= p.fatigue_floor + (1.0 - p.fatigue_floor) * math.exp(-t / p.fatigue_s)
-            self._act += (target - self._act) * min(1.0, dt / 0.06)
-        # intent force at the hand (3,) N, or a joint-space intent torque
-        mode = 0
-        g = self._g
-        ref = self.reference
-        if active and self._act > 0.0 and ref is not None and p.strength > 0:
-            mag = self._pp[0] * self._act
-            if self._along:
-                mode = 1
-                self._sc[0] = self._direction
-            elif self._cartesian:
-                mode = 2
-                d = np.asarray(ref.x_ref(t), float) - x_ee
-                nrm = float(np.linalg.norm(d))
-                g[2] = d * (mag / max(nrm, 0.02))
-            else:
-                mode = 3
-                g[2, 0] = mag * _JOINT_LEVER_M
-                self._qref = np.asarray(ref.q_ref(t), float)
-        else:
-            mag = 0.0
-        if mode == 3:
-            v[6] = self._qref
-        k = self._noise_i
-        self._noise_i += 1
         sc = self._sc
-        sc[0] = self._direction
-        sc[4] = mode
-        sc[5] = mag
-        sc[6] = 1.0 if (active and t < self._jump_until) else 0.0
-        sc[7] = 1.0 if active else 0.0
-        sc[8] = t
-        sc[9] = dt
-        sc[10] = min(k, _NOISE_BLOCK - 1)
-        _patient_kernel(self._pp, v, g, sc, self._P, self._S, q, qdot, x_ee, jac, self._noise, tau)
-        if mode == 1:
-            self._direction = self._sc[0]
+        sc[10] = self._noise_i
+        self._noise_i += 1
+        mode = self._mode
+        if mode == 2:        # toward the paced target: unit direction (full effort beyond 2 cm)
+            d = np.asarray(self.reference.x_ref(t), float) - x_ee
+            self._g[2] = d / max(float(np.linalg.norm(d)), 0.02)
+        elif mode == 3:      # joint-space reference
+            v[6] = self.reference.q_ref(t)
+        _patient_kernel(self._pp, v, self._g, sc, self._P, self._S, q, qdot, x_ee, jac, self._noise, tau, t)
         if self._f_ext_on:
             tau += jac.T @ self._f_ext
         return tau.copy()
 
+    def _events(self, t: float) -> None:
+        p = self.params
+        sc = self._sc
+        v = self._v
+        if t >= self._next_pause:
+            sc[9] = t + float(self._rng.exponential(p.pause_s))          # pause until
+            self._next_pause = self._draw(p.pause_rate_hz, sc[9])
+        if t >= self._next_jump:
+            v[4] = p.jump_nm * self._rng.uniform(-1.0, 1.0, self.dof)
+            sc[6] = t + float(self._rng.uniform(0.1, 0.4))               # jump until
+            self._next_jump = self._draw(p.jump_rate_hz, sc[6])
+        self._next_event = min(self._next_pause, self._next_jump)
+
 
 @_jit
-def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau):  # pragma: no cover - compiled
+def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau, t):  # pragma: no cover - compiled
     """The per-step arithmetic of VirtualPatient.torque (see the module docstring). Writes tau (n,) N m."""
     n = q.shape[0]
     L = sc[2]
     closed = sc[3] > 0.5
     mode = int(sc[4])
-    mag = sc[5]
-    jump_on = sc[6]
-    active = sc[7]
-    t = sc[8]
-    dt = sc[9]
+    dt = 0.001 if sc[8] < 0.0 else t - sc[8]
+    if dt < 0.0:
+        dt = 0.0
+    elif dt > 0.1:
+        dt = 0.1
+    sc[8] = t
+    active = 1.0 if t < sc[7] else 0.0
+    jump_on = 1.0 if (active > 0.0 and t < sc[6]) else 0.0
+    # activation: ramp-in over 0.3 s, pauses, fatigue, stop; 60 ms first-order smoothing
+    if active == 0.0:
+        sc[11] = 0.0
+    else:
+        target = 0.0
+        if t >= sc[9]:
+            target = t / 0.3 if t < 0.3 else 1.0
+            if sc[12] > 0.0:
+                target *= sc[13] + (1.0 - sc[13]) * math.exp(-t / sc[12])
+        a_ = dt / 0.06
+        if a_ > 1.0:
+            a_ = 1.0
+        sc[11] += (target - sc[11]) * a_
+    mag = pp[0] * sc[11] if active > 0.0 else 0.0
+    sc[14] = mag
+    if mag <= 0.0:
+        mode = 0
     noise = noise_block[int(sc[10])]
     qref = v[6]
     # gain wander: first-order filtered white noise, time constant 0.5 s
@@ -334,12 +335,15 @@ def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau):  # pra
         sc[0] = direc
         for r in range(3):
             g[2, r] = g[1, r] * mag * direc
-    if mode == 1 or mode == 2:
+    if mode == 1:
         for i in range(n):
             tau[i] = v[3, i] * (J[0, i] * g[2, 0] + J[1, i] * g[2, 1] + J[2, i] * g[2, 2])
+    elif mode == 2:
+        for i in range(n):
+            tau[i] = v[3, i] * mag * (J[0, i] * g[2, 0] + J[1, i] * g[2, 1] + J[2, i] * g[2, 2])
     elif mode == 3:
         for i in range(n):
-            tau[i] = v[3, i] * g[2, 0] * math.tanh((qref[i] - q[i]) / 0.1)
+            tau[i] = v[3, i] * mag * _JOINT_LEVER_M * math.tanh((qref[i] - q[i]) / 0.1)
     if active > 0.0:
         trem = pp[1]
         if trem > 0.0:
