@@ -41,7 +41,8 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
 Every trip latches the safe command (valves vented; motors braked by a pure damping torque that
 can only take energy out) until `reset()`. Each intervention returns one event dict
 ``{"t_s", "kind", "cause", "values"}``; continuous guards (saturation, margin cuts, speed cuts)
-report their onset per joint, not every step, so the event log stays readable.
+report their onset per joint (at most once a second per joint), not every step, so the event log stays
+readable.
 
 Pure numpy: no MuJoCo, no I/O, no clock (time comes in as `t_s`). Must not import `sim` or `backend`.
 """
@@ -66,6 +67,9 @@ DEFAULT_QDOT_MAX_RAD_S = 3.0
 # Above the soft speed limit a PAM pulling in its direction of motion has its valve command multiplied by
 # this every period (halved each millisecond: its pressure lags the valve, so the cut must be quick).
 PAM_SPEED_BLEED = 0.5
+# A continuous guard (saturation, margin, speed cut) that re-engages on a joint is reported again only
+# after this long, so a limit cycle at a margin does not flood the log.
+REPORT_QUIET_S = 1.0
 
 
 def _check_range(name: str, value: Any, lo: float, hi: float, *, allow_none: bool = False) -> None:
@@ -210,6 +214,7 @@ class SafetySupervisor:
         self.last_heartbeat_t_s: float | None = None
         self._last_list = self._safe_base.tolist()
         self._active = {k: [False] * dof for k in ("saturation", "joint_limit", "speed_limit")}
+        self._reported = {k: [-math.inf] * dof for k in self._active}
         # plain-float copies for the per-step arithmetic
         self._qmin_l, self._qmax_l = self.q_min.tolist(), self.q_max.tolist()
         self._umin_l, self._umax_l = self.u_min.tolist(), self.u_max.tolist()
@@ -483,8 +488,10 @@ class SafetySupervisor:
     def _edges(self, t_s, kind, now: list, events: list, describe, values: dict) -> None:
         """Append one event per joint whose guard `kind` switched on this step."""
         prev = self._active[kind]
+        last = self._reported[kind]
         for j in range(self.dof):
-            if now[j] and not prev[j]:
+            if now[j] and not prev[j] and t_s - last[j] >= REPORT_QUIET_S:
+                last[j] = t_s
                 events.append(self._event(t_s, kind, describe(j), {"joint": self.joint_names[j], **values}))
         self._active[kind] = now
 

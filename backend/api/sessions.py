@@ -38,7 +38,7 @@ import time
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, HTTPException, Path, Query, Request, WebSocket, WebSocketDisconnect, status
+from fastapi import APIRouter, Body, Depends, HTTPException, Path, Query, Request, WebSocket, WebSocketDisconnect, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
@@ -48,7 +48,7 @@ from backend.api.common import ERROR_RESPONSES, PatientId, field_error
 from backend.api.patients import get_patient_for
 from backend.db import session_scope
 from backend.deps import CurrentUser, SessionDep
-from backend.models import (CONTROLLER_CHOICES, DEVICE_CHOICES, MODE_CHOICES, SESSION_FINAL_STATES,
+from backend.models import (CONTROLLER_CHOICES, DEVICE_CHOICES, MODE_CHOICES, SESSION_FINAL_STATES, Patient,
                             SessionEvent, TrainingSession, User)
 from backend.runtime.loop import SpecError
 from backend.runtime.manager import CommandRefused, SessionManager
@@ -174,6 +174,16 @@ async def lifespan(app):
         log.error("could not check for interrupted sessions: %s", exc)
     app.state.session_manager = mgr
     try:
+        await run_in_threadpool(mgr.prepare)
+    except Exception as exc:  # noqa: BLE001 - sessions still start (slower) without a warmed fork server
+        log.error("could not start the session fork server: %s", exc)
+    if getattr(app.state, "warm_runtime", True):
+        import threading  # noqa: PLC0415
+
+        from backend.runtime.warm import warm_once  # noqa: PLC0415
+
+        threading.Thread(target=warm_once, name="session-warm-up", daemon=True).start()
+    try:
         yield
     finally:
         await mgr.shutdown()
@@ -285,19 +295,34 @@ async def start_session(session_id: SessionId, request: Request, user: CurrentUs
         state = mgr.live_info(session_id)["state"] if mgr.is_live(session_id) else row.state
         raise HTTPException(status.HTTP_409_CONFLICT,
                             detail=f"session {session_id} is {state}: only a created session can start")
+    def owner():
+        with request.app.state.sessionmaker() as db:
+            return db.scalar(select(Patient.owner_id).where(Patient.id == row.patient_id))
+    owner_id = await run_in_threadpool(owner)
     try:
-        info = await mgr.start(session_id, row.config, user.id)
+        info = await mgr.start(session_id, row.config, user.id, owner_id=owner_id)
     except CommandRefused as exc:
         raise _refused(exc) from None
     row = await _reload(request, session_id)
     return _public(row, mgr, {"state": info.get("state"), "pid": info.get("pid")})
 
 
+def _owns_live(mgr: SessionManager | None, user: User, session_id: int) -> bool:
+    """True when the session is live and `user` may drive it, known without a database round trip (the
+    owner was recorded when it started): commands to a running session, the e-stop first, go straight in."""
+    live = mgr.live.get(session_id) if mgr is not None else None
+    return (live is not None and not live.ended.is_set() and live.owner_id is not None
+            and (user.is_admin or user.id == live.owner_id))
+
+
 async def _command(request: Request, user: User, session_id: int, op: str, t_mono: float | None = None,
-                   **payload) -> SessionPublic:
-    row = await _owned(request, user, session_id)
+                   reload: bool = True, **payload) -> SessionPublic | dict:
     mgr = _manager(request)
+    row = None
+    if not _owns_live(mgr, user, session_id):
+        row = await _owned(request, user, session_id)       # 404 for another therapist's session
     if not mgr.is_live(session_id):
+        row = row or await _owned(request, user, session_id)
         verb = {"pause": "paused", "resume": "resumed", "stop": "stopped", "estop": "e-stopped"}.get(op, op)
         raise HTTPException(status.HTTP_409_CONFLICT,
                             detail=f"session {session_id} is {row.state}: it is not live, so it cannot be {verb}")
@@ -306,8 +331,19 @@ async def _command(request: Request, user: User, session_id: int, op: str, t_mon
         result = await mgr.command(session_id, op, user.id, t_mono=t_mono, **payload)
     except CommandRefused as exc:
         raise _refused(exc) from None
+    if not reload:
+        return result
     row = await _reload(request, session_id)
     return _public(row, mgr, result)
+
+
+async def received_at() -> float:
+    """When the request reached its route (time.monotonic(), s): declared first, so it runs before the
+    authentication dependencies and the e-stop latency counts them."""
+    return time.monotonic()
+
+
+ReceivedAt = Annotated[float, Depends(received_at)]
 
 
 @router.post("/sessions/{session_id}/pause", response_model=SessionPublic)
@@ -329,9 +365,9 @@ async def stop_session(session_id: SessionId, request: Request, user: CurrentUse
 
 
 @router.post("/sessions/{session_id}/estop", response_model=SessionPublic)
-async def estop_session(session_id: SessionId, request: Request, user: CurrentUser) -> SessionPublic:
+async def estop_session(t_mono: ReceivedAt, session_id: SessionId, request: Request,
+                        user: CurrentUser) -> SessionPublic:
     """Emergency stop: the safe command at the next step; `result.latency_ms` is request -> safe command."""
-    t_mono = time.monotonic()
     return await _command(request, user, session_id, "estop", t_mono=t_mono, cause=f"e-stop by user {user.id}")
 
 
@@ -350,9 +386,8 @@ async def patch_params(session_id: SessionId, request: Request, user: CurrentUse
         raise field_error(("body", "mode"), f"mode must be one of {list(MODE_CHOICES)}")
     if "controller" in params and params["controller"] not in (*CONTROLLER_CHOICES, None):
         raise field_error(("body", "controller"), f"controller must be one of {list(CONTROLLER_CHOICES)}")
-    out = await _command(request, user, session_id, "params", params=params)
-    r = out.result or {}
-    return ParamsResult(state=r.get("state", out.state), params=r.get("params", {}),
+    r = await _command(request, user, session_id, "params", reload=False, params=params)
+    return ParamsResult(state=r.get("state", "running"), params=r.get("params", {}),
                         params_version=r.get("params_version", 0), mode=r.get("mode"))
 
 

@@ -1,8 +1,10 @@
 """The server's side of live sessions: one `SessionManager` per app, one session process per live session.
 
-- `start(session_id, spec, who)` spawns the session process (`backend.runtime.worker.run`, multiprocessing
-  "spawn": a fresh interpreter, so the 1 kHz loop never shares the web server's GIL or event loop) and
-  waits until its loop runs.
+- `start(session_id, spec, who)` starts the session process (`backend.runtime.worker.run`) and waits until
+  its loop runs. Processes come from multiprocessing's fork server: a fresh interpreter (never a fork of
+  the web server, whose threads and event loop it must not inherit) that has loaded and compiled the
+  session parts once (`backend.runtime.warm`); each session is a fork of it, so the 1 kHz loop never
+  shares the web server's GIL or event loop, starts quickly and shares the loaded code with its siblings.
 - `command(session_id, op, ...)` queues a command into the loop (applied at the next step boundary) and
   awaits its answer; a refused command raises `CommandRefused` with the loop's 409/422 and reason.
 - `heartbeat(session_id)` and `hand_force(...)` are fire-and-forget.
@@ -113,6 +115,7 @@ class LiveSession:
     send_lock: threading.Lock = field(default_factory=threading.Lock)
     last_heartbeat: float = 0.0
     started_mono: float = field(default_factory=time.monotonic)
+    owner_id: int | None = None          # the patient's therapist, for scoping commands without the database
 
     def send(self, msg: dict) -> None:
         with self.send_lock:
@@ -121,9 +124,10 @@ class LiveSession:
 
 class SessionManager:
     def __init__(self, database_url: str, sessionmaker, *, factories: dict | None = None,
-                 stream_hz: float = 50.0, on_end=None) -> None:
+                 stream_hz: float = 50.0, on_end=None, start_method: str | None = None) -> None:
         """`on_end(session_id)`: called in a worker thread once a session's process has gone and its log is
-        complete (the outcome metrics are computed there)."""
+        complete (the outcome metrics are computed there). `start_method`: "forkserver" (default where
+        available: sessions fork from a warmed server, see `backend.runtime.warm`) or "spawn"."""
         self.on_end = on_end
         self.database_url = database_url
         self.sessionmaker = sessionmaker
@@ -131,7 +135,14 @@ class SessionManager:
         self.stream_hz = stream_hz
         self.live: dict[int, LiveSession] = {}
         self._ids = itertools.count(1)
-        self._ctx = mp.get_context("spawn")
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        self.start_method = start_method
+        self._ctx = mp.get_context(start_method)
+        if start_method == "forkserver":
+            # a clean, single-threaded server process that has loaded and compiled every part once; the
+            # parent's __main__ is deliberately not preloaded
+            self._ctx.set_forkserver_preload(["backend.runtime._preload"])
         self._loop: asyncio.AbstractEventLoop | None = None
         self._start_locks: dict[int, asyncio.Lock] = {}
         self.finished: dict[int, dict] = {}       # final reports of ended sessions (this server's lifetime)
@@ -174,12 +185,19 @@ class SessionManager:
                 if live.process.pid is not None:
                     live.process.terminate()
 
+    def prepare(self) -> None:
+        """Start the fork server now (it warms up in its own process), so the first session starts fast."""
+        if self.start_method == "forkserver":
+            from multiprocessing import forkserver  # noqa: PLC0415
+
+            forkserver.ensure_running()
+
     # ------------------------------------------------------------------ starting
     def is_live(self, session_id: int) -> bool:
         live = self.live.get(session_id)
         return live is not None and not live.ended.is_set()
 
-    async def start(self, session_id: int, spec: dict, who: int | None) -> dict:
+    async def start(self, session_id: int, spec: dict, who: int | None, owner_id: int | None = None) -> dict:
         """Spawn the session process and wait until its loop runs. Returns {"state", "pid", ...}."""
         self._loop = asyncio.get_running_loop()
         lock = self._start_locks.setdefault(session_id, asyncio.Lock())
@@ -193,7 +211,7 @@ class SessionManager:
             options = {"factories": self.factories, "who": who, "stream_hz": self.stream_hz}
             proc = self._ctx.Process(target=worker.run, name=f"exo-session-{session_id}", daemon=True,
                                      args=(session_id, spec, cmd_r, up_w, self.database_url, options))
-            live = LiveSession(session_id, proc, cmd_w, up_r)
+            live = LiveSession(session_id, proc, cmd_w, up_r, owner_id=owner_id)
             live.ready = self._loop.create_future()
             self.live[session_id] = live
             await asyncio.to_thread(proc.start)

@@ -250,16 +250,23 @@ def _stats(loop: SessionLoop, pacer: Pacer, writer, uplink: Uplink) -> dict:
             "overruns": pacer.overruns, "busy_fraction": round(pacer.busy_s / max(loop.steps * loop.dt, 1e-9), 4),
             "chunks_written": writer.chunks_written, "samples_written": writer.samples_written,
             "write_retries": writer.retries, "frames_sent": uplink.frames_sent,
-            "frames_dropped": uplink.frames_dropped, "rss_mb": _rss_mb(),
+            "frames_dropped": uplink.frames_dropped, **_memory_mb(),
             "estop_latency_ms": loop.estop_latency_ms}
 
 
-def _rss_mb() -> float | None:
+def _memory_mb() -> dict:
+    """rss (resident, shared pages included), pss (shared pages split among the processes that share them)
+    and uss (this process's own pages), MB."""
+    out = {}
     try:
-        with open("/proc/self/status") as f:
+        with open("/proc/self/smaps_rollup") as f:
+            kb = {}
             for line in f:
-                if line.startswith("VmRSS:"):
-                    return round(int(line.split()[1]) / 1024.0, 1)
+                parts = line.split()
+                if len(parts) >= 2 and parts[0].endswith(":") and parts[1].isdigit():
+                    kb[parts[0][:-1]] = int(parts[1])
+        out = {"rss_mb": round(kb.get("Rss", 0) / 1024, 1), "pss_mb": round(kb.get("Pss", 0) / 1024, 1),
+               "uss_mb": round((kb.get("Private_Clean", 0) + kb.get("Private_Dirty", 0)) / 1024, 1)}
     except OSError:
-        return None
-    return None
+        pass
+    return out

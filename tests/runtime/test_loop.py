@@ -142,17 +142,24 @@ def test_nan_guard_faults_and_never_passes_nan():
 
 
 def test_joint_limit_guard_vents_the_elbow():
-    loop = make({"kp": 0.0, "u0": [3.0, 3.0, 10.0]})
+    """The elbow valve opened step by step (slowly enough for the speed guard to stay quiet) lifts the
+    forearm into its upper margin: the guard cuts the valve there and the joint stays in range."""
+    loop = make({"kp": 0.0, "u0": 4.0})
     loop.start()
-    q_max = loop.desc.q_max[2]
-    top = -1.0
-    for _ in range(3000):
+    top = np.full(3, -1.0)
+    for k in range(5000):
+        if k % 500 == 0:
+            loop.apply({"op": "params", "params": {"u0": min(4.0 + k / 500, 10.0)}})
         loop.step()
-        top = max(top, loop.obs.q[2])
+        top = np.maximum(top, loop.obs.q)
     ev = [e for e in loop.take_events() if e["kind"] == "safety.joint_limit"]
-    assert ev and ev[0]["data"]["joint"] == "elbow_flexion"
-    assert top <= q_max + np.radians(0.5)
+    assert {e["data"]["joint"] for e in ev} >= {"elbow_flexion"} and "upper limit" in ev[0]["message"]
+    assert np.all(top <= loop.desc.q_max + np.radians(0.5))
     assert loop.state == "running"
+    # the guard re-reports a joint at most once a second, however often it re-engages
+    for j in {e["data"]["joint"] for e in ev}:
+        t = [e["t_s"] for e in ev if e["data"]["joint"] == j]
+        assert all(b - a >= 1.0 for a, b in zip(t, t[1:]))
 
 
 def test_deviation_stop_in_active_mode_from_a_hand_force():

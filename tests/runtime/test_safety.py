@@ -95,9 +95,12 @@ def test_saturation_clips_and_reports_onset_once():
     assert kinds(evs) == ["saturation", "saturation"]      # one per joint, at onset
     assert {e["values"]["joint"] for e in evs} == {"abduction", "flexion"}
     assert evs[0]["values"]["asked"][0] == 12.0 and evs[0]["values"]["applied"][0] == 10.0
-    # clears, then fires again on a new onset
+    # clears; a new onset within a second is not reported again, one after a second is
     sup.filter(0.01, obs(MID_PAM), [5.0, 5.0, 5.0], None)
     _, ev = sup.filter(0.011, obs(MID_PAM), [11.0, 5.0, 5.0], None)
+    assert ev == [] and sup.intervening == ("saturation",)
+    sup.filter(0.5, obs(MID_PAM), [5.0, 5.0, 5.0], None)
+    _, ev = sup.filter(1.2, obs(MID_PAM), [11.0, 5.0, 5.0], None)
     assert kinds(ev) == ["saturation"]
 
 
