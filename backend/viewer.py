@@ -282,8 +282,10 @@ class ClientView:
                 p = sm.path_points
                 segs = np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
                 s.add_line_segments("/path", segs, PATH_COLOR, thickness=0.006)
-            self.ball = s.add_icosphere("/ball", radius=0.03, color=BALL_ON, visible=False, subdivisions=2)
-            self.x0 = s.add_icosphere("/x0", radius=0.012, color=X0_COLOR, visible=False, subdivisions=1)
+            self.ball = s.add_icosphere("/ball", radius=0.03, color=BALL_ON, visible=False, subdivisions=2,
+                                        cast_shadow=False, receive_shadow=False)
+            self.x0 = s.add_icosphere("/x0", radius=0.012, color=X0_COLOR, visible=False, subdivisions=1,
+                                      cast_shadow=False, receive_shadow=False)
             self.trail_handle = None
             self.gizmo = None
             if self.simulated:
@@ -301,7 +303,7 @@ class ClientView:
         s = self.client.scene
         base = f"{parent}/{g.name}"
         s.add_frame(base, show_axes=False, wxyz=g.wxyz, position=g.pos)
-        kw: dict = {"color": g.color}
+        kw: dict = {"color": g.color, "cast_shadow": False, "receive_shadow": False}
         if g.opacity is not None:
             kw["opacity"] = g.opacity
         r = g.size[0]
@@ -398,6 +400,8 @@ class SessionViewer:
         self.server = viser.ViserServer(host=self.host, port=self.port, label="ExoRehab", verbose=False)
         self.port = self.server.get_port()
         self.server.scene.set_up_direction("+z")
+        # shadows double the cost of every frame, and a software-rendered browser (no GPU) feels it most
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.add_grid("/floor", width=3.0, height=3.0, cell_size=0.1, plane="xy",
                                    position=(0.3, 0.0, 0.0))
         self.server.gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")

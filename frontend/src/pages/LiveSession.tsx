@@ -12,10 +12,11 @@ import { ApiError, type SessionInfo } from "../api";
 import { api, token } from "../auth";
 import { ErrorBanner, Link, Notice, Spinner, StateBadge } from "../components";
 import { checkGain, FG_AXES, FG_RANGE, fromSlider, gainsFor, hasFg, pidUnit, roundTo, SLIDER_STEPS, toSlider, validRangeText, type GainSpec } from "../gains";
-import { describeError, describeIssue, formatNumber, formatQuantity, formatRange, lang, trimNum, useT, type Key } from "../i18n";
+import { describeError, describeIssue, eventKindLabel, formatNumber, formatQuantity, formatRange, jointLabel, lang, trimNum, useT, type Key } from "../i18n";
 import { controlsFor, FINAL_STATES, frameRow, handForceFromKeys, HAND_KEYS, hud, isEstopKey, liveColumns, parseFrame, RingBuffer, safetyBanner, type Frame } from "../live/state";
 import { SessionStream, type ConnState } from "../live/stream";
 import { Plot, PALETTE, type SeriesDef } from "../plot";
+import { queryParam } from "../router";
 import { useStore } from "../store";
 import { paramsSummary, pick } from "./PlansTab";
 
@@ -27,6 +28,7 @@ interface LiveEvent {
   t_s: number | null;
   kind: string;
   message: string;
+  data?: Record<string, unknown>;
 }
 
 function commandUnit(kind: string | undefined): string {
@@ -91,8 +93,9 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
           }
           if (f.state !== stateRef.current) setState(f.state);
         } else if (type === "event") {
-          const ev = { t_s: (msg.t_s as number) ?? null, kind: String(msg.kind ?? ""), message: String(msg.message ?? "") };
+          const ev = { t_s: (msg.t_s as number) ?? null, kind: String(msg.kind ?? ""), message: String(msg.message ?? ""), data: (msg.data ?? {}) as Record<string, unknown> };
           setEvents((old) => [ev, ...old].slice(0, 30));
+          if (ev.kind === "safety.estop_applied" && typeof ev.data.latency_ms === "number") setEstopNote(`${tt("estop_sent")} ${pick({ en: "Safe command", zh: "安全指令" })} ${formatNumber(ev.data.latency_ms, 1)} ms ${pick({ en: "after the request.", zh: "后生效。" })}`);
           if (ev.kind.startsWith("safety.") && !ev.kind.endsWith("warning")) setLastSafety(ev);
           if (ev.kind === "state.running") setLastSafety(null);
         } else if (type === "state") {
@@ -123,6 +126,16 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
   }, [live, id]);
   useEffect(() => () => stream.current?.close(), []);
 
+  // The watchdog counts from the loop's first step: until the stream is open (a new process takes a moment),
+  // any request about the session is a heartbeat, so ask for it every second.
+  useEffect(() => {
+    if (!live) return;
+    const t = setInterval(() => {
+      if (!stream.current?.isOpen) api.getSession(id).catch(() => null);
+    }, 1000);
+    return () => clearInterval(t);
+  }, [live, id]);
+
   // ---- the HUD and banners refresh a few times a second, not per frame
   useEffect(() => {
     const t = setInterval(() => {
@@ -139,6 +152,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
       setActionError(null);
       try {
         const s = await api.action(id, op);
+        if (op === "start" || op === "resume") api.getSession(id).catch(() => null); // first heartbeat, at once
         setSession(s);
         setState(String(s.state));
       } catch (e) {
@@ -271,7 +285,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
 
       <div class="live-grid">
         <div class="live-main">
-          <View3D sessionId={session.id} />
+          {queryParam("view3d") === "0" ? null : <View3D sessionId={session.id} />}
           {buffer ? <LivePlots buffer={buffer} dof={dof} unit={commandUnit(actuatorKind)} jointNames={((session.config as Record<string, any>)?.facts?.joint_names as string[]) ?? []} /> : null}
         </div>
         <div class="side">
@@ -322,7 +336,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
               <ol class="live-events" data-testid="live-events">
                 {events.slice(0, 10).map((e) => (
                   <li class={e.kind.startsWith("safety") ? "ev-safety" : ""}>
-                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind">{e.kind}</span> {e.message}
+                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind" title={e.kind}>{eventKindLabel(e.kind)}</span> {e.message}
                   </li>
                 ))}
               </ol>
@@ -363,7 +377,7 @@ function View3D({ sessionId }: { sessionId: number | string }) {
 function LivePlots({ buffer, dof, unit, jointNames }: { buffer: RingBuffer; dof: number; unit: string; jointNames: string[] }) {
   const tt = useT();
   const plots = useRef<(uPlot | null)[]>([null, null, null]);
-  const jn = (i: number) => (jointNames[i] ? jointNames[i].replace(/_/g, " ") : tt("joint_n", { n: i + 1 }));
+  const jn = (i: number) => jointLabel(jointNames[i], i);
   const mk = (a: (i: number) => string, b: (i: number) => string, dashA: boolean, thinA: boolean): SeriesDef[] =>
     Array.from({ length: dof }, (_, i) => [
       { label: a(i), color: PALETTE[i % PALETTE.length], dash: dashA ? [6, 4] : undefined, width: thinA ? 1 : 1.8 },
@@ -640,7 +654,7 @@ function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; en
   return (
     <fieldset class="subgroup fg">
       <legend>
-        F<sub>g</sub> (N) · {pick({ en: "compensation force at the hand; z + supports the arm", zh: "手部补偿力；z 为正时托举手臂" })}
+        F<sub>g</sub> (N) · {pick({ en: "force at the hand", zh: "手部补偿力" })}
       </legend>
       {FG_AXES.map((a, i) => {
         const g = spec(a);
@@ -654,7 +668,9 @@ function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; en
           </div>
         );
       })}
-      <div class="hint">{tt("valid_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") })}</div>
+      <div class="hint">
+        {tt("valid_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") })} · {pick({ en: "z > 0 supports the arm, z < 0 loads it", zh: "z 为正托举手臂，为负加载" })}
+      </div>
       {local || error ? <div class="error" role="alert">{local || error}</div> : null}
     </fieldset>
   );

@@ -8,7 +8,7 @@ import type uPlot from "uplot";
 import { ApiError, type SessionEvent, type SessionInfo } from "../api";
 import { api } from "../auth";
 import { ErrorBanner, Link, saveBlob, Spinner, StateBadge } from "../components";
-import { describeError, formatDateTime, formatDuration, formatNumber, lang, useT, type Key } from "../i18n";
+import { describeError, eventKindLabel, formatDateTime, formatDuration, formatNumber, jointLabel, lang, useT, type Key } from "../i18n";
 import { formatMetric, METRIC_VIEWS } from "../metricsView";
 import { Plot, PALETTE, type SeriesDef } from "../plot";
 import { ballPositions, decimationFor, dofOf, EVENT_COLORS, eventClass, pairSeries, pathView, type SamplesJson } from "../review";
@@ -111,7 +111,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
   if (!session) return <Spinner />;
 
   const jointNames = ((session.config as Record<string, any>)?.facts?.joint_names as string[]) ?? [];
-  const jn = (i: number) => (jointNames[i] ? jointNames[i].replace(/_/g, " ") : tt("joint_n", { n: i + 1 }));
+  const jn = (i: number) => jointLabel(jointNames[i], i);
   const actuator = (session.config as Record<string, any>)?.facts?.actuator_kind;
   const unit = actuator === "valve_voltage" ? "V" : "N·m";
   const pairs = (a: (i: number) => string, b: (i: number) => string, dashA = false): SeriesDef[] =>
@@ -166,16 +166,20 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
       <section class="card" aria-labelledby="metrics-title">
         <h2 id="metrics-title">{tt("metrics")}</h2>
         {metrics ? (
-          <table class="table metrics-table" data-testid="metrics">
-            <tbody>
-              {METRIC_VIEWS.filter((m) => m.key in metrics).map((m) => (
-                <tr>
-                  <td>{m.label[l]}</td>
-                  <td class="num">{formatMetric(m.key, metrics[m.key], l)}</td>
-                </tr>
-              ))}
-            </tbody>
-          </table>
+          <div class="metrics-cols" data-testid="metrics">
+            {halves(METRIC_VIEWS.filter((m) => m.key in metrics)).map((col) => (
+              <table class="table metrics-table">
+                <tbody>
+                  {col.map((m) => (
+                    <tr>
+                      <th scope="row">{m.label[l]}</th>
+                      <td class="num">{formatMetric(m.key, metrics[m.key], l)}</td>
+                    </tr>
+                  ))}
+                </tbody>
+              </table>
+            ))}
+          </div>
         ) : (
           <p class="muted">{tt("no_metrics")}</p>
         )}
@@ -215,7 +219,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
                 <dt>{pick({ en: "Samples", zh: "采样" })}</dt>
                 <dd>
                   {pick({ en: `${samples.n} rows shown`, zh: `显示 ${samples.n} 行` })}
-                  {(samples.decimate ?? 1) > 1 ? pick({ en: ` (every ${samples.decimate}th of ${session.steps_run})`, zh: `（共 ${session.steps_run} 行，每 ${samples.decimate} 行取 1 行）` }) : ""}
+                  {(samples.decimate ?? 1) > 1 ? pick({ en: ` (1 in ${samples.decimate} of ${session.steps_run})`, zh: `（共 ${session.steps_run} 行，每 ${samples.decimate} 行取 1 行）` }) : ""}
                 </dd>
               </div>
             </dl>
@@ -240,7 +244,9 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
               {events.map((e) => (
                 <tr class={eventClass(String(e.kind)) === "safety" ? "ev-safety" : ""}>
                   <td class="num mono">{typeof e.t_s === "number" ? formatNumber(e.t_s, 3) : "—"}</td>
-                  <td class="ev-kind">{String(e.kind)}</td>
+                  <td class="ev-kind" title={String(e.kind)}>
+                    {eventKindLabel(String(e.kind))}
+                  </td>
                   <td>{String(e.message ?? "")}</td>
                 </tr>
               ))}
@@ -250,6 +256,11 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
       </section>
     </section>
   );
+}
+
+function halves<T>(xs: T[]): T[][] {
+  const n = Math.ceil(xs.length / 2);
+  return [xs.slice(0, n), xs.slice(n)];
 }
 
 function Timeline({ events, tEnd }: { events: SessionEvent[]; tEnd: number }) {
@@ -268,7 +279,7 @@ function Timeline({ events, tEnd }: { events: SessionEvent[]; tEnd: number }) {
               class="tick"
               style={{ left: `calc(${((e.t_s as number) / end) * 100}% - 1px)`, background: EVENT_COLORS[c], top: c === "game" ? "1.6rem" : c === "safety" ? "0.2rem" : "0.9rem", bottom: "auto", height: "1.1rem" }}
               title={`${formatNumber(e.t_s as number, 2)} s · ${e.kind}: ${e.message ?? ""}`}
-              aria-label={`${formatNumber(e.t_s as number, 2)} s, ${e.kind}: ${e.message ?? ""}`}
+              aria-label={`${formatNumber(e.t_s as number, 2)} s, ${eventKindLabel(String(e.kind))}: ${e.message ?? ""}`}
             />
           );
         })}
