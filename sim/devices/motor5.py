@@ -270,7 +270,9 @@ def build_mjcf(sizing: Any = None, *, dof: int = 5, payload_kg: float = 0.0, arm
         lines.append(f'{pad}<body name="{EXO_LINK_NAMES[k]}" pos="{_f(T[:3, 3])}" quat="{_f(_mat2quat(T[:3, :3]))}">')
         if k < dof:
             cls = "wrist" if k >= 3 else "arm"
-            lines.append(f'{pad}{ind}<joint name="{names[k]}" class="{cls}" range="{rng[k][0]:g} {rng[k][1]:g}"/>')
+            arm = "" if ARMATURE_KG_M2[k] == (ARMATURE_KG_M2[3] if k >= 3 else ARMATURE_KG_M2[0]) \
+                else f' armature="{ARMATURE_KG_M2[k]:g}"'
+            lines.append(f'{pad}{ind}<joint name="{names[k]}" class="{cls}" range="{rng[k][0]:g} {rng[k][1]:g}"{arm}/>')
         com, I = _rod_inertia(link_pts[k], EXO_LINK_MASS_KG[k], 0.03)
         mass = EXO_LINK_MASS_KG[k]
         if k == 4 and payload_kg > 0:

@@ -54,7 +54,7 @@
                     <geom class="arm_visual" size="0.045" fromto="0 0 0.124 -0.32 0 0.124"/>
                 </body>
                 <body name="forearm_link" pos="-0.32 0 0.0682" quat="1 0 0 0">
-                    <joint name="elbow_flexion" class="arm" range="0 130"/>
+                    <joint name="elbow_flexion" class="arm" range="0 130" armature="0.03"/>
                     <inertial pos="-0.0649342 0 0.0489658" mass="0.7" fullinertia="0.000421687 0.0025633 0.00245662 0 0.000310639 0"/>
                     <geom class="exo_visual" fromto="0 0 0 0 0 0.0558"/>
                     <geom class="exo_visual" fromto="0 0 0.0558 -0.172 0 0.0558"/>
