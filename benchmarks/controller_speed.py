@@ -146,6 +146,9 @@ def run(write: bool = True) -> dict:
            "breakdown_motor5_active": breakdown,
            "load_average_1_5_15": load, "cpu_count": os.cpu_count(),
            "all_meet_50x": all(r["meets_50x"] for r in rows.values()),
+           # a target, not a must-hold: absolute speed depends on what else the machine runs
+           "goals": {f"{name}: 50x real time (<= {TARGET_US:g} us per closed-loop step)": r["meets_50x"]
+                     for name, r in rows.items()},
            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
            "bench_wall_s": time.perf_counter() - t_start}
     text = _table(out)
