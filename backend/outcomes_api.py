@@ -81,6 +81,7 @@ def get_session_for(db: Session, user: User, session_id: int) -> TrainingSession
 
 METRIC_COLUMNS = ("t_s", "state", "q", "q_d", "q_ref", "qdot", "x_ee", "x0", "s_m", "tau_h", "tau_robot",
                   "actuator")
+METRICS_MAX_ROWS = 300_000    # 5 min at 1 kHz; longer logs are block-averaged for the metrics (memory)
 REPORT_POINTS = 3000          # samples per column the report's plots need at most
 
 
@@ -92,35 +93,78 @@ def _wanted(name: str, prefixes: tuple[str, ...] | None) -> bool:
 
 
 def load_samples(db: Session, session_id: int, columns: tuple[str, ...] | None = None,
-                 decimate: int = 1) -> dict[str, np.ndarray]:
+                 decimate: int = 1, group_vectors: bool = False, block_mean: int = 1) -> dict[str, np.ndarray]:
     """The samples of a session as {column: (N,) float64}, chunks concatenated in `seq` order.
 
     columns: names or vector prefixes to keep (`"q"` keeps q_0, q_1, ...; None: all); decimate: keep every
-    n-th sample of the whole log. Chunks are decoded one at a time, so memory is what is kept. A chunk
-    whose columns differ from the first chunk's is aligned by name (missing columns NaN)."""
+    n-th sample of the whole log; block_mean: instead, the mean of every block of that many samples (an
+    anti-alias filter before the rate drops); group_vectors: vector signals as one (N, k) view under their
+    prefix (`"q"`) instead of columns. Chunks are decoded one at a time into one preallocated array, so
+    memory is what is kept. A chunk whose columns differ from the first chunk's is aligned by name."""
+    total = sample_count(db, session_id)
     chunks = db.execute(select(SessionSampleChunk.n_samples, SessionSampleChunk.columns,
                                SessionSampleChunk.compression, SessionSampleChunk.payload)
-                        .where(SessionSampleChunk.session_id == session_id).order_by(SessionSampleChunk.seq))
+                        .where(SessionSampleChunk.session_id == session_id).order_by(SessionSampleChunk.seq)
+                        .execution_options(yield_per=16))     # stream the payloads, not all at once
     names: list[str] | None = None
-    blocks: list[np.ndarray] = []
-    index0 = 0
+    data = np.zeros((0, 0))
+    carry = np.zeros((0, 0))
+    index0 = row = 0
+
+    def put(block: np.ndarray) -> None:
+        nonlocal row
+        take = min(len(block), len(data) - row)
+        data[row:row + take] = block[:take]
+        row += take
+
     for n, cols, compression, payload in chunks:
         if names is None:
             names = [c for c in cols if _wanted(c, columns)]
+            step = max(decimate, block_mean)
+            data = np.full((-(-total // step) + 1, len(names)), np.nan)
+            carry = np.zeros((0, len(names)))
         raw = zlib.decompress(payload) if compression == "zlib" else bytes(payload)
         arr = np.frombuffer(raw, dtype="<f8").reshape(n, len(cols))
-        rows = np.nonzero((np.arange(index0, index0 + n) % decimate) == 0)[0] if decimate > 1 else slice(None)
+        if list(cols) == names:
+            sel = arr
+        else:
+            pos = {c: j for j, c in enumerate(cols)}
+            sel = np.full((n, len(names)), np.nan)
+            for k, name in enumerate(names):
+                if name in pos:
+                    sel[:, k] = arr[:, pos[name]]
+        if block_mean > 1:
+            sel = np.concatenate([carry, sel]) if len(carry) else sel
+            nb = len(sel) // block_mean
+            put(sel[:nb * block_mean].reshape(nb, block_mean, -1).mean(axis=1))
+            carry = sel[nb * block_mean:].copy()
+        else:
+            first = (-index0) % decimate                 # keep global sample indices 0, d, 2d, ...
+            put(sel[first::decimate])
         index0 += n
-        pos = {c: j for j, c in enumerate(cols)}
-        block = np.full((len(arr[rows]), len(names)), np.nan)
-        for k, name in enumerate(names):
-            if name in pos:
-                block[:, k] = arr[rows, pos[name]]
-        blocks.append(block)
+    if block_mean > 1 and len(carry):
+        put(carry.mean(axis=0, keepdims=True))
     if not names:
         return {}
-    data = np.concatenate(blocks, axis=0)
-    return {name: np.ascontiguousarray(data[:, k]) for k, name in enumerate(names)}
+    data = data[:row]
+    out: dict[str, np.ndarray] = {}
+    pos = {name: k for k, name in enumerate(names)}
+    grouped: set[str] = set()
+    if group_vectors:
+        for name in names:
+            base, _, idx = name.rpartition("_")
+            if idx != "0" or not base:
+                continue
+            ks = []
+            while f"{base}_{len(ks)}" in pos:
+                ks.append(pos[f"{base}_{len(ks)}"])
+            contiguous = ks == list(range(ks[0], ks[0] + len(ks)))
+            out[base] = data[:, ks[0]:ks[0] + len(ks)] if contiguous else data[:, ks]   # a view when it can be
+            grouped.update(f"{base}_{i}" for i in range(len(ks)))
+    for name in names:
+        if name not in grouped:
+            out[name] = data[:, pos[name]]
+    return out
 
 
 def sample_count(db: Session, session_id: int) -> int:
@@ -144,16 +188,20 @@ def joint_names(device: str | None, dof: int | None = None) -> list[str]:
 
 def compute_for(db: Session, row: TrainingSession) -> dict[str, Any]:
     """Outcome metrics of a session from what is stored (samples and events)."""
-    samples = load_samples(db, row.id, METRIC_COLUMNS)
+    # a long log is averaged in blocks first, so that memory stays bounded (METRICS_MAX_ROWS rows)
+    block = max(1, -(-sample_count(db, row.id) // METRICS_MAX_ROWS))
+    samples = load_samples(db, row.id, METRIC_COLUMNS, group_vectors=True, block_mean=block)
     config = row.config or {}
     facts = config.get("facts") or {}          # what the session API learnt when it built the session
-    dt = float(config.get("dt_s") or CONTROL_PERIOD_S)
-    dof = sum(1 for c in samples if c.startswith("q_") and c[2:].isdigit())
+    dt = float(config.get("dt_s") or CONTROL_PERIOD_S) * block
+    dof = samples["q"].shape[1] if samples.get("q") is not None else 0
     names = facts.get("joint_names") or JOINT_LABELS.get(row.device)
     if names is not None and dof and len(names) != dof:
         names = None
-    return compute_session_metrics(samples, event_dicts(db, row.id), dt, joint_names=names,
-                                   actuator_kind=facts.get("actuator_kind") or ACTUATOR_KIND.get(row.device))
+    metrics = compute_session_metrics(samples, event_dicts(db, row.id), dt, joint_names=names,
+                                      actuator_kind=facts.get("actuator_kind") or ACTUATOR_KIND.get(row.device))
+    metrics["samples_per_row"] = block
+    return metrics
 
 
 def store_metrics(sessionmaker, session_id: int) -> dict[str, Any] | None:

@@ -492,8 +492,11 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
         sig["tau_robot"] = _signal(samples, "actuator")
     n_total = max((len(a) for a in sig.values() if a is not None and a.ndim >= 1), default=0)
     state = samples.get("state") if isinstance(samples, Mapping) else None
-    if state is not None and len(state) == n_total:
-        keep = np.asarray(state, dtype=float) == 0
+    if state is not None and len(state) == n_total and not np.all(np.asarray(state, dtype=float) == 0):
+        keep: Any = np.asarray(state, dtype=float) == 0
+        idx = np.flatnonzero(keep)
+        if idx.size and idx[-1] - idx[0] + 1 == idx.size:   # one stretch (no pause): a view, not a copy
+            keep = slice(int(idx[0]), int(idx[-1]) + 1)
         sig = {k: (a[keep] if a is not None and a.ndim >= 1 and len(a) == n_total else a)
                for k, a in sig.items()}
     m["n_samples_on_record"] = int(n_total)

@@ -54,3 +54,24 @@ def test_fhir_report_metrics_progress(client, app, therapist, therapist_headers,
         assert client.get(f"/api/v1/{path}").status_code == 401
     assert client.get("/api/v1/sessions/999999/fhir", headers=therapist_headers).status_code == 404
     assert client.get("/api/v1/sessions/0/report", headers=therapist_headers).status_code == 422
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+def test_long_logs_are_block_averaged_for_the_metrics(app, therapist, make_patient, therapist_headers,
+                                                      monkeypatch):
+    from backend import outcomes_api
+
+    patient = make_patient(therapist_headers)
+    sid = store_session(app.state.sessionmaker, patient["id"], therapist.id)
+    full = outcomes_api.store_metrics(app.state.sessionmaker, sid)
+    monkeypatch.setattr(outcomes_api, "METRICS_MAX_ROWS", 1000)        # 4000 samples -> blocks of 4
+    with app.state.sessionmaker() as db:
+        blocks = outcomes_api.load_samples(db, sid, ("t_s", "q"), group_vectors=True, block_mean=3)
+        assert blocks["q"].shape == (1334, 3)                             # 1333 blocks + the partial one
+        assert blocks["t_s"][0] == pytest.approx(0.001) and blocks["t_s"][-1] == pytest.approx(3.999)
+    avg = outcomes_api.store_metrics(app.state.sessionmaker, sid)
+    assert avg["samples_per_row"] == 4 and avg["n_samples"] == 1000 and full["samples_per_row"] == 1
+    assert avg["rmse_deg"] == pytest.approx(full["rmse_deg"], rel=0.01)
+    assert avg["time_to_target_s"] == full["time_to_target_s"]
+    assert avg["hand_path_length_m"] == pytest.approx(full["hand_path_length_m"], rel=0.01)
+    assert avg["sparc"] == pytest.approx(full["sparc"], abs=0.05)
