@@ -221,9 +221,8 @@ export class ApiClient {
 
   constructor(opts: ClientOptions = {}) {
     this.base = (opts.baseUrl ?? "").replace(/\/$/, "");
-    // bound so that window.fetch is not called with a foreign `this`
-    const f = opts.fetch ?? globalThis.fetch;
-    this.doFetch = (input, init) => f(input, init);
+    // looked up at call time (tests replace the global), called without a foreign `this`
+    this.doFetch = (input, init) => (opts.fetch ?? globalThis.fetch)(input, init);
     this.getToken = opts.getToken ?? (() => null);
     this.onUnauthorized = opts.onUnauthorized;
   }
