@@ -28,6 +28,7 @@ import numpy as np
 from sim.metrics import METRICS
 
 MAX_PLOT_POINTS = 1500        # per line; a 10-minute session at 1 kHz is decimated for the page
+MAX_EVENT_ROWS = 400          # events listed on the page (first and last halves)
 
 PRINT_CSS = """
 @page { size: A4; margin: 14mm 12mm 16mm 12mm; }
@@ -172,7 +173,13 @@ def plot_svgs(samples: Mapping[str, np.ndarray], joint_names: Sequence[str], act
     ts = t[sl]
 
     def jname(i: int) -> str:
-        return joint_names[i] if i < len(joint_names) else f"joint {i}"
+        return str(joint_names[i]).replace("_", " ") if i < len(joint_names) else f"joint {i}"
+
+    def label(ax, i: int, unit: str) -> None:
+        # the joint as a title inside the panel: long names do not fit beside a short axis
+        ax.set_title(jname(i), fontsize=7.5, loc="left", pad=2)
+        if unit:
+            ax.set_ylabel(unit)
 
     with matplotlib.rc_context({"svg.fonttype": "none", "font.size": 8, "axes.grid": True, "grid.alpha": 0.3,
                                 "lines.linewidth": 1.0, "svg.hashsalt": "exorehab"}):
@@ -184,7 +191,7 @@ def plot_svgs(samples: Mapping[str, np.ndarray], joint_names: Sequence[str], act
                 ax.plot(ts, np.degrees(q[sl, i]), label="measured q", color="#1f5f9f")
                 if qd is not None and qd.shape[1] > i:
                     ax.plot(ts, np.degrees(qd[sl, i]), label="reference q_d", color="#d0661c", linestyle="--")
-                ax.set_ylabel(f"{jname(i)} (deg)")
+                label(ax, i, "deg")
             axes[0].legend(loc="upper right", fontsize=7)
             axes[-1].set_xlabel("time (s)")
             out.append(("Joint tracking: measured angle and reference, per joint (deg).", _svg(fig)))
@@ -195,7 +202,7 @@ def plot_svgs(samples: Mapping[str, np.ndarray], joint_names: Sequence[str], act
             from matplotlib.figure import Figure
 
             fig = Figure(figsize=(7.2, 3.2))
-            ax1, ax2 = fig.subplots(1, 2)
+            ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"wspace": 0.4})
             for ax, (a, b, la, lb) in zip((ax1, ax2), ((0, 2, "x (m)", "z (m)"), (0, 1, "x (m)", "y (m)")),
                                           strict=True):
                 if x0 is not None and x0.shape[1] == 3:
@@ -219,7 +226,7 @@ def plot_svgs(samples: Mapping[str, np.ndarray], joint_names: Sequence[str], act
                 ax.plot(ts, tau[sl, i], color="#9aa9b8", label="measured tau_h")
                 if tau_f is not None and tau_f.shape[1] > i:
                     ax.plot(ts, tau_f[sl, i], color="#1f5f9f", label="filtered")
-                ax.set_ylabel(f"{jname(i)} (N m)")
+                label(ax, i, "N m")
             axes[0].legend(loc="upper right", fontsize=7)
             axes[-1].set_xlabel("time (s)")
             out.append(("Interaction torque tau_h per joint (N m): as measured and after the adaptive filter.",
@@ -236,7 +243,7 @@ def plot_svgs(samples: Mapping[str, np.ndarray], joint_names: Sequence[str], act
                     ax.plot(ts, u_cmd[sl, i], color="#d0661c", label="asked by the controller")
                 if u_app is not None and u_app.shape[1] > i:
                     ax.plot(ts, u_app[sl, i], color="#1f5f9f", linestyle="--", label="applied (after safety)")
-                ax.set_ylabel(f"{jname(i)}" + (f" ({unit})" if unit else ""))
+                label(ax, i, unit)
             axes[0].legend(loc="upper right", fontsize=7)
             axes[-1].set_xlabel("time (s)")
             out.append(("Actuator commands: what the controller asked and what the safety supervisor let through"
@@ -258,7 +265,8 @@ def _metric_rows(metrics: Mapping[str, Any], joint_names: Sequence[str]) -> str:
             cell = f"<td class='absent' colspan='2'>not computed: {e(unavailable.get(name, 'no data'))}</td>"
         elif info.per_joint and isinstance(value, list):
             parts = ", ".join(
-                f"{e(joint_names[i] if i < len(joint_names) else i)} {e(fmt_number(v))}" for i, v in enumerate(value))
+                f"{e(str(joint_names[i]).replace('_', ' ') if i < len(joint_names) else i)} {e(fmt_number(v))}"
+            for i, v in enumerate(value))
             cell = f"<td>{parts}</td><td>{e(unit)}</td>"
         else:
             cell = f"<td class='num'>{e(fmt_number(value))}</td><td>{e(unit)}</td>"
@@ -286,7 +294,13 @@ def _event_rows(events: Sequence[Mapping[str, Any]], users: Mapping[int, str] | 
     users = users or {}
     head = "<tr><th>t (s)</th><th>event</th><th>what happened</th><th>by</th></tr>"
     body = []
-    for ev in events:
+    shown = list(events)
+    if len(shown) > MAX_EVENT_ROWS:
+        # the beginning and the end: how it started and how it ended; the full log is in the events download
+        cut = len(shown) - MAX_EVENT_ROWS
+        shown = shown[:MAX_EVENT_ROWS // 2] + [{"kind": "...", "message": f"{cut} more events not shown"}] \
+            + shown[-MAX_EVENT_ROWS // 2:]
+    for ev in shown:
         data = ev.get("data") or ev.get("values") or {}
         msg = ev.get("message") or ev.get("cause") or ""
         if not msg and data:
