@@ -115,7 +115,8 @@ METRICS: dict[str, MetricInfo] = {
     "reaction_time_s": MetricInfo(
         "Reaction time (median)", "s",
         "Per ball: from its spawn to the first sample where the hand's speed towards it (or its speed, when "
-        "the ball position is unknown) exceeds 5 % of that segment's peak (floor 5 mm/s); median over balls.",
+        "the ball position is unknown) exceeds 5 % of that segment's peak (floor 5 mm/s); median over balls. "
+        "Near 0 when the hand is already moving towards a ball as it appears (continuous play along the path).",
         "Movement onset at a fraction of peak speed, e.g. Levin 1996 Brain 119:281"),
     "time_to_target_s": MetricInfo(
         "Time to target (median)", "s", "Per ball: touch time - spawn time; median over touched balls.",
