@@ -140,7 +140,7 @@ class SceneModel:
 
     def poses(self, q) -> list[tuple[np.ndarray, np.ndarray]]:
         """T_parent_child of every body (index b-1 for body b) for joint angles q (dof,) rad."""
-        import mujoco  # noqa: PLC0415
+        import mujoco
 
         m, d = self.model, self.data
         with self.lock:
@@ -169,9 +169,9 @@ _GEOM_KIND = {2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box"
 
 def build_scene_model(session_id: int, config: dict) -> SceneModel:
     """The scene of a session from its stored configuration (`session.config`: device, sizing, trajectory)."""
-    import mujoco  # noqa: PLC0415
+    import mujoco
 
-    from sim.devices import Sizing, kinematics, make_plant  # noqa: PLC0415
+    from sim.devices import Sizing, kinematics, make_plant
 
     device = config["device"]
     sizing = Sizing.from_dict(config.get("sizing") or {})
@@ -197,7 +197,7 @@ def build_scene_model(session_id: int, config: dict) -> SceneModel:
         b = int(model.geom_bodyid[g])
         if b == 0:
             continue
-        color = tuple(int(round(255 * float(c))) for c in rgba[:3])
+        color = tuple(round(255 * float(c)) for c in rgba[:3])
         geoms.setdefault(b, []).append(GeomSpec(
             name=_safe(model.geom(g).name or f"geom{g}"), kind=kind,
             size=tuple(float(s) for s in model.geom_size[g]), pos=tuple(float(p) for p in model.geom_pos[g]),
@@ -208,7 +208,7 @@ def build_scene_model(session_id: int, config: dict) -> SceneModel:
     q0 = np.zeros(dof)
     path_points = None
     try:
-        from sim.trajectories import make_trajectory  # noqa: PLC0415
+        from sim.trajectories import make_trajectory
 
         kin = kinematics(device, sizing)
         traj = make_trajectory(dict(config.get("trajectory") or {}), desc, kin)
@@ -394,8 +394,8 @@ class SessionViewer:
         self.server = None
         self.pushes = 0
 
-    def start(self) -> "SessionViewer":
-        import viser  # noqa: PLC0415
+    def start(self) -> SessionViewer:
+        import viser
 
         self.server = viser.ViserServer(host=self.host, port=self.port, label="ExoRehab", verbose=False)
         self.port = self.server.get_port()
@@ -410,7 +410,7 @@ class SessionViewer:
 
         @server.on_client_connect
         async def _connected(client) -> None:  # on viser's event loop: read the path, enqueue
-            conn = server._websock_server._live_connections.get(client.client_id)  # noqa: SLF001
+            conn = server._websock_server._live_connections.get(client.client_id)
             path = getattr(getattr(conn, "request", None), "path", None)
             self.requests.put(("connect", client, path))
 
@@ -441,7 +441,7 @@ class SessionViewer:
             try:
                 self._drain()
                 self._push()
-            except Exception:  # noqa: BLE001 - the view must outlive one bad frame
+            except Exception:
                 log.exception("3D view push failed")
             next_t += self.period_s
             delay = next_t - time.monotonic()
@@ -495,7 +495,7 @@ class SessionViewer:
         if scene is None:
             try:
                 scene = build_scene_model(session_id, config)
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 log.exception("3D view: cannot build the scene of session %s", session_id)
                 client.gui.add_markdown(f"Session {session_id}: the 3D scene could not be built ({exc}).")
                 return
@@ -559,11 +559,11 @@ class SessionViewer:
 def _authorizer(app):
     """(session_id, token) -> (user_id, config) when the token's user may see the session, else None."""
     def authorize(session_id: int, token: str):
-        from fastapi import HTTPException  # noqa: PLC0415
+        from fastapi import HTTPException
 
-        from backend.api.patients import get_patient_for  # noqa: PLC0415
-        from backend.models import TrainingSession, User  # noqa: PLC0415
-        from backend.security import InvalidToken, decode_access_token  # noqa: PLC0415
+        from backend.api.patients import get_patient_for
+        from backend.models import TrainingSession, User
+        from backend.security import InvalidToken, decode_access_token
 
         try:
             payload = decode_access_token(token, app.state.settings)
@@ -604,8 +604,8 @@ def _hand_force_sender(app):
 
 def _install_route(app, viewer: SessionViewer) -> None:
     """`GET /api/v1/viewer` -> {"port": ..., "path": "/s/{session_id}/{token}"} while the viewer runs."""
-    from fastapi.responses import JSONResponse  # noqa: PLC0415
-    from fastapi.routing import APIRoute  # noqa: PLC0415
+    from fastapi.responses import JSONResponse
+    from fastapi.routing import APIRoute
 
     def viewer_info() -> JSONResponse:
         return JSONResponse({"port": viewer.port, "path": "/s/{session_id}/{token}", "simulated": viewer.simulated})

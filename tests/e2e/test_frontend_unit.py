@@ -19,6 +19,7 @@ def test_vitest_suite_passes():
     if not (FRONTEND / "node_modules" / ".bin" / "vitest").exists():
         subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"], cwd=FRONTEND, check=True,
                        timeout=600)
-    r = subprocess.run(["npm", "test", "--silent"], cwd=FRONTEND, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(["npm", "test", "--silent"], cwd=FRONTEND, capture_output=True, text=True, timeout=300,
+                       check=False)
     assert r.returncode == 0, f"vitest failed:\n{r.stdout[-4000:]}\n{r.stderr[-2000:]}"
     assert "passed" in r.stdout

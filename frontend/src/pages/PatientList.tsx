@@ -16,6 +16,7 @@ export function PatientList() {
   const [error, setError] = useState<unknown>(null);
   const [loading, setLoading] = useState(true);
   const seq = useRef(0);
+  const first = useRef(true);
 
   useEffect(() => {
     const my = ++seq.current;
@@ -36,7 +37,8 @@ export function PatientList() {
       if (offset) qs.set("offset", String(offset));
       const s = qs.toString();
       history.replaceState(null, "", "/patients" + (s ? "?" + s : ""));
-    }, 200);
+    }, first.current ? 0 : 200); // the first load at once; typing waits for a pause
+    first.current = false;
     return () => clearTimeout(timer);
   }, [search, offset]);
 

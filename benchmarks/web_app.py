@@ -1,0 +1,259 @@
+"""The clinician web app's speed: dashboard load time on loopback, live-plot frame rate, built bundle size.
+
+A real `exo serve` (SQLite under a temporary directory, seeded by `exo demo`, 3D view on its own port) and
+Debian's headless Chromium (software WebGL: no GPU here):
+- bundle: the built files in backend/static (raw and gzip bytes), split into what the first page needs
+  (index.html, the entry script and styles) and the pages loaded on demand;
+- dashboard load: signed in, a fresh page opens /patients; the time from navigation start to the patient
+  table on screen (a MutationObserver stamps it), cold (new browser context, empty cache) and warm (same
+  context), median of LOADS each. Target: under 1 s.
+- live plots: an active session with the virtual patient runs while its live page is open; over PLOT_S the
+  page's animation frames (requestAnimationFrame callbacks) per second, the plot redraws per second (new
+  stream data drawn) and the stream frames received per second. Measured without the 3D view (`?view3d=0`,
+  the plots' own cost) and with it (viser's software-rendered WebGL in its own renderer process, as the
+  browser tests run it). Target: 30 fps or more.
+Figures measured while other work shares the 2 cores are noisy: medians, one run. Results in
+benchmarks/results/web_app.{json,md}.
+"""
+from __future__ import annotations
+
+import contextlib
+import gzip
+import json
+import os
+import re
+import resource
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+NAME = "web_app"
+LOADS = 7
+PLOT_S = 6.0
+LOAD_TARGET_S = 1.0
+FPS_TARGET = 30.0
+ROOT = Path(__file__).resolve().parent.parent
+STATIC = ROOT / "backend" / "static"
+RESULTS = Path(__file__).resolve().parent / "results"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync"]
+TABLE_STAMP = """new MutationObserver((_, obs) => { if (document.querySelector('table.patients tbody tr')) {
+    window.__tableAt = performance.now(); obs.disconnect(); } }).observe(document, {childList: true, subtree: true});"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def bundle_sizes() -> dict:
+    """Bytes of the built web app (raw and gzip -9), the first page's share apart."""
+    index = (STATIC / "index.html").read_text()
+    first = {"index.html"} | {m.lstrip("/") for m in re.findall(r'(?:src|href)="(/assets/[^"]+)"', index)}
+    files = [p for p in STATIC.rglob("*") if p.is_file() and p.name != ".build-stamp"]
+    out = {"files": len(files), "total_raw": 0, "total_gzip": 0, "first_raw": 0, "first_gzip": 0, "largest": []}
+    for p in files:
+        raw = p.read_bytes()
+        gz = len(gzip.compress(raw, 9))
+        rel = str(p.relative_to(STATIC))
+        out["total_raw"] += len(raw)
+        out["total_gzip"] += gz
+        if rel in first:
+            out["first_raw"] += len(raw)
+            out["first_gzip"] += gz
+        out["largest"].append((rel, len(raw), gz))
+    out["largest"] = sorted(out["largest"], key=lambda x: -x[1])[:5]
+    return out
+
+
+class _Server:
+    def __init__(self, workdir: Path) -> None:
+        self.port, self.viewer_port = _free_port(), _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = {k: v for k, v in os.environ.items() if not k.startswith("EXO_")}
+        env.update({"EXO_DATABASE_URL": f"sqlite:///{workdir / 'exo.db'}", "EXO_VIEWER_PORT": str(self.viewer_port),
+                    "PYTHONPATH": str(ROOT)})
+        exo = [sys.executable, "-m", "backend.cli"]
+        subprocess.run([*exo, "db", "upgrade"], cwd=workdir, env=env, check=True, capture_output=True)
+        demo = subprocess.run([*exo, "demo"], cwd=workdir, env=env, check=True, capture_output=True, text=True)
+        m = re.search(r"Demo login:\s*(\S+)\s*/\s*(\S+)", demo.stdout)
+        self.username, self.password = m.group(1), m.group(2)
+        self.log = (workdir / "server.log").open("w")
+        self.proc = subprocess.Popen([*exo, "serve", "--port", str(self.port)], cwd=workdir, env=env,
+                                     stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
+        import httpx
+
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(self.url + "/api/v1/viewer", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.3)
+        else:
+            self.stop()
+            raise RuntimeError("exo serve did not come up within 90 s")
+        self.token = httpx.post(self.url + "/api/v1/auth/token",
+                                data={"username": self.username, "password": self.password}).json()["access_token"]
+
+    def api(self, method: str, path: str, **kw):
+        import httpx
+
+        r = httpx.request(method, self.url + "/api/v1" + path, headers={"Authorization": f"Bearer {self.token}"},
+                          timeout=120, **kw)
+        r.raise_for_status()
+        return r.json()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+
+
+def _sign_in(context, url: str, username: str, password: str) -> None:
+    page = context.new_page()
+    page.goto(url + "/")
+    page.fill("#signin-user", username)
+    page.fill("#signin-pass", password)
+    page.click("button[type=submit]")
+    page.wait_for_selector("table.patients")
+    page.close()
+
+
+def _load_once(context, url: str) -> dict:
+    page = context.new_page()
+    page.add_init_script(TABLE_STAMP)
+    page.goto(url + "/patients")
+    page.wait_for_selector("table.patients tbody tr")
+    page.wait_for_function("window.__tableAt !== undefined")
+    nav = page.evaluate("""() => { const n = performance.getEntriesByType('navigation')[0];
+        return {dcl: n.domContentLoadedEventEnd, load: n.loadEventEnd, table: window.__tableAt,
+                bytes: performance.getEntriesByType('resource').reduce((a, r) => a + (r.transferSize || 0),
+                       n.transferSize || 0)}; }""")
+    page.close()
+    return {k: float(v) / 1000.0 if k != "bytes" else int(v) for k, v in nav.items()}
+
+
+def dashboard_load(browser, srv: _Server) -> dict:
+    cold, warm = [], []
+    for _ in range(LOADS):
+        ctx = browser.new_context()
+        _sign_in(ctx, srv.url, srv.username, srv.password)      # the token is in localStorage; HTTP cache warm
+        ctx.clear_cookies()
+        cdp = ctx.new_page()
+        cdp.context.new_cdp_session(cdp).send("Network.clearBrowserCache")
+        cdp.close()
+        cold.append(_load_once(ctx, srv.url))
+        warm.append(_load_once(ctx, srv.url))
+        ctx.close()
+
+    def med(rows, k):
+        return statistics.median(r[k] for r in rows)
+    return {"loads": LOADS,
+            "cold_table_s": med(cold, "table"), "cold_dcl_s": med(cold, "dcl"), "cold_bytes": int(med(cold, "bytes")),
+            "warm_table_s": med(warm, "table"), "warm_dcl_s": med(warm, "dcl"),
+            "cold_table_max_s": max(r["table"] for r in cold)}
+
+
+def live_plots(browser, srv: _Server, with_3d: bool) -> dict:
+    s = srv.api("POST", "/sessions", json={"patient_id": 1, "device": "motor3", "mode": "active",
+                                           "trajectory": {"kind": "line"}, "virtual_patient": {"profile": "moderate"},
+                                           "safety": {"deviation_max_m": 0.5}})
+    sid = s["id"]
+    ctx = browser.new_context(viewport={"width": 1280, "height": 800})
+    _sign_in(ctx, srv.url, srv.username, srv.password)
+    page = ctx.new_page()
+    try:
+        page.goto(f"{srv.url}/sessions/{sid}/live" + ("" if with_3d else "?view3d=0"))
+        page.wait_for_selector("[data-testid=start]:not([disabled])")
+        page.click("[data-testid=start]")
+        page.wait_for_function("window.__exoStream && window.__exoStream.received > 50", timeout=120_000)
+        page.wait_for_timeout(1000)
+        probe = "() => ({t: performance.now(), raf: window.__exoPlots.raf, draws: window.__exoPlots.draws, rx: window.__exoStream.received})"
+        a = page.evaluate(probe)
+        page.wait_for_timeout(int(PLOT_S * 1000))
+        b = page.evaluate(probe)
+        dt = (b["t"] - a["t"]) / 1000.0
+        state = srv.api("GET", f"/sessions/{sid}")["state"]
+        return {"with_3d": with_3d, "window_s": round(dt, 2), "raf_fps": (b["raf"] - a["raf"]) / dt,
+                "plot_redraws_per_s": (b["draws"] - a["draws"]) / dt, "stream_frames_per_s": (b["rx"] - a["rx"]) / dt,
+                "session_state_after": state}
+    finally:
+        with contextlib.suppress(Exception):      # it may have stopped itself (409)
+            srv.api("POST", f"/sessions/{sid}/stop")
+        ctx.close()
+
+
+def run() -> dict:
+    t0 = time.monotonic()
+    if not (STATIC / "index.html").is_file():
+        subprocess.run(["bash", str(ROOT / "scripts" / "build-frontend.sh")], check=True)
+    from playwright.sync_api import sync_playwright
+
+    bundle = bundle_sizes()
+    with tempfile.TemporaryDirectory(prefix="exo-web-bench-") as tmp:
+        srv = _Server(Path(tmp))
+        try:
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=CHROMIUM,
+                                            args=CHROMIUM_ARGS + [f"--isolate-origins=http://127.0.0.1:{srv.viewer_port}"])
+                load = dashboard_load(browser, srv)
+                plots_alone = live_plots(browser, srv, with_3d=False)
+                plots_3d = live_plots(browser, srv, with_3d=True)
+                browser.close()
+        finally:
+            srv.stop()
+    checks = {
+        f"dashboard (patient list) on screen in under {LOAD_TARGET_S:g} s, cold cache, median": load["cold_table_s"] < LOAD_TARGET_S,
+        f"live plots at {FPS_TARGET:g} fps or more (animation frames, plots alone)": plots_alone["raf_fps"] >= FPS_TARGET,
+    }
+    goals = {
+        f"live page at {FPS_TARGET:g} fps or more with the software-rendered 3D view beside it": plots_3d["raf_fps"] >= FPS_TARGET,
+        "first page under 60 kB gzip": bundle["first_gzip"] < 60_000,
+    }
+    result = {"name": NAME, "bundle": bundle, "dashboard_load": load, "live_plots": plots_alone,
+              "live_plots_with_3d": plots_3d, "checks": checks, "all_checks_pass": all(checks.values()),
+              "goals": goals, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+              "bench_wall_s": time.monotonic() - t0}
+    md = _table(result)
+    print(md)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "web_app.json").write_text(json.dumps(result, indent=2, default=str))
+    (RESULTS / "web_app.md").write_text(md + "\n")
+    return result
+
+
+def _table(r: dict) -> str:
+    b, ld, pa, p3 = r["bundle"], r["dashboard_load"], r["live_plots"], r["live_plots_with_3d"]
+    kb = lambda n: f"{n / 1024:.1f} kB"
+    rows = [
+        "## Web app (benchmarks/web_app.py)", "",
+        "| figure | value | target |", "|---|---|---|",
+        f"| built bundle, all files ({b['files']}) | {kb(b['total_raw'])} raw, {kb(b['total_gzip'])} gzip | - |",
+        f"| first page (index.html + entry script + styles) | {kb(b['first_raw'])} raw, {kb(b['first_gzip'])} gzip | < 60 kB gzip (goal) |",
+        f"| dashboard load, cold cache (median of {ld['loads']}; max) | {ld['cold_table_s'] * 1000:.0f} ms ({ld['cold_table_max_s'] * 1000:.0f} ms) | < {LOAD_TARGET_S * 1000:.0f} ms |",
+        f"| dashboard load, warm cache (median) | {ld['warm_table_s'] * 1000:.0f} ms | - |",
+        f"| live page animation frames, plots alone | {pa['raf_fps']:.1f} fps | >= {FPS_TARGET:g} fps |",
+        f"| plot redraws / stream frames received, plots alone | {pa['plot_redraws_per_s']:.1f} / {pa['stream_frames_per_s']:.1f} per s | - |",
+        f"| live page animation frames, with the 3D view (software WebGL) | {p3['raf_fps']:.1f} fps | (goal) >= {FPS_TARGET:g} fps |",
+        f"| plot redraws / stream frames received, with the 3D view | {p3['plot_redraws_per_s']:.1f} / {p3['stream_frames_per_s']:.1f} per s | - |",
+        f"| peak RSS of the benchmark process | {r['peak_rss_mb']:.0f} MB | - |",
+        "", "Largest files: " + ", ".join(f"{n} {kb(raw)} ({kb(gz)} gzip)" for n, raw, gz in b["largest"]),
+    ]
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    out = run()
+    sys.exit(0 if out["all_checks_pass"] else 1)
