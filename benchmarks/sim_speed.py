@@ -4,8 +4,8 @@ For every registered device, in one run: microseconds per 1 ms control period of
 - `mj_step`: the bare physics on the device's compiled model (no actuation), the floor;
 - `plant.step()`: actuation hook (PAM valves, muscles, friction / motor friction), force-sensor noise,
   divergence and warning checks, no patient;
-- `plant.step()` + patient: the same with a `sim.patient.VirtualPatient` ("moderate", joint-space
-  reference) attached, so the Jacobian and the patient's torque are computed every step;
+- `plant.step()` + patient: the same with a `sim.patient.VirtualPatient` ("moderate", intent along the
+  device's default Cartesian reach path, as in active training) attached, so the Jacobian and the patient's torque are computed every step;
 - the whole plant cycle `read()` + `write()` + `step()` with the patient (what a control loop pays for the
   plant, controller excluded).
 Each figure is the median CPU time (process_time) of `REPEATS` blocks of `STEPS` steps; ratios are to bare
@@ -79,7 +79,7 @@ def _device(name: str) -> dict:
         from sim.patient import VirtualPatient
         from sim.trajectories import make_trajectory
 
-        traj = make_trajectory({"kind": "sine"}, desc, kinematics(name))
+        traj = make_trajectory({"kind": "line"}, desc, kinematics(name))     # the default reach path
         plant.set_patient(VirtualPatient("moderate", dof=desc.dof, reference=traj, seed=1))
     except Exception as exc:  # noqa: BLE001 - report, do not hide
         patient_ok = f"patient unavailable: {exc}"

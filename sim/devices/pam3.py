@@ -176,9 +176,11 @@ def pam_actuation(dt: float = 0.001, *, force_scale: float = 1.0, hysteresis_sca
              TriangleGeometry(a3, b3, PHI3_RAD))
     muscles = (DMSP20(0.200), DMSP20(0.150), DMSP10(0.200))
     ts = valve_tau_scale
-    valves = (ValveParams(valve_delay_s, 0.14 * ts, 0.20 * ts),
-              ValveParams(valve_delay_s, 0.12 * ts, 0.17 * ts),
-              ValveParams(valve_delay_s, 0.08 * ts, 0.12 * ts))
+    # fill / exhaust time constants: the volume ordering is physical (PAM1 > PAM2 > PAM3), the common scale
+    # is calibrated against seed 000 Table 3 (README "Valves and lines")
+    valves = (ValveParams(valve_delay_s, 0.084 * ts, 0.120 * ts),
+              ValveParams(valve_delay_s, 0.072 * ts, 0.102 * ts),
+              ValveParams(valve_delay_s, 0.048 * ts, 0.072 * ts))
     return PamActuation(muscles, geoms, valves, dt=dt, force_scale=force_scale,
                         hysteresis_scale=hysteresis_scale)
 
