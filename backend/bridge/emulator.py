@@ -474,8 +474,8 @@ class Emulator:
     `spin_s`: busy-wait this long before each tick for a tighter period (costs CPU; 0 = sleep only).
 
     `lockstep=True` (simulation only, for deterministic tests): no clock; each accepted COMMAND
-    APPLY runs one tick and is answered by its STATE; ARM, DISARM, RESET and HELLO are answered by a
-    STATE without a tick. The watchdog cannot trip (device time only advances with COMMANDs).
+    APPLY or ARM runs one tick and is answered by its STATE; DISARM, RESET and HELLO are answered by
+    a STATE without a tick. The watchdog cannot trip (device time only advances with COMMANDs).
     """
 
     def __init__(self, plant: Plant, listen: tuple[str, int] = ("127.0.0.1", 0), *, emit: Emit = _ignore,
@@ -539,6 +539,7 @@ class Emulator:
                 self._flush_faults()
             self.peer, self.nonce = addr, msg.nonce
             self.link.filter.reset()
+            self.core.last_command_seq = 0          # sequence numbers are per session
             self.emit({"event": "connected", "t_s": round(self.core.t_s, 6), "peer": f"{addr[0]}:{addr[1]}",
                        "nonce": msg.nonce})
         if addr != self.peer:
@@ -550,7 +551,7 @@ class Emulator:
         answer = self.lockstep
         if isinstance(msg, P.Command):
             self.core.on_command(msg, packet.seq)
-            if self.lockstep and msg.action == P.Action.APPLY:
+            if self.lockstep and msg.action != P.Action.DISARM:
                 self.core.tick()
         elif isinstance(msg, P.Hello):
             self._send(self.core.descriptor(msg.nonce))

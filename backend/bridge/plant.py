@@ -64,7 +64,8 @@ class BridgePlant:
     def __init__(self, address, *, expected_device: str | None = None, connect_timeout_s: float = 2.0,
                  state_timeout_s: float | None = None, link_timeout_s: float = 0.050,
                  window_s: float = 1.0, max_lost_fraction: float = 0.10,
-                 rest_timeout_s: float = 10.0, rtt_samples: int = 100_000, seed: int | None = None) -> None:
+                 rest_timeout_s: float = 10.0, arm_timeout_s: float = 0.25, rtt_samples: int = 100_000,
+                 seed: int | None = None) -> None:
         if isinstance(address, str):
             from backend.bridge.emulator import parse_address
             address = parse_address(address)
@@ -73,7 +74,8 @@ class BridgePlant:
                                     ("link_timeout_s", link_timeout_s, 0.002, 10.0),
                                     ("window_s", window_s, 0.01, 60.0),
                                     ("max_lost_fraction", max_lost_fraction, 0.0, 1.0),
-                                    ("rest_timeout_s", rest_timeout_s, 0.0, 600.0)):
+                                    ("rest_timeout_s", rest_timeout_s, 0.0, 600.0),
+                                    ("arm_timeout_s", arm_timeout_s, 0.01, 10.0)):
             if not (isinstance(value, (int, float)) and lo <= value <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
         self.connect_timeout_s = float(connect_timeout_s)
@@ -81,6 +83,7 @@ class BridgePlant:
         self.window_s = float(window_s)
         self.max_lost_fraction = float(max_lost_fraction)
         self.rest_timeout_s = float(rest_timeout_s)
+        self.arm_timeout_s = float(arm_timeout_s)
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                                  or not 0 <= seed <= P.U32):
             raise ValueError(f"seed must be an integer in [0, {P.U32}], got {seed!r}")
@@ -105,6 +108,9 @@ class BridgePlant:
         self._last_rx_tick: int | None = None
         self._new_states = 0
         self._armed = False
+        self._arming = False
+        self._arm_seq: int | None = None
+        self._arm_t0: float | None = None
         try:
             self._descriptor = self._handshake()
         except BaseException:
@@ -172,7 +178,7 @@ class BridgePlant:
             self._c["faults_received"] += 1
             name = P.FaultCode(msg.code).name if msg.code in P.FaultCode._value2member_map_ else str(msg.code)
             self._last_fault = f"device FAULT {name}: {msg.detail}"
-            if self._armed and msg.code != P.FaultCode.REFUSED:
+            if self._arming or (self._armed and msg.code != P.FaultCode.REFUSED):
                 self._pending_fault = self._last_fault
         elif isinstance(msg, P.Estop):
             self._pending_fault = f"device ESTOP: {msg.reason or 'button'}"
@@ -195,6 +201,9 @@ class BridgePlant:
                     self._lost_t.append(now)
         self._last_rx_tick = st.tick
         self._state, self._state_rx_t = st, now
+        if self._arming and self._arm_seq is not None and not st.status & P.Status.DISARMED \
+                and ((st.last_command_seq - self._arm_seq) & P.U32) < 0x80000000:
+            self._arming, self._armed = False, True
         self._new_states += 1
         s = st.last_command_seq
         sent = self._sent
@@ -215,8 +224,10 @@ class BridgePlant:
                                       f"{self._addr_text()}", self.counters())
             select.select([self._sock], [], [], min(remaining, 0.02))
 
-    def _handshake(self) -> P.Descriptor:
-        nonce = random.SystemRandom().randrange(1, 1 << 32)
+    def _handshake(self, nonce: int | None = None) -> P.Descriptor:
+        """HELLO until the DESCRIPTOR that echoes the nonce (a new one, or the session's own to
+        re-bind: a device forgets a peer silent for 1 s)."""
+        nonce = self._nonce = nonce or random.SystemRandom().randrange(1, 1 << 32)
         end = time.perf_counter() + self.connect_timeout_s
         while time.perf_counter() < end:
             self._send(P.Hello(nonce))
@@ -250,13 +261,18 @@ class BridgePlant:
             raise PlantError("the bridge plant is closed")
 
     def reset(self, q0: np.ndarray | None = None) -> Observation:
-        """Simulated devices restart at q0 (RESET); hardware re-arms where it is once at rest.
+        """Simulated devices restart at q0 (RESET); hardware waits until it is at rest where it is.
 
-        Then the explicit ARM (with the safe command) and the first armed STATE. Raises
-        `PlantError` if q0 is asked of a hardware device or the device does not answer.
+        The device stays disarmed (in its safe state, so an idle plant never trips the watchdog):
+        the first command of the loop goes as the explicit ARM, resent each period until a STATE
+        shows the device armed (`arm_timeout_s`). Raises `PlantError` if q0 is asked of a
+        hardware device or the device does not answer.
         """
         self._check_open()
         caps = self._descriptor.capabilities
+        if time.perf_counter() - self._state_rx_t > 0.2:      # idle since: make sure the device knows us
+            if self._handshake(self._nonce) != self._descriptor:
+                raise PlantError(f"the device at {self._addr_text()} changed its descriptor")
         if q0 is not None:
             q0 = np.asarray(q0, float).reshape(-1)
             if q0.shape != (self._descriptor.dof,):
@@ -269,7 +285,7 @@ class BridgePlant:
                                  "it cannot be placed at q0")
         if self._armed or (self._state is not None and not self._state.status & P.Status.DISARMED):
             seq = self._send(P.Command(P.Action.DISARM, ()))
-            self._armed = False
+            self._armed = self._arming = False
             self._wait_ack(seq, P.Command(P.Action.DISARM, ()), "DISARM")
         self._failure = None
         self._pending_fault = None
@@ -280,10 +296,10 @@ class BridgePlant:
         else:
             self._wait_for(lambda: bool(self._state.status & P.Status.AT_REST), self.rest_timeout_s,
                            "the device to come to rest before arming")
-        arm = P.Command(P.Action.ARM, tuple(self._safe))
-        self._wait_ack(self._send(arm), arm, "ARM",
-                       extra=lambda: not self._state.status & P.Status.DISARMED)
-        self._armed = True
+        self._armed = False
+        self._arming = True                   # the next COMMAND is the ARM
+        self._arm_seq = None
+        self._arm_t0 = None
         self._held = self._safe.copy()
         self._written = False
         self._used_tick = self._state.tick
@@ -334,8 +350,12 @@ class BridgePlant:
         return u.copy()
 
     def _transmit(self, u: np.ndarray) -> None:
-        seq = self._send(P.Command(P.Action.APPLY, tuple(u.tolist())))
-        self._sent.append((seq, time.perf_counter()))
+        arming = self._arming
+        seq = self._send(P.Command(P.Action.ARM if arming else P.Action.APPLY, tuple(u.tolist())))
+        now = time.perf_counter()
+        if arming and self._arm_seq is None:
+            self._arm_seq, self._arm_t0 = seq, now
+        self._sent.append((seq, now))
         self._c["commands_sent"] += 1
 
     def step(self) -> None:
@@ -378,6 +398,9 @@ class BridgePlant:
                 problem = f"device entered its safe state: {P.Status(latched)!r}"
             elif st.status & P.Status.DISARMED:
                 problem = "device disarmed itself"
+        if problem is None and self._arming and self._arm_t0 is not None \
+                and now - self._arm_t0 > self.arm_timeout_s:
+            problem = f"device did not arm within {self.arm_timeout_s * 1000:.0f} ms"
         if problem is None and now - self._state_rx_t > self.link_timeout_s:
             problem = (f"no STATE from {self._addr_text()} for "
                        f"{(now - self._state_rx_t) * 1000:.0f} ms (limit {self.link_timeout_s * 1000:.0f} ms)")
@@ -391,7 +414,7 @@ class BridgePlant:
                            f"(limit {allowed:.0f})")
         if problem is not None:
             c = self.counters()
-            self._armed = False
+            self._armed = self._arming = False
             self._failure = BridgeLinkError(
                 f"{problem}; lost {c['states_lost']}, late {c['states_late']}, received "
                 f"{c['states_received']}, dropped {c['dropped']}", c)
@@ -407,7 +430,7 @@ class BridgePlant:
         if not self._closed:
             for _ in range(3):       # no ack needed: UDP may lose one, three is plenty on a LAN
                 self._send(P.Command(P.Action.DISARM, ()))
-            self._armed = False
+            self._armed = self._arming = False
 
     def estop(self, reason: str = "server e-stop") -> None:
         """Latch the device's emergency stop (it lowers to rest; re-arm needs `reset()`)."""
@@ -415,7 +438,7 @@ class BridgePlant:
             msg = P.Estop(0, reason.encode("utf-8")[:P.TEXT_BYTES].decode("utf-8", "ignore"))
             for _ in range(3):
                 self._send(msg)
-            self._armed = False
+            self._armed = self._arming = False
 
     def close(self) -> None:
         if self._closed:

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from backend.bridge import protocol as P
 from backend.bridge.emulator import SAFE_LOWERING_SPEED_RAD_S
 from backend.bridge.plant import BridgeLinkError, BridgePlant
 from sim.plant import Plant, PlantError
@@ -28,9 +29,15 @@ def test_handshake_describes_the_device_and_reset_arms_it(emulator_process):
             np.testing.assert_array_equal(getattr(d, field), getattr(ref, field))
         assert d.actuator_kind == "valve_voltage" and d.control_period_s == 0.001
         assert d.extra["watchdog_s"] == 0.05 and d.extra["safe_speed_rad_s"] == SAFE_LOWERING_SPEED_RAD_S
-        assert plant.read().status != 0                  # disarmed until reset()
+        assert plant.read().status != 0                  # disarmed until reset() and the first command
         obs = plant.reset()
-        assert obs.status == 0
+        assert obs.status & P.Status.DISARMED and obs.t_s < 0.01          # just reset
+        assert emu.names()[-2:] == ["connected", "reset"]
+        time.sleep(0.1)                                  # an idle plant: disarmed, no watchdog to trip
+        plant.write(np.array([1.0, 1.0]))
+        for _ in range(5):
+            plant.step()
+        assert plant.read().status == 0
         assert emu.names()[-3:] == ["connected", "reset", "armed"]
     emu.wait_for("disarmed")                             # close() disarms
 

@@ -71,6 +71,7 @@ def test_20_percent_loss_faults_cleanly_within_a_second_with_the_counts(link):
     assert err.value.counters["states_lost"] > 100
     assert 0.3 < elapsed < 2.0 and steps > 300, (elapsed, steps)
     n = len(emu.events)
+    proxy.set_faults("to_device", Faults())
     plant.close()                                            # the session ends: the device lowers safely
     assert emu.wait_for("safe_state", since=n)["cause"] == "disarm"
 
