@@ -71,7 +71,7 @@ export function Plot(props: PlotProps) {
           stroke: s.color,
           width: s.width ?? 1.5,
           dash: s.dash,
-          points: s.points ? { show: true, size: 3, fill: s.color, stroke: s.color } : { show: false },
+          points: s.points ? { show: true, size: 7, fill: s.color, stroke: s.color } : { show: false },
           paths: s.noLine ? () => null : undefined,
           spanGaps: false,
         })),

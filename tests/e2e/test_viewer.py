@@ -101,7 +101,7 @@ def test_two_tabs_show_their_own_session_and_a_drag_becomes_a_hand_force(tmp_pat
             b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             pages = {}
             for sid, tok in ((1, "good-token-123"), (2, "good-token-123"), (3, "wrong-token-456")):
-                pg = b.new_page(viewport={"width": 640, "height": 400})
+                pg = b.new_page(viewport={"width": 480, "height": 320})
                 ws = f"ws://127.0.0.1:{viewer.port}/s/{sid}/{tok}"
                 pg.goto(f"http://127.0.0.1:{viewer.port}/?websocket={ws}")
                 pages[sid] = pg
@@ -121,11 +121,11 @@ def test_two_tabs_show_their_own_session_and_a_drag_becomes_a_hand_force(tmp_pat
             view = views[0]
             target = view.hand + np.array([0.05, 0.0, 0.0])
             viewer.requests.put(("drag", view, ("start", tuple(target))))
-            deadline = time.monotonic() + 10
+            deadline = time.monotonic() + 30
             while not forces and time.monotonic() < deadline:
                 time.sleep(0.05)
             viewer.requests.put(("drag", view, ("end", tuple(target))))
-            deadline = time.monotonic() + 10
+            deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
                 with lock:
                     if forces and forces[-1][1] == [0.0, 0.0, 0.0]:

@@ -105,6 +105,11 @@ def test_a_new_user_goes_from_sign_in_to_the_session_review(server, browser, tmp
     assert "68.5" in page.inner_text("[data-field=body_mass_kg]")
     shot(page, "04-patient-record")
     patient_url = page.url
+    page.click("a.tab:has-text('Training plans')")
+    page.click("text=New plan")
+    page.wait_for_selector("form.plan-editor")
+    shot(page, "04b-plan-editor")
+    page.click("form.plan-editor button:has-text('Cancel')")
     page.goto(server.url + "/patients?q=wang")
     page.wait_for_selector("table.patients")
     assert page.locator("table.patients .patient-name", has_text="Wang <img").count() == 1

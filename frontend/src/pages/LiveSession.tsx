@@ -268,7 +268,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
           tt("safety_ok")
         ) : (
           <>
-            {banner.level === "ok" ? tt(`state_${state}` as Key) + "." : tt("safety_fired", { what: tt(whatKey) })}
+            {banner.level === "ok" ? tt(`state_${state}` as Key) + "." : tt(banner.level === "stop" ? "safety_fired" : "safety_acting", { what: tt(whatKey) })}
             {banner.level !== "ok" && (lastSafety?.message || banner.why || endCause) ? <span class="why">{tt("safety_why", { why: lastSafety?.message || banner.why || endCause || "" })}</span> : null}
             {banner.level === "warn" && state === "paused" ? <span class="why">{tt("safety_reset_hint")}</span> : null}
             {final && estopNote && state === "estopped" ? <span class="why">{estopNote}</span> : null}
