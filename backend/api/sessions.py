@@ -69,6 +69,8 @@ MAX_JSON_VALUES = 5_000_000          # samples x columns a JSON answer may hold 
 WS_AUTH_TIMEOUT_S = 5.0
 #: Test and bench hook: a JSON object of `backend.runtime.loop.Factories` fields for the session processes.
 FACTORIES_ENV = "EXO_RUNTIME_FACTORIES"
+#: How many sessions may run at once (default: `backend.runtime.manager.MAX_LIVE_PER_CORE` per core).
+MAX_LIVE_ENV = "EXO_MAX_LIVE_SESSIONS"
 
 
 # ------------------------------------------------------------------------------------------------ schemas
@@ -166,18 +168,22 @@ def _metrics_hook(app):
 async def lifespan(app):
     """Mark sessions a previous server left running as interrupted; run and, at shutdown, end live ones."""
     settings = app.state.settings
+    max_live = os.environ.get(MAX_LIVE_ENV)
     mgr = SessionManager(settings.database_url, app.state.sessionmaker, factories=_factories(app),
-                         on_end=_metrics_hook(app))
+                         on_end=_metrics_hook(app), max_live=int(max_live) if max_live else None)
     try:
         await run_in_threadpool(mgr.mark_interrupted)
     except Exception as exc:  # noqa: BLE001 - an unmigrated database must not keep the server from starting
         log.error("could not check for interrupted sessions: %s", exc)
     app.state.session_manager = mgr
-    try:
-        await run_in_threadpool(mgr.prepare)
-    except Exception as exc:  # noqa: BLE001 - sessions still start (slower) without a warmed fork server
-        log.error("could not start the session fork server: %s", exc)
-    if getattr(app.state, "warm_runtime", True):
+    # Warm up at start-up (the fork server, and the parts in this process for POST /sessions), except in
+    # tests, where most apps never run a session: there the first session pays for it.
+    eager = getattr(app.state, "warm_runtime", settings.environment != "test")
+    if eager:
+        try:
+            await run_in_threadpool(mgr.prepare)
+        except Exception as exc:  # noqa: BLE001 - sessions still start (slower) without a warmed fork server
+            log.error("could not start the session fork server: %s", exc)
         import threading  # noqa: PLC0415
 
         from backend.runtime.warm import warm_once  # noqa: PLC0415
@@ -609,15 +615,15 @@ async def stream(ws: WebSocket, session_id: int) -> None:
         done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         for t in pending:
             t.cancel()
-        for t in done:
-            exc = t.exception()
-            if exc is not None and not isinstance(exc, (WebSocketDisconnect, RuntimeError)):
-                log.info("stream of session %s ended: %s", session_id, exc)
+        for t, res in zip(tasks, await asyncio.gather(*tasks, return_exceptions=True)):
+            if isinstance(res, BaseException) and not isinstance(
+                    res, (asyncio.CancelledError, WebSocketDisconnect, RuntimeError, OSError)):
+                log.info("stream of session %s ended: %r", session_id, res)
     finally:
         mgr.unsubscribe(session_id, sub)
         try:
             await ws.close()
-        except RuntimeError:
+        except Exception:  # noqa: BLE001 - the client has gone already: nothing left to close
             pass
 
 

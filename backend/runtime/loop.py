@@ -117,33 +117,44 @@ def make_virtual_patient(spec: dict | None, desc, trajectory, kin, seed: int):
 
 class SessionReference:
     """The session's trajectory as the mode, the patient and the game see it: on the session's reference
-    clock, which stands still while the session is paused. Evaluated at plant time t_s, it answers for
-    t_s - offset_s (the time spent paused); everything else (nearest_into, P, length_m, cartesian, ...)
-    is the trajectory's own. q_ref is computed once per plant time (the loop and the mode both ask)."""
+    clock, which stands still while the session is paused. Asked at plant time t_s, every time-dependent
+    query answers for t_s - offset_s (offset_s: the time spent paused). The geometry (nearest_into, P, S,
+    length_m, ...) is the trajectory's own, bound once here (no per-call attribute forwarding: the mode asks
+    every millisecond). Only what is listed here is visible, so a new time-dependent method of the
+    trajectory cannot bypass the session clock unnoticed."""
+
+    _STATIC = ("kind", "dof", "cartesian", "closed", "P", "S", "Q", "length_m", "speed_m_s", "nearest_into",
+               "nearest", "point_at", "tangent_at", "progress_m", "q_at", "q_start", "bounds")
 
     def __init__(self, trajectory) -> None:
         self._traj = trajectory
         self.offset_s = 0.0
-        self._t = None
-        self._q = None
+        for name in self._STATIC:
+            if hasattr(trajectory, name):
+                setattr(self, name, getattr(trajectory, name))
+        if not hasattr(self, "cartesian"):
+            self.cartesian = False
+        if hasattr(trajectory, "ref_into"):
+            self.ref_into = self._ref_into
+        if hasattr(trajectory, "x_ref"):
+            self.x_ref = self._x_ref
+        if hasattr(trajectory, "s_of_t"):
+            self.s_of_t = self._s_of_t
 
     def q_ref(self, t_s: float) -> np.ndarray:
-        if t_s != self._t:
-            self._t = t_s
-            self._q = np.asarray(self._traj.q_ref(t_s - self.offset_s), dtype=float)
-        return self._q.copy()
+        return self._traj.q_ref(t_s - self.offset_s)
 
     def qdot_ref(self, t_s: float) -> np.ndarray:
         return self._traj.qdot_ref(t_s - self.offset_s)
 
-    def x_ref(self, t_s: float) -> np.ndarray:
+    def _ref_into(self, t_s: float, q_out: np.ndarray, qdot_out: np.ndarray) -> None:
+        self._traj.ref_into(t_s - self.offset_s, q_out, qdot_out)
+
+    def _x_ref(self, t_s: float) -> np.ndarray:
         return self._traj.x_ref(t_s - self.offset_s)
 
-    def s_of_t(self, t_s: float):
+    def _s_of_t(self, t_s: float):
         return self._traj.s_of_t(t_s - self.offset_s)
-
-    def __getattr__(self, name):
-        return getattr(self._traj, name)
 
 
 class SessionLoop:
@@ -491,7 +502,7 @@ class SessionLoop:
         the reference where the mode does not say."""
         qr = tel.get("q_ref")
         if qr is not None:
-            self.q_d = np.asarray(qr, float)
+            self.q_d = np.array(qr, float)
         elif self.mode_name == "passive":
             self.q_d = self.ref.q_ref(t)
         else:

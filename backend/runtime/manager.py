@@ -25,6 +25,7 @@ import asyncio
 import itertools
 import logging
 import multiprocessing as mp
+import os
 import threading
 import time
 from collections import deque
@@ -43,6 +44,13 @@ from backend.runtime.store import append_event
 log = logging.getLogger("exorehab.runtime")
 
 HEARTBEAT_MIN_INTERVAL_S = 0.2
+#: Session processes ask for this niceness (ahead of the web server and other ordinary processes, which keep
+#: running: this is not a real-time class). Granted to root or with CAP_SYS_NICE; otherwise ignored.
+DEFAULT_SESSION_NICE = -10
+#: ... and first of all the real-time class SCHED_FIFO at this priority (see `worker.raise_priority`).
+DEFAULT_SESSION_RT_PRIORITY = 10
+#: Live sessions per CPU core the manager accepts (benchmarks/live_sessions.py measures what a core holds).
+MAX_LIVE_PER_CORE = 8
 START_TIMEOUT_S = 60.0
 COMMAND_TIMEOUT_S = 5.0
 
@@ -124,11 +132,19 @@ class LiveSession:
 
 class SessionManager:
     def __init__(self, database_url: str, sessionmaker, *, factories: dict | None = None,
-                 stream_hz: float = 50.0, on_end=None, start_method: str | None = None) -> None:
+                 stream_hz: float = 50.0, on_end=None, start_method: str | None = None,
+                 nice: int | None = DEFAULT_SESSION_NICE, rt_priority: int | None = DEFAULT_SESSION_RT_PRIORITY,
+                 max_live: int | None = None) -> None:
         """`on_end(session_id)`: called in a worker thread once a session's process has gone and its log is
         complete (the outcome metrics are computed there). `start_method`: "forkserver" (default where
-        available: sessions fork from a warmed server, see `backend.runtime.warm`) or "spawn"."""
+        available: sessions fork from a warmed server, see `backend.runtime.warm`) or "spawn". `nice`: the
+        CPU priority the session processes ask for (negative: ahead of ordinary processes; None: unchanged);
+        `rt_priority`: SCHED_FIFO priority they ask for first (None: no real-time class). `max_live`: sessions
+        that may run at once (default `MAX_LIVE_PER_CORE` per core); one more is refused with 503."""
         self.on_end = on_end
+        self.nice = nice
+        self.rt_priority = rt_priority
+        self.max_live = max_live if max_live is not None else MAX_LIVE_PER_CORE * (os.cpu_count() or 1)
         self.database_url = database_url
         self.sessionmaker = sessionmaker
         self.factories = factories
@@ -208,7 +224,12 @@ class SessionManager:
             up_r, up_w = self._ctx.Pipe(duplex=False)
             from backend.runtime import worker  # noqa: PLC0415
 
-            options = {"factories": self.factories, "who": who, "stream_hz": self.stream_hz}
+            running = sum(1 for x in self.live.values() if not x.ended.is_set())
+            if running >= self.max_live:
+                raise CommandRefused(503, f"{running} sessions are running, the most this server runs at once "
+                                          f"({self.max_live}): stop one first")
+            options = {"factories": self.factories, "who": who, "stream_hz": self.stream_hz, "nice": self.nice,
+                       "rt_priority": self.rt_priority}
             proc = self._ctx.Process(target=worker.run, name=f"exo-session-{session_id}", daemon=True,
                                      args=(session_id, spec, cmd_r, up_w, self.database_url, options))
             live = LiveSession(session_id, proc, cmd_w, up_r, owner_id=owner_id)

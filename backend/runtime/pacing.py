@@ -93,7 +93,8 @@ class Pacer:
         self.max_behind_s = float(max_behind_s)
         self.deadline: float | None = None
         self.stats = LatenessStats()
-        self.overruns = 0
+        self.overruns = 0          # periods skipped after stalls
+        self.skips = 0             # stalls after which the loop skipped ahead
         self.last_lateness_ms = 0.0
         self.busy_s = 0.0          # time spent outside wait(): the loop's own work
         self._t_return: float | None = None
@@ -111,6 +112,7 @@ class Pacer:
                 skipped = int((now - self.deadline) / self.period_s)
                 self.overruns += skipped
                 self.deadline += skipped * self.period_s
+                self.skips += 1
             remaining = self.deadline - now
             if remaining > self.spin_s:
                 time.sleep(remaining - self.spin_s)

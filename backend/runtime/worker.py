@@ -32,6 +32,9 @@ from backend.runtime.loop import FINAL_STATES, CommandError, SessionLoop, SpecEr
 from backend.runtime.pacing import Pacer, lower_timer_slack
 
 UPLINK_MAX_RELIABLE = 10000
+OVERLOAD_FRACTION = 0.6
+OVERLOAD_S = 3
+MEMORY_EVERY_S = 2.0
 
 
 class Uplink(threading.Thread):
@@ -46,6 +49,8 @@ class Uplink(threading.Thread):
         self.broken = False
         self.frames_sent = 0
         self.frames_dropped = 0
+        self.memory: dict = {}            # refreshed here, not in the loop (reading /proc takes milliseconds)
+        self._memory_t = 0.0
         self._stopping = False
 
     def send(self, msg: tuple) -> None:
@@ -69,9 +74,13 @@ class Uplink(threading.Thread):
 
     def run(self) -> None:
         while True:
+            now = time.monotonic()
+            if now - self._memory_t > MEMORY_EVERY_S:
+                self._memory_t = now
+                self.memory = _memory_mb()
             with self.cv:
                 while not self.reliable and self.frame is None and not self._stopping:
-                    self.cv.wait()
+                    self.cv.wait(MEMORY_EVERY_S)
                 batch = list(self.reliable)
                 self.reliable.clear()
                 frame, self.frame = self.frame, None
@@ -94,6 +103,7 @@ def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: di
     request time)."""
     sys.setswitchinterval(0.0002)      # the loop thread gets the GIL back quickly from the writer/uplink
     lower_timer_slack()
+    priority = raise_priority(options.get("rt_priority"), options.get("nice"))   # before any thread starts
     stop_signal = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop_signal.set())
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C in the server's terminal is the server's to handle
@@ -111,6 +121,7 @@ def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: di
         from backend.runtime.store import SessionWriter  # noqa: PLC0415 - after the loop: fail fast on bad specs
         writer = SessionWriter(db_url, session_id, loop.columns)
         writer.start()
+        options = {**options, "priority": priority}
         _serve(session_id, loop, writer, uplink, cmd_conn, options, stop_signal)
     except Exception as exc:  # noqa: BLE001 - anything else is a fault of the session, reported, never silent
         tb = traceback.format_exc(limit=8)
@@ -139,6 +150,48 @@ def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: di
         uplink.close()
 
 
+def raise_priority(rt_priority: int | None, nice: int | None) -> str:
+    """Give the session process the CPU ahead of ordinary processes, before its threads start (they inherit it).
+
+    First choice: SCHED_FIFO at `rt_priority` (a real-time class: the loop runs the moment its deadline comes,
+    whatever else the machine does; the kernel's real-time throttling still leaves 5 % of every second to
+    everything else, and `demote_priority` drops back when a loop overloads). Else a negative `nice`. Both
+    need CAP_SYS_NICE (root, or `LimitRTPRIO=`/`Nice=` in a service unit); without it the loop runs at
+    normal priority. Returns what is in force: "fifo:<prio>", "nice:<n>" or "normal"."""
+    if rt_priority is not None and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
+            return f"fifo:{int(rt_priority)}"
+        except (OSError, ValueError):
+            pass
+    if nice is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, int(nice))
+            return f"nice:{os.getpriority(os.PRIO_PROCESS, 0)}"
+        except (OSError, ValueError):
+            pass
+    return "normal"
+
+
+def demote_priority(nice: int | None) -> str:
+    """Every thread of this process back to the normal class (at `nice` if allowed)."""
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except (OSError, AttributeError):
+            pass
+        if nice is not None:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, int(nice))
+            except OSError:
+                pass
+    return "normal" if nice is None else f"nice:{nice}"
+
+
 def _utcnow():
     from backend.db import utcnow  # noqa: PLC0415
     return utcnow()
@@ -149,11 +202,15 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
     stream_hz = float(options.get("stream_hz", 50.0))
     frame_every = max(1, int(round(1.0 / (stream_hz * loop.dt))))
     stats_every = int(round(1.0 / loop.dt))
-    pacer = Pacer(loop.dt)
+    # A missed period is missed (as on the device): after a stall the loop starts again on the next deadline
+    # instead of running the missed periods back to back; the skipped periods are counted as overruns.
+    pacer = Pacer(loop.dt, max_behind_s=2 * loop.dt)
     loop.start(options.get("who"))
     writer.put_session(state="running", started_at=_utcnow())
     uplink.send(("ready", {"state": loop.state, "columns": loop.columns, "pid": os.getpid(),
-                           "dt_s": loop.dt, "dof": loop.dof}))
+                           "dt_s": loop.dt, "dof": loop.dof, "priority": options.get("priority")}))
+    priority = options.get("priority") or "normal"
+    busy_mark, hot_seconds = 0.0, 0
     last_state = loop.state
     chunk_started = time.monotonic()
     parent_gone = False
@@ -227,7 +284,15 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
         if loop.steps % frame_every == 0:
             uplink.offer_frame(json.dumps(loop.frame(), separators=(",", ":")))
         if loop.steps % stats_every == 0:
-            uplink.send(("stats", _stats(loop, pacer, writer, uplink)))
+            # a real-time loop that eats more than OVERLOAD_FRACTION of a core for OVERLOAD_S seconds would
+            # starve the rest of the server: it goes back to the normal class
+            busy, busy_mark = pacer.busy_s - busy_mark, pacer.busy_s
+            hot_seconds = hot_seconds + 1 if busy > OVERLOAD_FRACTION else 0
+            if priority.startswith("fifo") and hot_seconds >= OVERLOAD_S:
+                priority = demote_priority(options.get("nice"))
+                loop._event("runtime.priority", f"loop busy {busy:.0%} of a core for {hot_seconds} s: "
+                            f"real-time priority dropped ({priority})", {"busy_fraction": busy})
+            uplink.send(("stats", {**_stats(loop, pacer, writer, uplink), "priority": priority}))
         if not loop.done:
             pacer.wait()
 
@@ -250,7 +315,7 @@ def _stats(loop: SessionLoop, pacer: Pacer, writer, uplink: Uplink) -> dict:
             "overruns": pacer.overruns, "busy_fraction": round(pacer.busy_s / max(loop.steps * loop.dt, 1e-9), 4),
             "chunks_written": writer.chunks_written, "samples_written": writer.samples_written,
             "write_retries": writer.retries, "frames_sent": uplink.frames_sent,
-            "frames_dropped": uplink.frames_dropped, **_memory_mb(),
+            "frames_dropped": uplink.frames_dropped, **uplink.memory,
             "estop_latency_ms": loop.estop_latency_ms}
 
 

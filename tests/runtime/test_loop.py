@@ -260,3 +260,21 @@ def test_bad_specs_name_the_part(field, spec):
     with pytest.raises(SpecError) as e:
         SessionLoop({**base, **spec}, FACTORIES)
     assert e.value.field == field
+
+
+def test_pause_freezes_the_reference_of_the_real_passive_mode():
+    """The passive controller reads the trajectory at plant time; the session shifts it by the time spent
+    paused, so after a resume the reference carries on from where it stood, not from where it would be."""
+    spec = {"device": "motor5", "mode": "passive",
+            "trajectory": {"kind": "sine", "frequency_hz": 0.5, "amplitude_deg": 10, "joints": [1]},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}}
+    loop = SessionLoop(spec)
+    loop.start()
+    run(loop, 400)
+    q_d_before = loop.q_d.copy()
+    loop.apply({"op": "pause"})
+    run(loop, 700)                                    # 0.7 s: a third of a period of the sine
+    loop.apply({"op": "resume"})
+    loop.step()
+    assert np.allclose(loop.q_d, q_d_before, atol=np.radians(0.2)), np.degrees(loop.q_d - q_d_before)
+    assert loop.ref_t_s == pytest.approx(0.401) and loop.t_s == pytest.approx(1.101)

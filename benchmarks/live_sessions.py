@@ -1,0 +1,323 @@
+"""Live sessions at once: how many simulated sessions one server runs with p99 loop lateness under 5 ms, no lost
+chunk, and every stream watched.
+
+A real server (`uvicorn backend.app:create_app`, embedded SQLite under a temporary directory, or
+`EXO_BENCH_DATABASE_URL`) is started; at each level N (2, 4, 6, ...) N sessions are created and started through
+the API - cycling motor5 active with the "moderate" virtual patient, pam3 passive PID on the decaying sine and
+motor3 resistance - each with one WebSocket watcher that reads every frame and sends a heartbeat a second. After
+`RUN_S` seconds they are stopped and checked:
+- lateness: every session's own loop histogram (deadline -> start of the step, 0.01 ms bins, from its final
+  `runtime.stats` event); the level passes when the worst session's p99 is under 5 ms;
+- no lost chunk: per session, chunk seq 0..k-1 without a gap, and the samples on record equal the steps the loop
+  ran (`runtime.stats`), to the sample;
+- the stream: frames received per watcher per second (the loop sends 50 Hz; a watcher starved of CPU loses
+  frames by design, so this is a goal, reported beside, not a pass condition);
+- memory: per session process RSS (shared pages included), PSS (shared pages split between the processes that
+  share them) and USS (its own pages), MB, from /proc while it runs.
+Levels go up until one fails (or MAX_SESSIONS). Prints a table per level; results in
+benchmarks/results/live_sessions.{json,md}.
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import resource
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+NAME = "live_sessions"
+RUN_S = 8.0
+LEVELS = (2, 4, 6, 8, 10, 12, 14, 16, 20)
+MAX_SESSIONS = 20
+P99_TARGET_MS = 5.0
+TARGET_SESSIONS = 10
+RSS_TARGET_MB = 150.0
+STREAM_HZ_WANTED = 45.0       # median frames per second per watcher (the loop sends 50; a slow watcher loses some)
+SECRET = "exorehab-benchmark-secret-key-0123456789abcdef"
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).resolve().parent / "results"
+
+CONFIGS = (
+    {"device": "motor5", "mode": "active", "trajectory": {"kind": "line"}, "virtual_patient": {"profile": "moderate"}},
+    {"device": "pam3", "mode": "passive", "controller": "pid", "trajectory": {"kind": "decaying_sine"}},
+    {"device": "motor3", "mode": "resistance", "trajectory": {"kind": "line"}, "params": {"resistance_n": 3.0},
+     "virtual_patient": {"profile": "moderate"}},
+)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start_server(db_url: str, port: int, log_path: Path) -> subprocess.Popen:
+    import httpx
+
+    env = {**os.environ, "EXO_DATABASE_URL": db_url, "EXO_SECRET_KEY": SECRET, "EXO_ENVIRONMENT": "test",
+           "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env.pop("EXO_RUNTIME_FACTORIES", None)
+    env["EXO_MAX_LIVE_SESSIONS"] = str(MAX_SESSIONS + 1)
+    proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "--factory", "backend.app:create_app", "--host",
+                             "127.0.0.1", "--port", str(port), "--log-level", "warning"], cwd=str(ROOT), env=env,
+                            stdout=open(log_path, "ab"), stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited: {log_path.read_text()[-2000:]}")
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1).status_code == 200:
+                return proc
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.3)
+    raise RuntimeError("server did not start")
+
+
+def _prepare_db(db_url: str):
+    from backend.config import Settings
+    from backend.db import make_engine, make_sessionmaker, upgrade
+    from backend.models import User
+    from backend.security import create_access_token, hash_password
+
+    upgrade(db_url)
+    engine = make_engine(db_url)
+    with make_sessionmaker(engine)() as db:
+        user = User(username="bench_therapist", role="therapist", password_hash=hash_password("bench-password-1"))
+        db.add(user)
+        db.commit()
+        db.refresh(user)
+    settings = Settings(environment="test", database_url=db_url, secret_key=SECRET, _env_file=None)
+    return engine, create_access_token(user, settings)
+
+
+async def _watch(ws_url: str, stop: asyncio.Event, out: dict) -> None:
+    from websockets.asyncio.client import connect
+
+    frames = 0
+    t_first = t_last = None
+    async with connect(ws_url, max_size=2**22) as ws:
+        async def beat():
+            while not stop.is_set():
+                await ws.send(json.dumps({"type": "heartbeat"}))
+                await asyncio.sleep(1.0)
+        hb = asyncio.create_task(beat())
+        try:
+            while not stop.is_set():
+                try:
+                    msg = await asyncio.wait_for(ws.recv(), 0.5)
+                except asyncio.TimeoutError:
+                    continue
+                if msg.startswith('{"type":"frame"'):
+                    frames += 1
+                    now = time.monotonic()
+                    t_first = t_first or now
+                    t_last = now
+        finally:
+            hb.cancel()
+    out["frames"] = frames
+    out["frame_hz"] = (frames - 1) / (t_last - t_first) if frames > 1 and t_last > t_first else 0.0
+
+
+async def _level(base: str, token: str, patient_id: int, n: int) -> dict:
+    import httpx
+
+    h = {"Authorization": f"Bearer {token}"}
+    # keep-alive shorter than the server's (uvicorn closes idle connections after 5 s)
+    async with httpx.AsyncClient(base_url=base, headers=h, timeout=120,
+                                 limits=httpx.Limits(keepalive_expiry=1.0)) as c:
+        sids = []
+        for k in range(n):
+            body = {**CONFIGS[k % len(CONFIGS)], "patient_id": patient_id, "seed": k}
+            r = await c.post("/sessions", json=body)
+            r.raise_for_status()
+            sids.append(r.json()["id"])
+        t0 = time.monotonic()
+        starts = await asyncio.gather(*(c.post(f"/sessions/{sid}/start") for sid in sids))
+        start_s = time.monotonic() - t0
+        for r in starts:
+            r.raise_for_status()
+        stop = asyncio.Event()
+        watch = [{} for _ in sids]
+        ws_base = base.replace("http://", "ws://")
+        tasks = [asyncio.create_task(_watch(f"{ws_base}/sessions/{sid}/stream?token={token}", stop, w))
+                 for sid, w in zip(sids, watch)]
+        await asyncio.sleep(RUN_S * 0.75)
+        live = await asyncio.gather(*(c.get(f"/sessions/{sid}") for sid in sids))
+        mem = [(r.json().get("live") or {}).get("stats") or {} for r in live]
+        await asyncio.sleep(RUN_S * 0.25)
+        stop.set()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        await asyncio.gather(*(c.post(f"/sessions/{sid}/stop") for sid in sids))
+        # wait until every session has written its final stats
+        finals = {}
+        deadline = time.monotonic() + 60
+        while len(finals) < n and time.monotonic() < deadline:
+            for sid in sids:
+                if sid in finals:
+                    continue
+                ev = (await c.get(f"/sessions/{sid}/events", params={"kind": "runtime.stats"})).json()["items"]
+                row = (await c.get(f"/sessions/{sid}")).json()
+                if ev and row["state"] in ("stopped", "faulted", "estopped", "interrupted") and \
+                        row["steps_run"] == ev[-1]["data"]["steps"]:
+                    finals[sid] = (ev[-1]["data"], row)
+            await asyncio.sleep(0.3)
+    return {"sids": sids, "start_s": start_s, "watch": watch, "mem": mem, "finals": finals}
+
+
+def _check_chunks(engine, sid: int, steps: int) -> tuple[bool, int, int]:
+    from sqlalchemy import text
+
+    with engine.connect() as conn:
+        rows = conn.execute(text("SELECT seq, n_samples FROM session_sample_chunk WHERE session_id = :s ORDER BY seq"),
+                            {"s": sid}).all()
+    seqs = [r[0] for r in rows]
+    total = sum(r[1] for r in rows)
+    contiguous = seqs == list(range(len(seqs)))
+    return contiguous and total == steps and all(r[1] <= 1000 for r in rows), len(rows), total
+
+
+def run() -> dict:
+    from backend.runtime.pacing import LatenessStats
+
+    t_bench = time.perf_counter()
+    tmp = Path(tempfile.mkdtemp(prefix="exo_live_bench_"))
+    db_url = os.environ.get("EXO_BENCH_DATABASE_URL") or f"sqlite:///{tmp / 'exo.db'}"
+    engine, token = _prepare_db(db_url)
+    port = _free_port()
+    server = _start_server(db_url, port, tmp / "server.log")
+    base = f"http://127.0.0.1:{port}/api/v1"
+    levels = []
+    try:
+        import httpx
+
+        with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=60) as c:
+            patient_id = c.post("/patients", json={"name": "Bench Patient", "record_number": "BENCH-1",
+                                                   "body_mass_kg": 72, "upper_arm_length_mm": 310,
+                                                   "forearm_length_mm": 255}).json()["id"]
+        # warm: one short session so the fork server has compiled everything before the first level
+        asyncio.run(_level(base, token, patient_id, 1))
+        for n in LEVELS:
+            if n > MAX_SESSIONS:
+                break
+            res = asyncio.run(_level(base, token, patient_id, n))
+            per = []
+            total = LatenessStats()
+            for sid in res["sids"]:
+                stats, row = res["finals"].get(sid, ({}, {}))
+                hist = LatenessStats.from_dict(stats["lateness_hist"]) if stats.get("lateness_hist") else None
+                if hist is not None:
+                    total.merge(hist)
+                ok, n_chunks, n_samples = _check_chunks(engine, sid, stats.get("steps", -1))
+                per.append({"sid": sid, "state": row.get("state"), "steps": stats.get("steps"),
+                            "samples": n_samples, "chunks": n_chunks, "chunks_ok": ok,
+                            "p99_ms": hist.percentile(99) if hist else None,
+                            "overruns": stats.get("overruns"), "busy_fraction": stats.get("busy_fraction"),
+                            "frames_dropped_at_source": stats.get("frames_dropped")})
+            mem = [m for m in res["mem"] if m]
+            watch = res["watch"]
+            p99s = [p["p99_ms"] for p in per if p["p99_ms"] is not None]
+            level = {
+                "sessions": n,
+                "all_final": len(res["finals"]) == n,
+                "worst_p99_ms": max(p99s) if p99s else None,
+                "lateness": total.summary(),
+                "chunks_ok": all(p["chunks_ok"] for p in per) and len(res["finals"]) == n,
+                "faulted": [p["sid"] for p in per if p["state"] not in ("stopped",)],
+                "frame_hz_min": min((w.get("frame_hz", 0.0) for w in watch), default=0.0),
+                "frame_hz_median": statistics.median([w.get("frame_hz", 0.0) for w in watch]),
+                "rss_mb_median": statistics.median([m["rss_mb"] for m in mem]) if mem else None,
+                "pss_mb_median": statistics.median([m["pss_mb"] for m in mem]) if mem else None,
+                "uss_mb_median": statistics.median([m["uss_mb"] for m in mem]) if mem else None,
+                "rss_mb_max": max((m["rss_mb"] for m in mem), default=None),
+                "busy_fraction_median": statistics.median([p["busy_fraction"] or 0 for p in per]),
+                "start_all_s": round(res["start_s"], 2),
+                "per_session": per,
+            }
+            level["stream_ok"] = level["frame_hz_median"] >= STREAM_HZ_WANTED
+            level["pass"] = bool(level["all_final"] and level["worst_p99_ms"] is not None
+                                 and level["worst_p99_ms"] < P99_TARGET_MS and level["chunks_ok"]
+                                 and not level["faulted"])
+            levels.append(level)
+            _print_level(level)
+            if not level["pass"]:
+                break
+    finally:
+        server.send_signal(signal.SIGTERM)
+        try:
+            server.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+        engine.dispose()
+    passed = [lv["sessions"] for lv in levels if lv["pass"]]
+    best = max(passed) if passed else 0
+    best_level = next((lv for lv in levels if lv["sessions"] == best), None)
+    result = {
+        "name": NAME,
+        "max_sessions_passing": best,
+        "levels": [{k: v for k, v in lv.items() if k != "per_session"} for lv in levels],
+        "per_session_last_level": levels[-1]["per_session"] if levels else [],
+        "checks": {
+            f"{TARGET_SESSIONS} or more sessions at once with p99 lateness < {P99_TARGET_MS} ms and no lost chunk, "
+            "every stream watched": best >= TARGET_SESSIONS,
+        },
+        "goals": {
+            f"median stream rate >= {STREAM_HZ_WANTED:.0f} Hz per watcher at the best level":
+                bool(best_level and best_level["stream_ok"]),
+            f"per-session PSS under {RSS_TARGET_MB:.0f} MB at the best level":
+                bool(best_level and best_level["pss_mb_median"] and best_level["pss_mb_median"] < RSS_TARGET_MB),
+            f"per-session RSS under {RSS_TARGET_MB:.0f} MB at the best level":
+                bool(best_level and best_level["rss_mb_max"] and best_level["rss_mb_max"] < RSS_TARGET_MB),
+        },
+        "cpu_count": os.cpu_count(),
+        "load_average_at_end": os.getloadavg(),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "bench_wall_s": round(time.perf_counter() - t_bench, 1),
+    }
+    result["all_checks_pass"] = all(result["checks"].values())
+    _write(result)
+    return result
+
+
+def _print_level(lv: dict) -> None:
+    la = lv["lateness"]
+    print(f"| {lv['sessions']:3d} | {la['p50_ms']:.3f} | {la['p90_ms']:.3f} | {la['p99_ms']:.3f} | "
+          f"{lv['worst_p99_ms']:.3f} | {la['max_ms']:.1f} | {'yes' if lv['chunks_ok'] else 'NO'} | "
+          f"{lv['frame_hz_median']:.1f} | {lv['rss_mb_median']} | {lv['pss_mb_median']} | {lv['uss_mb_median']} | "
+          f"{lv['busy_fraction_median']:.2f} | {'pass' if lv['pass'] else 'FAIL'} |", flush=True)
+
+
+HEADER = ("| sessions | p50 ms | p90 ms | p99 ms (all) | worst p99 ms | max ms | chunks ok | median stream Hz | "
+          "RSS MB | PSS MB | USS MB | loop busy | result |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+
+def _write(result: dict) -> None:
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "live_sessions.json").write_text(json.dumps(result, indent=2, default=float))
+    lines = [f"# Live sessions at once ({result['cpu_count']} cores)", "",
+             f"Most sessions passing: **{result['max_sessions_passing']}** (target {TARGET_SESSIONS}; "
+             f"p99 lateness < {P99_TARGET_MS} ms in every session, no lost chunk, every stream watched).", "",
+             HEADER]
+    for lv in result["levels"]:
+        la = lv["lateness"]
+        lines.append(f"| {lv['sessions']} | {la['p50_ms']} | {la['p90_ms']} | {la['p99_ms']} | {lv['worst_p99_ms']} | "
+                     f"{la['max_ms']} | {'yes' if lv['chunks_ok'] else 'no'} | {lv['frame_hz_median']:.1f} | "
+                     f"{lv['rss_mb_median']} | {lv['pss_mb_median']} | {lv['uss_mb_median']} | "
+                     f"{lv['busy_fraction_median']} | {'pass' if lv['pass'] else 'fail'} |")
+    lines += ["", "RSS counts the pages a session shares with its siblings (forked from one warmed server); PSS "
+              "splits them between the sharers, USS is what the session alone holds. Load average at the end: "
+              f"{[round(x, 2) for x in result['load_average_at_end']]}."]
+    (RESULTS / "live_sessions.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    print(HEADER)
+    out = run()
+    print(json.dumps({k: v for k, v in out.items() if k != "per_session_last_level"}, indent=2, default=float))
