@@ -322,7 +322,8 @@ def build_mjcf(sizing: Any = None, *, dof: int = 5, payload_kg: float = 0.0, arm
 
   <default>
     <default class="{name}">
-      <joint type="hinge" limited="true" damping="0.05" solreflimit="0.004 1" solimplimit="0.95 0.99 0.001"/>
+      <joint type="hinge" limited="true" damping="0.05" solreflimit="0.004 1" solimplimit="0.95 0.99 0.001"
+        solreffriction="0.002 1" solimpfriction="0.99 0.999 0.001"/>
       <default class="arm">
         <joint armature="{ARMATURE_KG_M2[0]:g}"/>
       </default>
@@ -466,7 +467,10 @@ def build_motor(sizing: Any, overrides: dict | None = None, *, dof: int = 5):
     act = MotorActuation(tuple(joints), friction_scale=float(ov.get("friction_scale", 1.0)),
                          coulomb_by_model=True)
     # the Coulomb part f_c as MuJoCo dry friction (frictionloss, solved implicitly): a loaded joint can stick,
-    # which an explicit, regularised sgn cannot do (it creeps at v_eps atanh(load / f_s))
+    # which an explicit, regularised sgn cannot do (it creeps at v_eps atanh(load / f_s)). The friction
+    # constraint is made stiff in the MJCF (solreffriction 2 ms, the shortest MuJoCo allows at a 1 ms step,
+    # impedance 0.99-0.999): with the default soft one (20 ms, 0.9-0.95) it acts below f_c as a damper of
+    # about 60 N m s/rad, so a held arm sagged at millimetres per second under a load the friction should hold
     model.dof_frictionloss[:dof] = act.coulomb()
     rng = np.radians(np.asarray(RANGE_DEG_5[:dof], float))
     desc = PlantDescription(

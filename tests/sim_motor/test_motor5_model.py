@@ -98,3 +98,23 @@ def test_safe_command_brakes_the_arm():
     # gravity pulls the arm down against the brake: it creeps slowly rather than falling freely
     assert np.all(np.abs(obs.qdot) < 1.0)
     assert np.all(np.abs(plant.actuation.state()) <= plant.describe().u_max)
+
+
+@pytest.mark.parametrize("device", ["motor5", "motor3"])
+def test_a_load_below_coulomb_friction_sticks(device):
+    """Dry friction holds a joint loaded below f_c: with MuJoCo's default soft friction constraint
+    (solreffriction 0.02 s) a 0.3 N m load on the elbow (f_c 0.4 N m) crept at 5 mrad/s, so an arm the
+    velocity loop held "still" sagged by millimetres per second. Above f_c it slides."""
+    plant = make_plant(device, seed=0, plant_overrides={"tau_h_noise_n": 0.0})
+    fc = plant.actuation.coulomb()
+    speed = {}
+    for frac in (0.75, 1.25):
+        plant.reset(np.radians([20, 15, 70, 0, 0][: plant.describe().dof]))
+        for _ in range(1000):
+            u = plant.data.qfrc_bias.copy()          # gravity held exactly
+            u[2] += frac * fc[2]
+            plant.write(u)
+            plant.step()
+        speed[frac] = abs(plant.read().qdot[2])
+    assert speed[0.75] < 2e-4                       # rad/s: sticks (about 0.05 mm/s at the hand)
+    assert speed[1.25] > 5e-3                       # and breaks away above f_c

@@ -15,7 +15,8 @@
 
   <default>
     <default class="motor3">
-      <joint type="hinge" limited="true" damping="0.05" solreflimit="0.004 1" solimplimit="0.95 0.99 0.001"/>
+      <joint type="hinge" limited="true" damping="0.05" solreflimit="0.004 1" solimplimit="0.95 0.99 0.001"
+        solreffriction="0.002 1" solimpfriction="0.99 0.999 0.001"/>
       <default class="arm">
         <joint armature="0.05"/>
       </default>
