@@ -152,6 +152,8 @@ def _factories(app) -> dict | None:
     f = getattr(app.state, "session_factories", None)
     if f is None and os.environ.get(FACTORIES_ENV):
         f = json.loads(os.environ[FACTORIES_ENV])
+    if f is None and getattr(app.state.settings, "plant", "sim") == "bridge":   # exo serve --plant bridge
+        f = {"make_plant": "backend.bridge.factory:make_plant"}
     return f
 
 

@@ -15,18 +15,20 @@ State changes are events (dicts) given to `emit`; the command line prints them a
 
 Safe state (entered on DISARM, watchdog, ESTOP or a fault; left only by an explicit ARM):
 - PAM devices (valve voltage): `PamLowering`. The valve voltages start from the voltage that holds
-  the present pressure and ramp down at no more than `PAM_RAMP_V_PER_S`, governed by the joint
-  speeds: a joint lowering faster than `PAM_GOVERNOR_SPEED_RAD_S` slows its ramp and, above twice
-  that, raises its valve again. The command goes through the plant's valve model like any other,
-  so the arm lowers under gravity no faster than `SAFE_LOWERING_SPEED_RAD_S` (the bound the
-  descriptor announces and the tests verify), and comes to rest at its lower stops, vented.
+  the present pressure; the shoulder joints lower first while the elbow holds its pressure, then the
+  elbow; a lowering joint's voltage ramps down at no more than `PAM_RAMP_V_PER_S`, slowed by its
+  lowering speed and stopped at `PAM_GOVERNOR_SPEED_RAD_S`; a joint resting at its lower stop vents.
+  The command goes through the plant's valve model like any other, so the arm lowers under gravity
+  no faster than `SAFE_LOWERING_SPEED_RAD_S` (the bound the descriptor announces and the tests
+  verify; docs/bridge-protocol.md section 5 has the measured figures) and comes to rest vented at
+  its lower stops.
 - Motor devices (joint torque): `MotorDamping`, zero torque plus a pure damping torque -b qdot
   (it only takes energy out); b is computed per joint from the actuator limit and, when the plant
   exposes its MuJoCo model, from the gravity load and the joint inertia (stable at the control
   period), so the arm sinks under gravity slower than `SAFE_LOWERING_SPEED_RAD_S`.
 
-Must not import the web application (`backend.app`, `backend.api`) or the database. Imports MuJoCo
-only through `sim.devices` (the plant).
+Must not import the web application (`backend.app`, `backend.api`) or the database. MuJoCo is
+imported only lazily, to read the gravity and inertia of a plant's own model.
 """
 from __future__ import annotations
 

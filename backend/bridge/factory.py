@@ -55,7 +55,7 @@ def make_plant(device: str, *, sizing=None, seed: int = 0, patient=None,
     """`sim.devices.make_plant`'s signature over the bridge. The address comes from EXO_BRIDGE_ADDR;
     EXO_BRIDGE_OPTIONS may hold a JSON object of `BridgePlant` options (e.g. `{"link_timeout_s": 0.1}`
     for a slower network)."""
-    address = os.environ.get(ADDRESS_ENV)
+    address = os.environ.get(ADDRESS_ENV) or _settings_address()
     if not address:
         raise ValueError(f"{ADDRESS_ENV} is not set: the bridge address (HOST:PORT) of the device")
     raw = os.environ.get(OPTIONS_ENV, "").strip()
@@ -67,3 +67,12 @@ def make_plant(device: str, *, sizing=None, seed: int = 0, patient=None,
         raise ValueError(f"{OPTIONS_ENV} must be a JSON object with keys among {sorted(OPTION_NAMES)}, got {raw!r}")
     return make_bridge_plant(address, device, sizing=sizing, seed=seed, patient=patient,
                              plant_overrides=plant_overrides, **options)
+
+
+def _settings_address() -> str | None:
+    """The service settings' bridge address (EXO_BRIDGE_ADDR in a .env file, say), if any."""
+    try:
+        from backend.config import get_settings
+        return get_settings().bridge_addr
+    except Exception:  # noqa: BLE001 - settings that do not load leave the address unset
+        return None

@@ -1,0 +1,178 @@
+"""Hardware-bridge loop over loopback: control period jitter and command-to-state round trip at 1 kHz.
+
+The device side is `exo device-emulator --device pam3` in its own process (the MuJoCo plant at 1 kHz
+behind the protocol); this process runs the server side, a `BridgePlant` in the loop a session uses
+(read -> a proportional law toward a slow sine -> write -> step) for `DURATION_S` seconds. Measured:
+- control period: time between consecutive returns of `step()` (the device clocks the loop), its
+  error |period - 1 ms| at p50/p99/max;
+- command-to-state round trip: COMMAND sent -> arrival of the first STATE whose `last_command_seq`
+  covers it (`BridgePlant.rtt_s`), p50/p99/max. The device applies a COMMAND at its next period, so
+  this is one period minus the server's reaction time plus the link latency;
+- the link counters (late, lost, skipped STATEs, drops) and the emulator's overruns;
+- peak RSS of both processes.
+Targets (issue 6): p99 round trip < 1 ms, p99 period error < 0.5 ms. On a shared 2-core machine the
+figures carry the other processes' load: the table prints the load average beside them.
+Results: benchmarks/results/bridge_loop.{json,md}.
+"""
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "bridge_loop"
+DURATION_S = 30.0
+DEVICE = "pam3"
+RTT_TARGET_S = 0.001
+PERIOD_ERR_TARGET_S = 0.0005
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def _start_emulator() -> tuple[subprocess.Popen, tuple[str, int], list]:
+    proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "device-emulator", "--device", DEVICE,
+                             "--listen", "127.0.0.1:0"], cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    events: list[dict] = []
+    first = threading.Event()
+
+    def read() -> None:
+        for line in proc.stdout:
+            try:
+                events.append(json.loads(line))
+            except ValueError:
+                continue
+            first.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    if not first.wait(60.0):
+        proc.kill()
+        raise RuntimeError("the device emulator did not start")
+    host, port = events[0]["address"].rsplit(":", 1)
+    return proc, (host, int(port)), events
+
+
+def _vm_hwm_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _pct(x: np.ndarray, p) -> list[float]:
+    return [float(v) for v in np.percentile(x, p)] if len(x) else [float("nan")] * len(p)
+
+
+def run() -> dict:
+    from backend.bridge.plant import BridgeLinkError, BridgePlant
+
+    t_bench = time.perf_counter()
+    proc, address, events = _start_emulator()
+    fault = None
+    try:
+        plant = BridgePlant(address, expected_device=DEVICE)
+        desc = plant.describe()
+        lo, hi = np.asarray(desc.u_min), np.asarray(desc.u_max)
+        plant.reset()
+        n = int(DURATION_S / desc.control_period_s)
+        stamps = np.zeros(n)
+        t0 = time.perf_counter()
+        k = 0
+        try:
+            for k in range(n):
+                obs = plant.read()
+                q_ref = desc.q_min + (0.3 + 0.1 * np.sin(2 * np.pi * 0.2 * obs.t_s)) * (desc.q_max - desc.q_min)
+                u = np.clip(3.0 + 20.0 * (q_ref - obs.q), lo, hi)
+                plant.write(u)
+                plant.step()
+                stamps[k] = time.perf_counter()
+            k = n
+        except BridgeLinkError as exc:
+            fault = str(exc)
+        wall = time.perf_counter() - t0
+        counters = plant.counters()
+        rtt = np.fromiter(plant.rtt_s, float)
+        emu_rss = _vm_hwm_mb(proc.pid)
+        plant.close()
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    time.sleep(0.1)
+    stopped = next((e for e in reversed(events) if e.get("event") == "stopped"), {})
+    emu = stopped.get("counters", {})
+    periods = np.diff(stamps[:k])
+    err = np.abs(periods - desc.control_period_s)
+    p_err = _pct(err, [50, 99])
+    p_per = _pct(periods, [50, 99])
+    p_rtt = _pct(rtt, [50, 99])
+    load = os.getloadavg()
+    result = {
+        "name": NAME, "device": DEVICE, "duration_s": DURATION_S, "steps": int(k), "wall_s": wall,
+        "rate_hz": (k - 1) / (stamps[k - 1] - stamps[0]) if k > 1 else 0.0,
+        "period_p50_ms": p_per[0] * 1e3, "period_p99_ms": p_per[1] * 1e3,
+        "period_max_ms": float(periods.max() * 1e3) if len(periods) else float("nan"),
+        "period_error_p50_ms": p_err[0] * 1e3, "period_error_p99_ms": p_err[1] * 1e3,
+        "rtt_p50_ms": p_rtt[0] * 1e3, "rtt_p99_ms": p_rtt[1] * 1e3,
+        "rtt_max_ms": float(rtt.max() * 1e3) if len(rtt) else float("nan"), "rtt_samples": int(len(rtt)),
+        "states_late": counters["states_late"], "states_lost": counters["states_lost"],
+        "states_skipped": counters["states_skipped"], "dropped": counters["dropped"],
+        "emulator_overruns": emu.get("overruns"), "emulator_ticks": emu.get("ticks"),
+        "fault": fault, "load_avg_1m": load[0], "cpus": os.cpu_count(),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "emulator_peak_rss_mb": emu_rss,
+    }
+    result["checks"] = {"30 s at 1 kHz without a link fault": fault is None and k == n,
+                        "no STATE lost on loopback": counters["states_lost"] == 0,
+                        "nothing dropped by the decoder": counters["dropped"] == 0}
+    result["goals"] = {"p99 command-to-state round trip < 1 ms": p_rtt[1] < RTT_TARGET_S,
+                       "p99 control period error < 0.5 ms": p_err[1] < PERIOD_ERR_TARGET_S}
+    result["all_checks_pass"] = all(result["checks"].values())
+    result["bench_wall_s"] = time.perf_counter() - t_bench
+    table = _table(result)
+    print(table)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "bridge_loop.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
+    (RESULTS / "bridge_loop.md").write_text(table + "\n")
+    return result
+
+
+def _table(r: dict) -> str:
+    f = lambda v: "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.3f}"  # noqa: E731
+    rows = [
+        ("control period p50 / p99 / max (ms)", f"{f(r['period_p50_ms'])} / {f(r['period_p99_ms'])} / "
+                                                f"{f(r['period_max_ms'])}", "1.000"),
+        ("period error p50 / p99 (ms)", f"{f(r['period_error_p50_ms'])} / {f(r['period_error_p99_ms'])}",
+         "p99 < 0.5"),
+        ("command-to-state round trip p50 / p99 / max (ms)",
+         f"{f(r['rtt_p50_ms'])} / {f(r['rtt_p99_ms'])} / {f(r['rtt_max_ms'])}", "p99 < 1"),
+        ("loop rate (Hz)", f"{r['rate_hz']:.1f}", "1000"),
+        ("STATEs late / lost / skipped", f"{r['states_late']} / {r['states_lost']} / {r['states_skipped']}", ""),
+        ("emulator overruns (stalls > 20 ms)", str(r["emulator_overruns"]), "0"),
+        ("peak RSS server / emulator (MB)", f"{r['peak_rss_mb']:.0f} / {f(r['emulator_peak_rss_mb'])}", ""),
+        ("load average (1 min) on cores", f"{r['load_avg_1m']:.2f} on {r['cpus']}", ""),
+    ]
+    out = [f"### Bridge loop over loopback: {r['device']}, {r['duration_s']:.0f} s at 1 kHz, {r['steps']} steps",
+           "", "| figure | measured | target |", "|---|---|---|"]
+    out += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    if r["fault"]:
+        out += ["", f"Link fault: {r['fault']}"]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    run()
