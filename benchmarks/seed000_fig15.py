@@ -7,8 +7,10 @@ magnitude; this is a light tap that moves the elbow by a few degrees, as in the 
 toward the body) and forward (+x).
 
 Per joint and controller, against the same run without the push (so tracking lag and ripple cancel):
-swing = max |q_push - q_free| after the push; settle = time from the push until |q_push - q_free| stays
-within 0.5 deg. Seed: PID about 1.5 s and 3 deg on the elbow, visible swing on the shoulder; DIM+AP about
+swing = max |q_push - q_free| in the 7 s after the push; settle = time from the push until
+|q_push - q_free| stays within 0.5 deg. A fifth case pushes down at the triangle's peak (30 s): DIM+AP
+learns the push into its weights along the operator vector u_r, and a rising reference then amplifies that
+change (u = w^T u_r grows with theta_d) while a falling one shrinks it, so the phase of the push matters. Seed: PID about 1.5 s and 3 deg on the elbow, visible swing on the shoulder; DIM+AP about
 1.2 s and 1.4 deg, no visible swing on the shoulder. Must hold: DIM+AP settles faster and swings less on the
 elbow (down push). Results: benchmarks/results/seed000_fig15.{json,md}, seed000_fig15_push.png.
 """
@@ -23,27 +25,33 @@ from benchmarks.seed000_common import JOINT_LABELS, RESULTS, mpl, passive_run, p
 
 NAME = "seed000_fig15"
 TRAJECTORY = {"kind": "triangle", "frequency_hz": 0.05, "amplitude_deg": 15.0, "offset_deg": 16.0}
-DURATION_S = 32.0
+DURATION_S = 37.0
 PUSH_T_S = 25.0
 PUSH_S = 0.1
 PUSH_N = 5.0
+WINDOW_S = 7.0                     # the response is judged over this long after the push
 DIRECTIONS = {"down": (0.0, 0.0, -1.0), "up": (0.0, 0.0, 1.0), "backward": (-1.0, 0.0, 0.0),
               "forward": (1.0, 0.0, 0.0)}
+# (label, push time, direction): the first is the primary case of the checks. The triangle rises from its
+# bottom at 20 s to its peak at 30 s; "at the peak" shows how the outcome depends on the phase of the push.
+PUSHES = [("down", PUSH_T_S, "down"), ("up", PUSH_T_S, "up"), ("backward", PUSH_T_S, "backward"),
+          ("forward", PUSH_T_S, "forward"), ("down, at the peak (30 s)", 30.0, "down")]
 BAND_DEG = 0.5
 SEED = {"pid": {"settle_s": 1.5, "elbow_swing_deg": 3.0}, "dim_ap": {"settle_s": 1.2, "elbow_swing_deg": 1.4}}
 
 
-def _response(free, pushed) -> dict:
+def _response(free, pushed, t_push: float = PUSH_T_S) -> dict:
     d = np.degrees(pushed.samples["q"] - free.samples["q"])
     t = free.samples["t_s"]
-    k0 = int(np.searchsorted(t, PUSH_T_S))
-    after = np.abs(d[k0:])
+    k0 = int(np.searchsorted(t, t_push))
+    k1 = int(np.searchsorted(t, t_push + WINDOW_S))
+    after = np.abs(d[k0:k1])
     swing = after.max(axis=0)
     settle = []
     for j in range(d.shape[1]):
         out = np.nonzero(after[:, j] > BAND_DEG)[0]
         settle.append(float((out[-1] + 1) * (t[1] - t[0])) if len(out) else 0.0)
-    horizon = float(t[-1] - PUSH_T_S)
+    horizon = float(t[min(k1, len(t) - 1)] - t_push)
     return {"swing_deg": swing.tolist(), "settle_s": settle,
             "settled_within_run": [s < horizon - 0.5 for s in settle],
             "t_peak_s": (after.argmax(axis=0) * (t[1] - t[0])).tolist()}
@@ -53,12 +61,12 @@ def run(plots: bool = True, write: bool = True) -> dict:
     t0 = time.perf_counter()
     free = {c: passive_run(c, TRAJECTORY, DURATION_S) for c in ("pid", "dim_ap")}
     res, pushed_runs = {}, {}
-    for name, direction in DIRECTIONS.items():
-        f = [PUSH_N * v for v in direction]
+    for name, t_push, direction in PUSHES:
+        f = [PUSH_N * v for v in DIRECTIONS[direction]]
         for c in ("pid", "dim_ap"):
             r = passive_run(c, TRAJECTORY, DURATION_S,
-                            disturbances=[{"t_s": PUSH_T_S, "duration_s": PUSH_S, "force_n": f}])
-            res.setdefault(name, {})[c] = _response(free[c], r)
+                            disturbances=[{"t_s": t_push, "duration_s": PUSH_S, "force_n": f}])
+            res.setdefault(name, {})[c] = dict(_response(free[c], r, t_push), t_push_s=t_push)
             if name == "down":
                 pushed_runs[c] = r
     down = res["down"]
@@ -68,7 +76,15 @@ def run(plots: bool = True, write: bool = True) -> dict:
         "elbow (down push): DIM+AP swings less than PID":
             bool(down["dim_ap"]["swing_deg"][2] < down["pid"]["swing_deg"][2]),
     }
-    out = {"name": NAME, "trajectory": TRAJECTORY, "duration_s": DURATION_S,
+    peak = res["down, at the peak (30 s)"]
+    secondary = {
+        "elbow (down push at the peak): DIM+AP settles faster than PID":
+            bool(peak["dim_ap"]["settle_s"][2] < peak["pid"]["settle_s"][2]),
+        "elbow (down push at the peak): DIM+AP swings less than PID":
+            bool(peak["dim_ap"]["swing_deg"][2] < peak["pid"]["swing_deg"][2]),
+    }
+    out = {"name": NAME, "trajectory": TRAJECTORY, "duration_s": DURATION_S, "window_s": WINDOW_S,
+           "secondary": secondary,
            "push": {"t_s": PUSH_T_S, "duration_s": PUSH_S, "force_n": PUSH_N, "band_deg": BAND_DEG},
            "seed": SEED, "results": res, "checks": checks, "all_checks_pass": all(checks.values()),
            "peak_rss_mb": peak_rss_mb(), "bench_wall_s": time.perf_counter() - t0}
@@ -98,6 +114,7 @@ def _table(out: dict) -> str:
                          + " / ".join(f"{v:.2f}" for v in r["settle_s"]) + " |")
     lines += ["", "| check | holds |", "|---|---|"]
     lines += [f"| {k} | {'yes' if v else 'NO'} |" for k, v in out["checks"].items()]
+    lines += [f"| (secondary) {k} | {'yes' if v else 'no'} |" for k, v in out["secondary"].items()]
     return "\n".join(lines)
 
 
@@ -117,6 +134,7 @@ def _plots(free: dict, pushed: dict) -> list[str]:
         ax.legend(loc="upper left", fontsize=8)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(f"pam3: triangle tracking, {PUSH_N:g} N push down at the hand at {PUSH_T_S:g} s (seed 000 Fig. 15)")
+    axes[-1].set_xlim(15.0, 32.0)
     fig.tight_layout()
     f = RESULTS / "seed000_fig15_push.png"
     fig.savefig(f, dpi=80)

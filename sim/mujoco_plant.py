@@ -17,8 +17,13 @@ force sensors measure it (eq. 30: tau_h_i = F_P_i * L_i): the true patient + han
 sensor's Gaussian force noise `tau_h_noise_n` (N) times its lever `sensor_lever_m` (m), seeded. `reset()`
 re-seeds it, so a reset plant replays the same run for the same commands.
 
-Divergence (non-finite state, |qacc| above `qacc_max`) or any increase of MuJoCo's warning counters raises
-`PlantError`; the plant then refuses to step until `reset()`.
+Divergence (non-finite state, |qacc| above `qacc_max`, |qvel| above `qvel_max`) or any increase of MuJoCo's
+warning counters raises `PlantError`; the plant then refuses to step until `reset()`.
+
+Beyond the protocol (simulation only): `set_patient(p)`, `set_hand_force(f (3,) N)` (through the cuffs:
+measured in tau_h), `set_joint_torque(tau (dof,) N m)` (a bump on the frame: not measured), `jacobian()`
+(3, dof), `actuator_torque()` and `true_tau_h()` of the last step, `actuation` (the hook), `model`/`data`
+(for viewers: read, do not write), `time_s`.
 
 Speed: views into MjData are taken once; the per-step checks and saturation run in compiled kernels; the
 Jacobian is computed only when a patient or a hand force needs it. Must not import `backend`.
