@@ -15,6 +15,13 @@ damping. Since J J^T / ||J||_F^2 has eigenvalues in [0, 1], the end point moves 
 The output is limited to +-qdot_max per joint (the device's rated speed), and ||J||_F^2 is floored at
 `jnorm2_min` m^2 (a singular, folded arm does not make the command blow up).
 
+Sensor noise floor (our addition; `tau_deadband_nm` = 0 is eq. 29 exactly): with K1 = 0 the law integrates
+whatever tau_h carries, so force-sensor noise alone makes the arm wander (a random walk of millimetres per
+second) after the patient lets go, where the seed's arm "simply stops" (its tau_h is exactly zero). tau_h is
+therefore shrunk radially before eq. 29, tau_h' = tau_h max(0, 1 - d / ||tau_h||), d = `tau_deadband_nm`:
+a torque vector within the noise floor is no intent, a larger one keeps its direction and loses d of its
+norm (continuous in tau_h, so no jump in qdot_d at the threshold).
+
 `step(params, state, tau_h, J, x, x0, dt) -> (state, qdot_d, telemetry)`: no allocation; `qdot_d` is the
 state's buffer. Pure numpy (optionally compiled): no mujoco, no I/O, no clock.
 """
@@ -41,13 +48,15 @@ def _num(name, v, lo, hi, lo_open=False):
 @dataclass(frozen=True)
 class AdmittanceParams:
     """K1 [0, 1e5] N/m (seed 0, 200, 800); K2 (0, 1e4] N s/m (seed 2); F_g (3,) N, each in [-100, 100]
-    (seed F_gy = F_g[2] in {-2, 0, 2}); qdot_max (n,) or scalar rad/s in (0, 50]; jnorm2_min (0, 1] m^2."""
+    (seed F_gy = F_g[2] in {-2, 0, 2}); qdot_max (n,) or scalar rad/s in (0, 50]; jnorm2_min (0, 1] m^2;
+    tau_deadband_nm [0, 5] N m: noise floor of ||tau_h|| (0: the seed's law)."""
 
     K1: float = 800.0
     K2: float = 2.0
     F_g: tuple = (0.0, 0.0, 0.0)
     qdot_max: float | tuple = 2.5
     jnorm2_min: float = 1e-3
+    tau_deadband_nm: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "K1", _num("K1", self.K1, 0.0, 1e5))
@@ -61,6 +70,7 @@ class AdmittanceParams:
             raise ValueError(f"qdot_max = {self.qdot_max!r} must be in (0, 50] rad/s")
         object.__setattr__(self, "qdot_max", tuple(float(v) for v in qm) if qm.size > 1 else float(qm[0]))
         object.__setattr__(self, "jnorm2_min", _num("jnorm2_min", self.jnorm2_min, 0.0, 1.0, lo_open=True))
+        object.__setattr__(self, "tau_deadband_nm", _num("tau_deadband_nm", self.tau_deadband_nm, 0.0, 5.0))
 
 
 @dataclass
@@ -92,8 +102,18 @@ def apply_params(params: AdmittanceParams, state: AdmittanceState) -> None:
 
 
 @jit
-def _kernel(K1, K2, jn2_min, f_g, qmax, tau_h, J, x, x0, qd, comp, scal):  # pragma: no cover - compiled
+def _kernel(K1, K2, jn2_min, dead, f_g, qmax, tau_h, J, x, x0, qd, comp, scal):  # pragma: no cover - compiled
     n = tau_h.shape[0]
+    # noise floor: radial shrinkage of tau_h by `dead` N m (a lost, non-finite sample counts as zero)
+    tn2 = 0.0
+    for c in range(n):
+        th = tau_h[c]
+        if th == th and not math.isinf(th):
+            tn2 += th * th
+    shrink = 1.0
+    if dead > 0.0:
+        tn = math.sqrt(tn2)
+        shrink = 1.0 - dead / tn if tn > dead else 0.0
     jn2 = 0.0
     for r in range(3):
         for c in range(n):
@@ -109,7 +129,7 @@ def _kernel(K1, K2, jn2_min, f_g, qmax, tau_h, J, x, x0, qd, comp, scal):  # pra
         th = tau_h[c]
         if not (th == th) or math.isinf(th):
             th = 0.0
-        a = th * inv
+        a = th * shrink * inv
         b = (J[0, c] * f_g[0] + J[1, c] * f_g[1] + J[2, c] * f_g[2]) * inv
         k = K1 * (J[0, c] * ex + J[1, c] * ey + J[2, c] * ez) * inv
         comp[0, c] = a
@@ -125,9 +145,10 @@ def _kernel(K1, K2, jn2_min, f_g, qmax, tau_h, J, x, x0, qd, comp, scal):  # pra
 
 def step(params: AdmittanceParams, state: AdmittanceState, tau_h: np.ndarray, J: np.ndarray, x: np.ndarray,
          x0: np.ndarray, dt: float = 0.001):
-    """Eq. 29 (corrected). tau_h (n,) N m, J (3, n), x, x0 (3,) m -> (state, qdot_d (n,) rad/s, telemetry)."""
-    _kernel(params.K1, params.K2, params.jnorm2_min, state.f_g, state.qmax, tau_h, J, x, x0, state.qdot_d,
-            state.components, state.scal)
+    """Eq. 29 (corrected), after the noise floor. tau_h (n,) N m filtered interaction torque, J (3, n) m/rad,
+    x, x0 (3,) m -> (state, qdot_d (n,) rad/s, telemetry)."""
+    _kernel(params.K1, params.K2, params.jnorm2_min, params.tau_deadband_nm, state.f_g, state.qmax, tau_h, J, x,
+            x0, state.qdot_d, state.components, state.scal)
     return state, state.qdot_d, {"qdot_d": state.qdot_d, "qdot_from_tau_h": state.components[0],
                                  "qdot_from_F_g": state.components[1], "qdot_from_K1": state.components[2],
                                  "jnorm2": state.scal[:1], "deviation_m": state.scal[1:]}

@@ -7,8 +7,9 @@
 
 - passive: the robot drives the limb along the reference. `pid` (controllers.pid) on any device (seed 000
   gains on pam3, a torque gain set on motors), `dim_ap` (controllers.dim_ap) on pam3.
-- active: MFA filter of tau_h (seed 001 eq. 33) -> admittance (eq. 29, sign corrected) -> MFASMC velocity
-  loop (eq. 9, 11, 15, 16). X0 is the reference path's point nearest the hand.
+- active: MFA filter of tau_h (seed 001 eq. 33) -> noise floor `tau_deadband_nm` -> admittance (eq. 29,
+  sign corrected) -> MFASMC velocity loop (eq. 9, 11, 15, 16). X0 is the reference path's point nearest the
+  hand.
 - resistance: the active chain with the compensation force turned against the direction of progress:
   F_g' = F_g - resistance_n * t * tanh(v_t / resistance_v0_m_s), t the path tangent at X0, v_t the hand's
   speed along it (20 ms low-pass). Opposing the motion (not the path direction) means a patient who stops
@@ -62,7 +63,14 @@ PAM3_ACTIVE_DEFAULTS = {"Gamma": (0.002, 0.002, 0.002), "phi2_0": (0.02, 0.02, 0
                         "qdot_max": 0.5}
 
 _ACTIVE_KEYS = {"sigma", "K1", "K2", "F_g", "mu", "eta", "lambda", "rho", "q", "epsilon", "Gamma", "phi1_0",
-                "phi2_0", "phi2_min", "delta", "qdot_max", "bumpless_s"}
+                "phi2_0", "phi2_min", "delta", "qdot_max", "tau_deadband_nm", "bumpless_s"}
+
+# Noise floor of ||tau_h|| below which the admittance sees no intent (controllers.admittance): the simulated
+# interaction sensors (seed 001 eq. 30) have 0.3 N of noise on a 0.1 m lever, 0.03 N m per joint, which the
+# sigma = 0.05 filter leaves at about 0.005 N m per joint, 0.011 N m as a 5-joint norm (0.008 for 3 joints).
+# 0.015 N m stops the noise's random walk with K1 = 0 and costs a patient pushing with 0.2-0.4 N m 4-7 % of
+# their effort. Raise it for a noisier sensor; 0 gives seed eq. 29 exactly.
+TAU_DEADBAND_NM = 0.015
 _RESIST_KEYS = _ACTIVE_KEYS | {"resistance_n", "resistance_v0_m_s"}
 _PID_KEYS = {"kp", "ki", "kd", "d_filter_s", "error_unit", "bumpless_s"}
 _DIMAP_KEYS = {"gamma", "n_operators", "eps", "w0", "bumpless_s"}
@@ -117,7 +125,8 @@ class Mode:
         qmax = getattr(self.desc, "qdot_max", None)
         d.update({"sigma": 0.05, "K1": 800.0, "K2": 2.0, "F_g": [0.0, 0.0, 0.0], "mu": 2.0, "eta": 1.0,
                   "lambda": 2.0, "rho": 0.3, "q": 900.0, "epsilon": 10.0, "phi1_0": 1.0, "phi2_min": None,
-                  "delta": 0.05, "qdot_max": (list(np.asarray(qmax, float)) if qmax is not None else 2.5)})
+                  "delta": 0.05, "qdot_max": (list(np.asarray(qmax, float)) if qmax is not None else 2.5),
+                  "tau_deadband_nm": TAU_DEADBAND_NM})
         if self.kind == "valve_voltage":
             d["Gamma"] = list(PAM3_ACTIVE_DEFAULTS["Gamma"][: self.dof])
             d["phi2_0"] = list(PAM3_ACTIVE_DEFAULTS["phi2_0"][: self.dof])
@@ -169,7 +178,8 @@ class Mode:
         qm = p["qdot_max"]
         ap = adm.AdmittanceParams(K1=p["K1"], K2=p["K2"], F_g=tuple(np.asarray(p["F_g"], float).reshape(-1))
                                   if not isinstance(p["F_g"], (int, float)) else p["F_g"],
-                                  qdot_max=tuple(qm) if isinstance(qm, (list, tuple, np.ndarray)) else qm)
+                                  qdot_max=tuple(qm) if isinstance(qm, (list, tuple, np.ndarray)) else qm,
+                                  tau_deadband_nm=p["tau_deadband_nm"])
         gam = np.atleast_1d(np.asarray(p["Gamma"], dtype=float))
         if gam.size != n:
             raise ValueError(f"Gamma must have {n} entries (one per joint), got {gam.size}")
@@ -251,6 +261,7 @@ class Mode:
         P[_K1] = self._ap.K1
         P[_K2] = self._ap.K2
         P[_JMIN] = self._ap.jnorm2_min
+        P[_DEAD] = self._ap.tau_deadband_nm
         P[_RON] = 1.0 if self.mode == "resistance" else 0.0
         P[_RN] = self._res_n
         P[_RV0] = self._res_v0
@@ -384,8 +395,8 @@ class Mode:
 _FD, _FYP, _FY, _QMAX, _QD, _C0, _OFF, _CMD, _ULO, _UHI = 0, 1, 2, 3, 4, 5, 8, 9, 10, 11
 _NW = 12
 # scalars P
-_SIG, _K1, _K2, _JMIN, _RON, _RN, _RV0, _VT, _JN2, _DEV, _SM, _DEC = range(12)
-_NP = 12
+_SIG, _K1, _K2, _JMIN, _RON, _RN, _RV0, _VT, _JN2, _DEV, _SM, _DEC, _DEAD = range(13)
+_NP = 13
 
 
 @jit
@@ -407,7 +418,7 @@ def _active_kernel(P, W, G, spar, V, M, cnt, tau_h, qdot, J, dt):  # pragma: no 
         k = -P[_RN] * math.tanh(P[_VT] / P[_RV0])
         for r in range(3):
             G[3, r] = G[4, r] + k * G[2, r]
-    adm._kernel(P[_K1], P[_K2], P[_JMIN], G[3], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
+    adm._kernel(P[_K1], P[_K2], P[_JMIN], P[_DEAD], G[3], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
                 P[_JN2:_JN2 + 2])
     smc._kernel(spar, V, M, qdot, W[_QD], dt, cnt)
     dec = P[_DEC]

@@ -87,7 +87,31 @@ def test_property_finite_and_within_speed_limits(K1, K2, tau, dx):
 
 @pytest.mark.parametrize("kw, msg", [({"K1": -1}, r"K1.*\[0.0, 100000.0\]"), ({"K2": 0}, r"K2.*\(0.0"),
                                      ({"F_g": (0, 0)}, "F_g"), ({"F_g": (0, 0, 500)}, "F_g"),
-                                     ({"qdot_max": 0}, "qdot_max")])
+                                     ({"qdot_max": 0}, "qdot_max"), ({"tau_deadband_nm": -0.1}, r"tau_deadband_nm.*\[0.0, 5.0\]")])
 def test_invalid_params_are_named(kw, msg):
     with pytest.raises(ValueError, match=msg):
         AdmittanceParams(**kw)
+
+
+def test_noise_floor_shrinks_tau_h_radially_and_continuously():
+    q0 = PATH.Q[len(PATH.Q) // 2]
+    x, J = KIN.fk_jac(q0)
+    p0 = AdmittanceParams(K1=0.0, K2=2.0)
+    p = AdmittanceParams(K1=0.0, K2=2.0, tau_deadband_nm=0.02)
+    d = np.array([0.3, -0.5, 0.2, 0.1, -0.4])
+    d /= np.linalg.norm(d)
+    # within the floor: no intent at all (sensor noise does not move the arm)
+    _, qd, _ = step(p, init_state(p, 5), 0.0199 * d, J, x, x)
+    assert np.all(qd == 0.0)
+    # beyond it: the direction of tau_h is kept and d is taken off its norm
+    _, qd, _ = step(p, init_state(p, 5), 0.3 * d, J, x, x)
+    qd = qd.copy()
+    _, ref, _ = step(p0, init_state(p0, 5), (0.3 - 0.02) * d, J, x, x)
+    assert np.allclose(qd, ref, rtol=1e-12)
+    # continuous through the threshold: no jump in qdot_d
+    mags = np.linspace(0.015, 0.025, 101)
+    out = np.array([step(p, init_state(p, 5), m * d, J, x, x)[1].copy() for m in mags])
+    assert np.abs(np.diff(out, axis=0)).max() < 2 * np.abs(out[-1] - out[-2]).max() + 1e-12
+    # 0 is the seed's law
+    _, a0, _ = step(p0, init_state(p0, 5), 0.01 * d, J, x, x)
+    assert np.linalg.norm(a0) > 0

@@ -163,3 +163,54 @@ def test_active_needs_kinematics(setup):
     _, desc, _, _ = setup
     with pytest.raises(ValueError, match="kinematics"):
         make_mode("active", "mfasmc", desc, {})
+
+
+def _k1_zero_after_stop(setup, params, stop_s=1.5, n=3000):
+    """Active mode with K1 = 0: the patient pushes along the path, then lets go at stop_s. Returns the hand's
+    mean speed over the run's last second (m/s) and its mean speed while pushed."""
+    plant, desc, kin, path = setup
+    patient = VirtualPatient("seed_fig10", 5, path, seed=5, stop_after_s=stop_s, strength=0.3)
+    plant.set_patient(patient)
+    obs = plant.reset(path.q_start())
+    m = make_mode("active", "mfasmc", desc, {"K1": 0.0, **params}, kinematics=kin, u0=_hold_torque(plant))
+    xs = []
+    for _ in range(n):
+        u, tel = m.step(obs, path, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        xs.append(obs.x_ee.copy())
+    plant.set_patient(None)
+    xs = np.array(xs)
+    k = int(stop_s / 0.001)
+    return float(np.linalg.norm(xs[-1] - xs[-1000]) / 1.0), float(np.linalg.norm(xs[k] - xs[0]) / stop_s)
+
+
+def test_with_k1_zero_the_arm_stops_when_the_patient_lets_go(setup):
+    """Seed 001 Fig. 12: K1 = 0 'simply stops' when tau_h stops (the patient moving the hand at about the
+    seed's pace, 5 cm/s). Sensor noise through eq. 29 (a random walk) and soft dry friction used to keep the
+    arm creeping at 1-2 mm/s."""
+    v_end, v_push = _k1_zero_after_stop(setup, {})
+    assert v_push > 0.03                      # the patient did move the arm (m/s)
+    assert v_end < 3e-4                       # and it stopped: under 0.3 mm in the last second
+
+
+def test_sensor_noise_alone_does_not_move_the_arm(setup):
+    """No patient, K1 = 0: the only input is the force sensors' noise. Through eq. 29 it is integrated into a
+    random walk of the hand unless the admittance's noise floor (tau_deadband_nm) takes it out."""
+    plant, desc, kin, path = setup
+    plant.set_patient(None)
+    moved = {}
+    for floor in (0.0, 0.015):
+        obs = plant.reset(path.q_start())
+        x_start = obs.x_ee.copy()
+        m = make_mode("active", "mfasmc", desc, {"K1": 0.0, "tau_deadband_nm": floor}, kinematics=kin,
+                      u0=_hold_torque(plant))
+        for _ in range(2000):
+            u, _ = m.step(obs, path, 0.001)
+            plant.write(u)
+            plant.step()
+            obs = plant.read()
+        moved[floor] = float(np.linalg.norm(obs.x_ee - x_start))
+    assert moved[0.015] < 1e-4                # m: held still to a tenth of a millimetre
+    assert moved[0.0] > 5 * moved[0.015]
