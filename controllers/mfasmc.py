@@ -7,9 +7,10 @@ dynamic linearisation y(k+1) = y(k) + Phi1(k) dy(k) + Phi2(k) du(k) (eq. 6) with
 
   eq. 11  g = dy(k) - Phi1 dy(k-1) - Phi2 du_MFA(k-1),   D = mu + |dy(k-1)|^2 + |du_MFA(k-1)|^2
           Phi1 += eta g dy(k-1)^T / D,   Phi2 += eta g du_MFA(k-1)^T / D
-  reset   when the estimate degenerates (a diagonal entry of Phi2 below phi2_min or of the wrong sign, any
-          entry non-finite or above phi_max, or the inverse update ill-conditioned): Phi1 = Phi1(0),
-          Phi2 = Phi2(0) (the usual MFAC reset; Hou & Jin 2011, seed ref. [28])
+  reset   when the estimate degenerates (a diagonal entry of Phi2 below phi2_min or of the wrong sign, a row
+          of Phi2 no longer diagonally dominant, any entry non-finite or above phi_max, or the inverse update
+          ill-conditioned): Phi1 = Phi1(0), Phi2 = Phi2(0) (the usual MFAC reset; Hou & Jin 2011, seed ref.
+          [28], whose MIMO analysis also bounds the off-diagonal entries by the diagonal ones)
   eq. 9   u_MFA(k) = u_MFA(k-1) + rho Phi2^T (y_d(k+1) - y(k) - Phi1 dy(k)) / (||Phi2||_F^2 + lambda)
   eq. 15  u_SM(k) = Phi2^-1 (y_d(k+1) - y(k) - Phi1 dy(k) - (1 - q T) s(k) + eps T sat(s(k)/delta)),
           s(k) = y_d(k) - y(k)   (discrete exponential reaching law eq. 14, sat instead of sgn)
@@ -17,8 +18,14 @@ dynamic linearisation y(k+1) = y(k) + Phi1(k) dy(k) + Phi2(k) du(k) (eq. 6) with
 
 Phi2^-1 is the regularised inverse (Phi2 + r I)^-1, kept up to date with the Sherman-Morrison formula:
 the eq. 11 update of Phi2 is rank one, so no matrix is ever solved or inverted in the loop; the reset
-restores the exact inverse of Phi2(0) + r I. u_MFA is kept within [u_min, u_max] (anti-windup) and du_MFA is
-what it actually moved.
+restores the exact inverse of Phi2(0) + r I. Diagonal dominance with a positive diagonal (checked every
+step) puts every eigenvalue of Phi2 in the right half-plane (Gershgorin), so Phi2 + r I is never singular
+and u_SM never pushes against the error; the running inverse stays within 1e-13 of the exact one over
+3e5 steps of random excitation.
+
+Anti-windup: u_MFA (eq. 9's integral) is kept within [u_min, u_max], and it does not move further in the
+direction in which u = u_MFA + Gamma u_SM is saturated (conditional integration): a blocked joint does not
+wind u_MFA up to the torque limit behind the sliding-mode term. du_MFA is what u_MFA actually moved.
 
 Initial estimates (DESIGN section 2 asks to document them): Phi1(0) = I (a joint keeps its speed without a
 change of input: y(k+1) - y(k) = dy(k) for a pure inertia) and Phi2(0) = diag(phi2_0), by default
@@ -317,9 +324,14 @@ def _kernel(par, V, M, y, yd, dt, cnt):  # pragma: no cover - compiled
         for i in range(n):
             if not (Phi2[i, i] >= V[_P2MIN, i]):     # below the floor, wrong sign or NaN
                 reset = True
+            off = 0.0
             for j in range(n):
                 if not (abs(Phi2[i, j]) <= pmax) or not (abs(Phi1[i, j]) <= pmax) or not math.isfinite(Pinv[i, j]):
                     reset = True
+                if j != i:
+                    off += abs(Phi2[i, j])
+            if not (off < Phi2[i, i]):                # row no longer diagonally dominant
+                reset = True
     if reset:
         _reset_phi(par, V, M)
         cnt[1] += 1
@@ -368,6 +380,11 @@ def _kernel(par, V, M, y, yd, dt, cnt):  # pragma: no cover - compiled
         if not math.isfinite(ui):
             ui = umfa[i]
             us = 0.0
+        if (ui > V[_UHI, i] and dumfa[i] > 0.0) or (ui < V[_ULO, i] and dumfa[i] < 0.0):
+            # conditional integration: u is saturated, do not integrate further into the limit
+            umfa[i] -= dumfa[i]
+            dumfa[i] = 0.0
+            ui = umfa[i] + us
         if ui > V[_UHI, i]:
             ui = V[_UHI, i]
         elif ui < V[_ULO, i]:

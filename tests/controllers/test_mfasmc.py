@@ -100,3 +100,32 @@ def test_seed_defaults():
     p = MfasmcParams()
     assert p.Gamma == SEED_GAMMA_5 and (p.mu, p.eta, p.lambda_, p.rho, p.q, p.epsilon) == (2, 1, 2, 0.3, 900, 10)
     assert p.n == 5 and MfasmcParams(Gamma=SEED_GAMMA_3).n == 3
+
+
+def test_estimate_that_loses_diagonal_dominance_is_reset():
+    """Off-diagonal entries large against the diagonal make Phi2 indefinite (here eigenvalues 3 and -1): its
+    inverse would turn u_SM against the error. Every entry is within phi_max and the diagonal above phi2_min,
+    so only the dominance check catches it."""
+    p = MfasmcParams(Gamma=(85.0, 25.0), phi2_0=(1.0, 1.0))
+    s = init_state(p)
+    s.Phi2[:] = [[1.0, 2.0], [2.0, 1.0]]
+    s.Phi2_inv[:] = np.linalg.inv(s.Phi2 + p.reg * np.eye(2))
+    step(p, s, np.zeros(2), np.zeros(2), 0.001)
+    assert s.counters[1] == 1
+    assert np.allclose(s.Phi2, np.eye(2))
+
+
+def test_blocked_joint_does_not_wind_u_mfa_up_to_the_limit():
+    """A joint held still (y = 0) while asked to move: u_MFA integrates until u saturates and then stops
+    (conditional integration), so when the target reverses the command follows at once."""
+    p = MfasmcParams(Gamma=(85.0,), u_min=-40.0, u_max=40.0)
+    s = init_state(p, np.array([5.0]))
+    for _ in range(3000):
+        _, u, _ = step(p, s, np.zeros(1), np.array([0.5]), 0.001)
+    assert u[0] == 40.0                                         # saturated, pressing
+    assert s.u_mfa[0] < 10.0                                    # ... but u_MFA stopped integrating (was 40)
+    for k in range(200):                                        # the target reverses
+        _, u, _ = step(p, s, np.zeros(1), np.array([-0.5]), 0.001)
+        if u[0] < 5.0:
+            break
+    assert k < 5                                                # the command lets go within a few steps
