@@ -128,7 +128,7 @@ def run() -> dict:
         "period_max_ms": float(periods.max() * 1e3) if len(periods) else float("nan"),
         "period_error_p50_ms": p_err[0] * 1e3, "period_error_p99_ms": p_err[1] * 1e3,
         "rtt_p50_ms": p_rtt[0] * 1e3, "rtt_p99_ms": p_rtt[1] * 1e3,
-        "rtt_max_ms": float(rtt.max() * 1e3) if len(rtt) else float("nan"), "rtt_samples": int(len(rtt)),
+        "rtt_max_ms": float(rtt.max() * 1e3) if len(rtt) else float("nan"), "rtt_samples": len(rtt),
         "states_late": counters["states_late"], "states_lost": counters["states_lost"],
         "states_skipped": counters["states_skipped"], "dropped": counters["dropped"],
         "emulator_overruns": emu.get("overruns"), "emulator_ticks": emu.get("ticks"),
@@ -152,10 +152,10 @@ def run() -> dict:
 
 
 def _table(r: dict) -> str:
-    f = lambda v: "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.3f}"  # noqa: E731
+    f = lambda v: "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.3f}"
     rows = [
-        ("control period p50 / p99 / max (ms)", f"{f(r['period_p50_ms'])} / {f(r['period_p99_ms'])} / "
-                                                f"{f(r['period_max_ms'])}", "1.000"),
+        ("control period p50 / p99 / max (ms)",
+         f"{f(r['period_p50_ms'])} / {f(r['period_p99_ms'])} / {f(r['period_max_ms'])}", "1.000"),
         ("period error p50 / p99 (ms)", f"{f(r['period_error_p50_ms'])} / {f(r['period_error_p99_ms'])}",
          "p99 < 0.5"),
         ("command-to-state round trip p50 / p99 / max (ms)",

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         if not 0.0 <= args.spin_us <= 1000.0:
             raise ValueError(f"--spin-us must be in [0, 1000], got {args.spin_us}")
         plant = _make_plant(args)
-    except (ValueError, KeyError, ImportError) as exc:
+    except (ValueError, TypeError, KeyError, ImportError) as exc:
         print(f"exo device-emulator: {exc}", file=sys.stderr)
         return 2
     try:

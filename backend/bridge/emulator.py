@@ -235,7 +235,7 @@ class DeviceCore:
         self.desc = plant.describe()
         self.dt = float(self.desc.control_period_s)
         self.dof = self.desc.dof
-        self.watchdog_ticks = max(1, int(round(watchdog_s / self.dt)))
+        self.watchdog_ticks = max(1, round(watchdog_s / self.dt))
         self.emit = emit
         self.capabilities = int(capabilities)
         self.firmware = firmware
@@ -263,7 +263,7 @@ class DeviceCore:
         self.last_command_tick = 0
         self.physics_failed = False
         self.safe.enter(self.obs, self.applied)
-        self._rest_ticks = self._rest_needed = int(round(REST_HOLD_S / self.dt))   # a fresh reset is at rest
+        self._rest_ticks = self._rest_needed = round(REST_HOLD_S / self.dt)   # a fresh reset is at rest
         self._at_rest = True
         self._safe_since_tick = 0
         self._max_safe_speed = np.zeros(self.dof)
@@ -290,7 +290,7 @@ class DeviceCore:
         actuator = (P.ActuatorCode.VALVE_VOLTAGE if d.actuator_kind == "valve_voltage"
                     else P.ActuatorCode.MOTOR_TORQUE)
         return P.Descriptor(nonce, d.device, self.firmware, actuator, self.capabilities,
-                            int(round(self.dt * 1e6)), int(round(self.watchdog_ticks * self.dt * 1000)),
+                            round(self.dt * 1e6), round(self.watchdog_ticks * self.dt * 1000),
                             SAFE_LOWERING_SPEED_RAD_S, joints)
 
     def _event(self, name: str, **fields) -> None:
@@ -664,5 +664,5 @@ def load_plant_factory(spec: str) -> Callable[[], Plant]:
         raise ValueError(f"plant factory must be MODULE:CALLABLE, got {spec!r}")
     fn = getattr(importlib.import_module(mod_name), attr, None)
     if not callable(fn):
-        raise ValueError(f"{spec!r} is not a callable")
+        raise TypeError(f"{spec!r} is not a callable")
     return fn

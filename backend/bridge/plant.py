@@ -270,9 +270,9 @@ class BridgePlant:
         """
         self._check_open()
         caps = self._descriptor.capabilities
-        if time.perf_counter() - self._state_rx_t > 0.2:      # idle since: make sure the device knows us
-            if self._handshake(self._nonce) != self._descriptor:
-                raise PlantError(f"the device at {self._addr_text()} changed its descriptor")
+        idle = time.perf_counter() - self._state_rx_t > 0.2      # idle since: make sure the device knows us
+        if idle and self._handshake(self._nonce) != self._descriptor:
+            raise PlantError(f"the device at {self._addr_text()} changed its descriptor")
         if q0 is not None:
             q0 = np.asarray(q0, float).reshape(-1)
             if q0.shape != (self._descriptor.dof,):
@@ -313,7 +313,7 @@ class BridgePlant:
         resend_s = 0.5 if self.lockstep else 0.02
         while True:
             try:
-                self._wait_for(lambda: ((self._state.last_command_seq - seq) & P.U32) < 0x80000000
+                self._wait_for(lambda s=seq: ((self._state.last_command_seq - s) & P.U32) < 0x80000000
                                and extra(), min(resend_s, max(0.0, end - time.perf_counter())), what)
                 return
             except BridgeLinkError:
@@ -466,7 +466,7 @@ class BridgePlant:
     def descriptor(self) -> P.Descriptor:
         return self._descriptor
 
-    def __enter__(self) -> "BridgePlant":
+    def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:

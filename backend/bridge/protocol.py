@@ -26,15 +26,46 @@ import zlib
 from collections import deque
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
-from typing import Union
 
 __all__ = [
-    "MAGIC", "VERSION", "HEADER_SIZE", "MAX_DOF", "NAME_BYTES", "TEXT_BYTES", "NO_JOINT",
-    "MsgType", "Status", "Action", "ActuatorCode", "Capability", "FaultCode",
-    "ProtocolError", "BadMagic", "BadVersion", "BadLength", "BadCRC", "UnknownType", "BadPayload",
+    "DROP_REASONS",
+    "HEADER_SIZE",
+    "MAGIC",
+    "MAX_DOF",
+    "NAME_BYTES",
+    "NO_JOINT",
+    "TEXT_BYTES",
+    "VERSION",
+    "Action",
+    "ActuatorCode",
+    "BadCRC",
+    "BadLength",
+    "BadMagic",
+    "BadPayload",
+    "BadVersion",
+    "Capability",
+    "Command",
+    "Descriptor",
     "EncodeError",
-    "Hello", "JointInfo", "Descriptor", "State", "Command", "Heartbeat", "Estop", "Fault", "Reset",
-    "Message", "Packet", "encode", "decode", "now_us", "SequenceFilter", "Receiver", "DROP_REASONS",
+    "Estop",
+    "Fault",
+    "FaultCode",
+    "Heartbeat",
+    "Hello",
+    "JointInfo",
+    "Message",
+    "MsgType",
+    "Packet",
+    "ProtocolError",
+    "Receiver",
+    "Reset",
+    "SequenceFilter",
+    "State",
+    "Status",
+    "UnknownType",
+    "decode",
+    "encode",
+    "now_us",
 ]
 
 MAGIC = b"EXOB"
@@ -231,7 +262,7 @@ class Reset:
     seed: int | None = None         # u32 simulation seed (sensor noise), or None to keep the current one
 
 
-Message = Union[Hello, Descriptor, State, Command, Heartbeat, Estop, Fault, Reset]
+Message = Hello | Descriptor | State | Command | Heartbeat | Estop | Fault | Reset
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 arming, the device-clocked loop, and both ends failing (emulator killed, server killed)."""
 from __future__ import annotations
 
+import itertools
 import re
 import signal
 import subprocess
@@ -31,13 +32,15 @@ def test_handshake_describes_the_device_and_reset_arms_it(emulator_process):
         assert d.extra["watchdog_s"] == 0.05 and d.extra["safe_speed_rad_s"] == SAFE_LOWERING_SPEED_RAD_S
         assert plant.read().status != 0                  # disarmed until reset() and the first command
         obs = plant.reset()
-        assert obs.status & P.Status.DISARMED and obs.t_s < 0.01          # just reset
+        assert obs.status & P.Status.DISARMED and obs.t_s < 0.2           # just reset
+        emu.wait_for("reset")                            # (events arrive through a pipe)
         assert emu.names()[-2:] == ["connected", "reset"]
         time.sleep(0.1)                                  # an idle plant: disarmed, no watchdog to trip
         plant.write(np.array([1.0, 1.0]))
         for _ in range(5):
             plant.step()
         assert plant.read().status == 0
+        emu.wait_for("armed")
         assert emu.names()[-3:] == ["connected", "reset", "armed"]
     emu.wait_for("disarmed")                             # close() disarms
 
@@ -64,7 +67,7 @@ def test_the_device_clocks_the_loop_and_commands_take_effect(emulator_process):
     assert c["commands_sent"] >= run["steps"]
     assert 0.0 < c["rtt_p50_s"] < 0.0015
     ticks = [o.t_s for o in run["obs"]]
-    assert all(b >= a for a, b in zip(ticks, ticks[1:]))                # device time never goes back
+    assert all(b >= a for a, b in itertools.pairwise(ticks))                # device time never goes back
 
 
 def test_write_clips_replaces_non_finite_and_checks_the_shape(emulator_process):

@@ -7,7 +7,10 @@ import pytest
 
 from backend.bridge import protocol as P
 from backend.bridge.emulator import (
-    SAFE_LOWERING_SPEED_RAD_S, DeviceCore, MotorDamping, PamLowering,
+    SAFE_LOWERING_SPEED_RAD_S,
+    DeviceCore,
+    MotorDamping,
+    PamLowering,
 )
 from tests.bridge.tiny_device import make_pam
 

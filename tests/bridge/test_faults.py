@@ -42,7 +42,7 @@ def _armed_plant(proxy: UdpProxy, **kw) -> BridgePlant:
 
 
 def test_5_percent_loss_each_way_the_loop_runs_on(link):
-    emu, make = link
+    _, make = link
     proxy = make(Faults(loss=0.05), Faults(loss=0.05))
     with _armed_plant(proxy) as plant:
         run = drive(plant, 2.0, command=[4.0, 4.0])

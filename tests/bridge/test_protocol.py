@@ -77,7 +77,7 @@ def _doc_vectors() -> tuple[dict[str, bytes], dict[str, str]]:
     section = text[text.index("## 8. Test vectors"):]
     found: dict[str, bytes] = {}
     expect: dict[str, str] = {}
-    for m in re.finditer(r"^#### `(\w+)`:([^\n]*)\n(.*?)```hex\n(.*?)```", section, re.S | re.M):
+    for m in re.finditer(r"^#### `(\w+)`:([^\n]*)\n(.*?)```hex\n(.*?)```", section, re.DOTALL | re.MULTILINE):
         name, heading, hexdata = m.group(1), m.group(2), m.group(4)
         found[name] = bytes.fromhex("".join(hexdata.split()))
         reason = re.search(r"expect `(\w+)`", heading)

@@ -47,10 +47,13 @@ def test_emulator_killed_mid_session_faults_it_with_an_event_and_keeps_its_data(
     assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
     wait_for(lambda: c.get(f"{API}/sessions/{sid}", headers=h).json()["steps_run"] > 1500, 30.0,
              what="1.5 s of the session over the bridge")
-    assert "armed" in emu.names()                             # the session drives the emulator
+    emu.wait_for("armed")                                     # the session drives the emulator
     emu.proc.send_signal(signal.SIGKILL)
-    s = wait_for(lambda: (lambda j: j if j["state"] == "faulted" else None)(
-        c.get(f"{API}/sessions/{sid}", headers=h).json()), 20.0, what="the session to fault")
+    def faulted():
+        j = c.get(f"{API}/sessions/{sid}", headers=h).json()
+        return j if j["state"] == "faulted" else None
+
+    s = wait_for(faulted, 20.0, what="the session to fault")
     assert "no STATE" in s["fault_reason"] and "lost" in s["fault_reason"], s["fault_reason"]
     evs = c.get(f"{API}/sessions/{sid}/events", headers=h).json()["items"]
     fault = [e for e in evs if e["kind"] == "safety.plant_error"]
