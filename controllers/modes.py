@@ -9,7 +9,8 @@
   gains on pam3, a torque gain set on motors), `dim_ap` (controllers.dim_ap) on pam3.
 - active: MFA filter of tau_h (seed 001 eq. 33) -> noise floor `tau_deadband_nm` -> admittance (eq. 29,
   sign corrected) -> MFASMC velocity loop (eq. 9, 11, 15, 16). X0 is the reference path's point nearest the
-  hand.
+  hand. No joint is driven further into its range limit: the target speed toward a limit is ramped to zero
+  over the last `limit_margin_deg` (5 deg), so the velocity loop does not press the joint stop.
 - resistance: the active chain with the compensation force turned against the direction of progress:
   F_g' = F_g - resistance_n * t * tanh(v_t / resistance_v0_m_s), t the path tangent at X0, v_t the hand's
   speed along it (20 ms low-pass). Opposing the motion (not the path direction) means a patient who stops
@@ -63,7 +64,7 @@ PAM3_ACTIVE_DEFAULTS = {"Gamma": (0.002, 0.002, 0.002), "phi2_0": (0.02, 0.02, 0
                         "qdot_max": 0.5}
 
 _ACTIVE_KEYS = {"sigma", "K1", "K2", "F_g", "mu", "eta", "lambda", "rho", "q", "epsilon", "Gamma", "phi1_0",
-                "phi2_0", "phi2_min", "delta", "qdot_max", "tau_deadband_nm", "bumpless_s"}
+                "phi2_0", "phi2_min", "delta", "qdot_max", "tau_deadband_nm", "limit_margin_deg", "bumpless_s"}
 
 # Noise floor of ||tau_h|| below which the admittance sees no intent (controllers.admittance): the simulated
 # interaction sensors (seed 001 eq. 30) have 0.3 N of noise on a 0.1 m lever, 0.03 N m per joint, which the
@@ -126,7 +127,7 @@ class Mode:
         d.update({"sigma": 0.05, "K1": 800.0, "K2": 2.0, "F_g": [0.0, 0.0, 0.0], "mu": 2.0, "eta": 1.0,
                   "lambda": 2.0, "rho": 0.3, "q": 900.0, "epsilon": 10.0, "phi1_0": 1.0, "phi2_min": None,
                   "delta": 0.05, "qdot_max": (list(np.asarray(qmax, float)) if qmax is not None else 2.5),
-                  "tau_deadband_nm": TAU_DEADBAND_NM})
+                  "tau_deadband_nm": TAU_DEADBAND_NM, "limit_margin_deg": 5.0})
         if self.kind == "valve_voltage":
             d["Gamma"] = list(PAM3_ACTIVE_DEFAULTS["Gamma"][: self.dof])
             d["phi2_0"] = list(PAM3_ACTIVE_DEFAULTS["phi2_0"][: self.dof])
@@ -187,6 +188,7 @@ class Mode:
                               q=p["q"], epsilon=p["epsilon"], delta=p["delta"], T=self.T,
                               u_min=tuple(self.u_min), u_max=tuple(self.u_max), phi1_0=p["phi1_0"],
                               phi2_0=p["phi2_0"], phi2_min=p["phi2_min"])
+        _float("limit_margin_deg", p["limit_margin_deg"], 0.0, 30.0)
         extra = None
         if self.mode == "resistance":
             extra = (_float("resistance_n", p["resistance_n"], 0.0, 100.0),
@@ -248,10 +250,12 @@ class Mode:
         self._res_n, self._res_v0 = extra if extra is not None else (0.0, 0.02)
         self._W[_ULO] = self.u_min
         self._W[_UHI] = self.u_max
+        self._W[_QLO] = np.asarray(self.desc.q_min, float)
+        self._W[_QHI] = np.asarray(self.desc.q_max, float)
         self._load_scalars()
         self._x, self._x0, self._tan = self._G[0], self._G[1], self._G[2]
         self._J = np.zeros((3, n))
-        self._qbuf = np.zeros(n)
+        self._qbuf = self._W[_Q]
         self._dt_cached = -1.0
         self._fast_kin = hasattr(self.kin, "fk_jac_into")
 
@@ -262,6 +266,7 @@ class Mode:
         P[_K2] = self._ap.K2
         P[_JMIN] = self._ap.jnorm2_min
         P[_DEAD] = self._ap.tau_deadband_nm
+        P[_QMARG] = math.radians(float(self._params["limit_margin_deg"]))
         P[_RON] = 1.0 if self.mode == "resistance" else 0.0
         P[_RN] = self._res_n
         P[_RV0] = self._res_v0
@@ -341,8 +346,8 @@ class Mode:
     def _step_active(self, obs, ref, dt):
         x, J, x0, tan = self._x, self._J, self._x0, self._tan
         q = obs.q
+        self._qbuf[:] = q
         if self._fast_kin:
-            self._qbuf[:] = q
             self.kin.fk_jac_into(self._qbuf, x, J)
         else:
             x[:] = self.kin.fk(q)
@@ -392,11 +397,11 @@ class Mode:
 
 
 # rows of the per-joint block W
-_FD, _FYP, _FY, _QMAX, _QD, _C0, _OFF, _CMD, _ULO, _UHI = 0, 1, 2, 3, 4, 5, 8, 9, 10, 11
-_NW = 12
+_FD, _FYP, _FY, _QMAX, _QD, _C0, _OFF, _CMD, _ULO, _UHI, _Q, _QLO, _QHI = 0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13, 14
+_NW = 15
 # scalars P
-_SIG, _K1, _K2, _JMIN, _RON, _RN, _RV0, _VT, _JN2, _DEV, _SM, _DEC, _DEAD = range(13)
-_NP = 13
+_SIG, _K1, _K2, _JMIN, _RON, _RN, _RV0, _VT, _JN2, _DEV, _SM, _DEC, _DEAD, _QMARG = range(14)
+_NP = 14
 
 
 @jit
@@ -420,6 +425,13 @@ def _active_kernel(P, W, G, spar, V, M, cnt, tau_h, qdot, J, dt):  # pragma: no 
             G[3, r] = G[4, r] + k * G[2, r]
     adm._kernel(P[_K1], P[_K2], P[_JMIN], P[_DEAD], G[3], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
                 P[_JN2:_JN2 + 2])
+    # joint range: no target speed further into a limit, ramped to zero over the last limit_margin_deg
+    marg = P[_QMARG]
+    for i in range(n):
+        v = W[_QD, i]
+        room = W[_QHI, i] - W[_Q, i] if v > 0.0 else W[_Q, i] - W[_QLO, i]
+        if v != 0.0 and room < marg:
+            W[_QD, i] = v * room / marg if room > 0.0 else 0.0
     smc._kernel(spar, V, M, qdot, W[_QD], dt, cnt)
     dec = P[_DEC]
     for i in range(n):

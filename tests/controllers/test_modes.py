@@ -214,3 +214,33 @@ def test_sensor_noise_alone_does_not_move_the_arm(setup):
         moved[floor] = float(np.linalg.norm(obs.x_ee - x_start))
     assert moved[0.015] < 1e-4                # m: held still to a tenth of a millimetre
     assert moved[0.0] > 5 * moved[0.015]
+
+
+def test_active_mode_does_not_press_a_joint_stop(setup):
+    """A compensation force that drives the hand until joints reach their range limits (shoulder flexion 135
+    deg, wrist flexion -60 deg here): the velocity loop used to keep asking for speed into the stop and
+    pressed it with the full motor torque (40 N m, 6 N m). Now it holds the joint at the limit, and lets go at
+    once when the force reverses."""
+    plant, desc, kin, path = setup
+    plant.set_patient(None)
+    obs = plant.reset(np.radians([20, 15, 120, 0, 0]))
+    m = make_mode("active", "mfasmc", desc, {"K1": 0.0, "F_g": [0.0, 0.0, 5.0]}, kinematics=kin,
+                  u0=_hold_torque(plant))
+    us, qs = [], []
+    for k in range(3200):
+        if k == 2500:
+            m.update_params({"F_g": [0.0, 0.0, -5.0]})
+        u, _ = m.step(obs, path, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        us.append(u)
+        qs.append(obs.q.copy())
+    us, qs = np.array(us), np.array(qs)
+    at_limit = np.isclose(qs[2400], desc.q_max, atol=np.radians(2)) | np.isclose(qs[2400], desc.q_min,
+                                                                                 atol=np.radians(2))
+    assert at_limit[1] and at_limit.sum() >= 2                     # the test reached the stops
+    assert np.all(np.abs(us[2000:2500]) < 0.8 * desc.u_max)        # held there, not pressed
+    assert np.all(qs >= desc.q_min - np.radians(1)) and np.all(qs <= desc.q_max + np.radians(1))
+    left = np.argmax(qs[2500:, 1] < desc.q_max[1] - np.radians(2))
+    assert 0 < left < 300                                          # leaves the stop within 0.3 s
