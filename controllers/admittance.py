@@ -45,6 +45,18 @@ def _num(name, v, lo, hi, lo_open=False):
     return float(v)
 
 
+def _floats(v):
+    """v as a flat float array, or None if it is not a number or a flat list of numbers."""
+    if isinstance(v, (bool, np.bool_, str, bytes, dict)) or (
+            isinstance(v, (list, tuple)) and any(isinstance(x, (bool, np.bool_, str)) for x in v)):
+        return None
+    try:
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+    except (TypeError, ValueError):
+        return None
+    return a if a.ndim == 1 else None
+
+
 @dataclass(frozen=True)
 class AdmittanceParams:
     """K1 [0, 1e5] N/m (seed 0, 200, 800); K2 (0, 1e4] N s/m (seed 2); F_g (3,) N, each in [-100, 100]
@@ -61,13 +73,14 @@ class AdmittanceParams:
     def __post_init__(self) -> None:
         object.__setattr__(self, "K1", _num("K1", self.K1, 0.0, 1e5))
         object.__setattr__(self, "K2", _num("K2", self.K2, 0.0, 1e4, lo_open=True))
-        fg = np.asarray(self.F_g, dtype=float).reshape(-1) if not isinstance(self.F_g, (int, float)) else None
+        fg = None if isinstance(self.F_g, (int, float)) else _floats(self.F_g)
         if fg is None or fg.shape != (3,) or not np.all(np.isfinite(fg)) or np.any(np.abs(fg) > 100.0):
             raise ValueError(f"F_g = {self.F_g!r} must be 3 finite numbers in [-100, 100] N")
         object.__setattr__(self, "F_g", tuple(float(v) for v in fg))
-        qm = np.atleast_1d(np.asarray(self.qdot_max, dtype=float))
-        if not np.all(np.isfinite(qm)) or np.any(qm <= 0) or np.any(qm > 50):
-            raise ValueError(f"qdot_max = {self.qdot_max!r} must be in (0, 50] rad/s")
+        qm = _floats(self.qdot_max)
+        if qm is None or qm.size == 0 or not np.all(np.isfinite(qm)) or np.any(qm <= 0) or np.any(qm > 50):
+            raise ValueError(f"qdot_max = {self.qdot_max!r} must be one number or one per joint, each in "
+                             f"(0, 50] rad/s")
         object.__setattr__(self, "qdot_max", tuple(float(v) for v in qm) if qm.size > 1 else float(qm[0]))
         object.__setattr__(self, "jnorm2_min", _num("jnorm2_min", self.jnorm2_min, 0.0, 1.0, lo_open=True))
         object.__setattr__(self, "tau_deadband_nm", _num("tau_deadband_nm", self.tau_deadband_nm, 0.0, 5.0))
@@ -89,7 +102,15 @@ class AdmittanceState:
                                self.scal.copy())
 
 
+def _check_n(params: AdmittanceParams, n: int) -> None:
+    k = 1 if isinstance(params.qdot_max, float) else len(params.qdot_max)
+    if k not in (1, n):
+        raise ValueError(f"qdot_max has {k} entries; give one number or one per joint ({n})")
+
+
 def init_state(params: AdmittanceParams, n: int) -> AdmittanceState:
+    """Buffers for n joints. Raises ValueError if qdot_max has neither 1 nor n entries."""
+    _check_n(params, n)
     st = AdmittanceState(np.zeros(n), np.zeros((3, n)), np.asarray(params.F_g, float).copy(), np.zeros(n))
     st.qmax[:] = params.qdot_max
     return st
@@ -97,6 +118,7 @@ def init_state(params: AdmittanceParams, n: int) -> AdmittanceState:
 
 def apply_params(params: AdmittanceParams, state: AdmittanceState) -> None:
     """Load new parameters into an existing state (bumpless: the law has no memory)."""
+    _check_n(params, state.qmax.shape[0])
     state.f_g[:] = params.F_g
     state.qmax[:] = params.qdot_max
 

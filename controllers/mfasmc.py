@@ -82,8 +82,22 @@ def _num(name, v, lo, hi, *, lo_open=False, hi_open=False):
     return v
 
 
+def _floats(name, v) -> np.ndarray:
+    """v as a flat float array, or ValueError naming `name` (strings, dicts, ragged lists, booleans)."""
+    try:
+        if isinstance(v, (bool, np.bool_, str, bytes, dict)) or (
+                isinstance(v, (list, tuple)) and any(isinstance(x, (bool, np.bool_, str)) for x in v)):
+            raise TypeError
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {v!r} must be a number or a list of numbers") from None
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"{name} = {v!r} must be a number or a flat, non-empty list of numbers")
+    return a
+
+
 def _vec(name, v, n, lo, hi, *, lo_open=False):
-    a = np.atleast_1d(np.asarray(v, dtype=float)).reshape(-1)
+    a = _floats(name, v)
     if n is not None and a.size == 1:
         a = np.full(n, a[0])
     if n is not None and a.shape != (n,):

@@ -177,11 +177,11 @@ class Mode:
                                u_min=self.u_min, u_max=self.u_max, w0=p["w0"])
         fp = mfa.MfaFilterParams(sigma=p["sigma"])
         qm = p["qdot_max"]
-        ap = adm.AdmittanceParams(K1=p["K1"], K2=p["K2"], F_g=tuple(np.asarray(p["F_g"], float).reshape(-1))
-                                  if not isinstance(p["F_g"], (int, float)) else p["F_g"],
+        ap = adm.AdmittanceParams(K1=p["K1"], K2=p["K2"], F_g=p["F_g"],
                                   qdot_max=tuple(qm) if isinstance(qm, (list, tuple, np.ndarray)) else qm,
                                   tau_deadband_nm=p["tau_deadband_nm"])
-        gam = np.atleast_1d(np.asarray(p["Gamma"], dtype=float))
+        adm._check_n(ap, n)
+        gam = smc._floats("Gamma", p["Gamma"])
         if gam.size != n:
             raise ValueError(f"Gamma must have {n} entries (one per joint), got {gam.size}")
         sp = smc.MfasmcParams(Gamma=tuple(gam), mu=p["mu"], eta=p["eta"], lambda_=p["lambda"], rho=p["rho"],

@@ -115,3 +115,9 @@ def test_noise_floor_shrinks_tau_h_radially_and_continuously():
     # 0 is the seed's law
     _, a0, _ = step(p0, init_state(p0, 5), 0.01 * d, J, x, x)
     assert np.linalg.norm(a0) > 0
+
+
+def test_qdot_max_per_joint_must_match_the_joints():
+    p = AdmittanceParams(qdot_max=(1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match="qdot_max has 3 entries"):
+        init_state(p, 5)

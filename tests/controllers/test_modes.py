@@ -3,7 +3,7 @@ resistance direction, validation."""
 import numpy as np
 import pytest
 
-from controllers.modes import make_mode
+from controllers.modes import _RESIST_KEYS, make_mode
 from sim.devices import kinematics, make_plant
 from sim.patient import VirtualPatient
 from sim.trajectories import make_trajectory
@@ -244,3 +244,26 @@ def test_active_mode_does_not_press_a_joint_stop(setup):
     assert np.all(qs >= desc.q_min - np.radians(1)) and np.all(qs <= desc.q_max + np.radians(1))
     left = np.argmax(qs[2500:, 1] < desc.q_max[1] - np.radians(2))
     assert 0 < left < 300                                          # leaves the stop within 0.3 s
+
+
+BAD_VALUES = ["abc", {}, [1, "x"], [[1, 2], [3]], float("nan"), float("inf"), True, [], [1.0] * 7, -1e9]
+
+
+@pytest.mark.parametrize("key", sorted(_RESIST_KEYS))
+def test_any_bad_value_is_a_value_error_naming_the_key(setup, key):
+    """Whatever a client sends for a gain (a string, a dict, a ragged list, a boolean, NaN), the mode refuses
+    it with a ValueError that names the key; it used to leak numpy's TypeError/ValueError texts ("could
+    not convert string to float", "could not broadcast ...") that name nothing."""
+    _, desc, kin, _ = setup
+    m = make_mode("resistance", "mfasmc", desc, {}, kinematics=kin)
+    for v in BAD_VALUES:
+        if key in ("F_g",) and v == -1e9:
+            v = [0, 0, -1e9]
+        try:
+            make_mode("resistance", "mfasmc", desc, {key: v}, kinematics=kin)
+        except ValueError as e:
+            assert key in str(e), (key, v, str(e))
+        else:
+            raise AssertionError(f"{key} = {v!r} was accepted")
+        with pytest.raises(ValueError, match=key):
+            m.update_params({key: v})
