@@ -197,7 +197,8 @@ class MfasmcState:
 
     Vectors (n,): y_prev, dy_prev, yd_prev rad/s; u_mfa, du_mfa, u, u_sm (= Gamma u_SM) in input units;
     s (sliding variable) rad/s. Matrices (n, n): Phi1, Phi2, Phi2_inv. counters (3,) int:
-    [steps, resets, initialised]. `telemetry` is a dict of views, refreshed in place every step."""
+    [steps, resets, initialised]. norms (2,): Frobenius norms of the estimates Phi1, Phi2 used in the last
+    step. `telemetry` is a dict of views, refreshed in place every step."""
 
     _VIEWS = {"gamma": _GAM, "u_lo": _ULO, "u_hi": _UHI, "y_prev": _YP, "dy_prev": _DYP, "yd_prev": _YDP,
               "u_mfa": _UMFA, "du_mfa": _DUMFA, "u": _U, "u_sm": _USM, "s": _S, "phi2_0": _P20,
@@ -209,18 +210,20 @@ class MfasmcState:
         self.V = np.zeros((_NV, n))
         self.M = np.zeros((3, n, n))
         self.counters = np.zeros(3, dtype=np.int64)
+        self.norms = np.zeros(2)
         for name, row in self._VIEWS.items():
             setattr(self, name, self.V[row])
         self.Phi1, self.Phi2, self.Phi2_inv = self.M[0], self.M[1], self.M[2]
         self.telemetry = {"u": self.u, "u_mfa": self.u_mfa, "u_sm": self.u_sm, "s": self.s,
                           "phi2_diag": np.diagonal(self.Phi2), "phi1_diag": np.diagonal(self.Phi1),
-                          "counters": self.counters}
+                          "phi1_norm": self.norms[:1], "phi2_norm": self.norms[1:], "counters": self.counters}
 
     def copy(self) -> MfasmcState:
         c = MfasmcState(self.n, self.par.copy())
         c.V[:] = self.V
         c.M[:] = self.M
         c.counters[:] = self.counters
+        c.norms[:] = self.norms
         return c
 
 
@@ -278,7 +281,7 @@ def _reset_phi(par, V, M):  # pragma: no cover - compiled
 
 
 @jit
-def _kernel(par, V, M, y, yd, dt, cnt):  # pragma: no cover - compiled
+def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
     n = y.shape[0]
     Phi1 = M[0]
     Phi2 = M[1]
@@ -351,12 +354,16 @@ def _kernel(par, V, M, y, yd, dt, cnt):  # pragma: no cover - compiled
         cnt[1] += 1
     # ---- eq. 9: MFA law;  pe = y_d(k+1) - y(k) - Phi1 dy(k)
     nrm = 0.0
+    nrm1 = 0.0
     for i in range(n):
         acc = yd[i] - y[i]
         for j in range(n):
             acc -= Phi1[i, j] * dy[j]
             nrm += Phi2[i, j] * Phi2[i, j]
+            nrm1 += Phi1[i, j] * Phi1[i, j]
         pe[i] = acc
+    norms[0] = math.sqrt(nrm1)
+    norms[1] = math.sqrt(nrm)
     k9 = par[_RHO] / (nrm + par[_LAM])
     qT = 1.0 - par[_Q] * dt
     qT = max(qT, 0.0)
@@ -415,5 +422,5 @@ def step(params: MfasmcParams, state: MfasmcState, y: np.ndarray, y_d: np.ndarra
     """One MFASMC step. y: (n,) measured joint speed rad/s; y_d: (n,) target speed y_d(k+1) rad/s;
     dt: control period s. Returns (state, u (n,), telemetry); all three are the state's own buffers.
     (`params` is already packed into the state by init_state/apply_params.)"""
-    _kernel(state.par, state.V, state.M, y, y_d, dt, state.counters)
+    _kernel(state.par, state.V, state.M, y, y_d, dt, state.counters, state.norms)
     return state, state.u, state.telemetry

@@ -22,6 +22,16 @@ reference, the hand point of `q_ref(t)` as X0). Active modes need the device kin
 (`fk_jac_into(q, x_out, J_out)` or `fk(q)`/`jacobian(q)`), passed as `kinematics=` or in
 `device_desc.extra["kinematics"]`.
 
+Telemetry of the active chain (views, refreshed in place each step; copy to keep): `tau_h_raw` (dof,) N m
+the sample the filter took (a lost sample held), `tau_h_filtered` (dof,) N m (eq. 33), `qdot_d` (dof,)
+rad/s the target (eq. 29 after the noise floor and joint limits) with its parts `qdot_from_tau_h`,
+`qdot_from_F_g`, `qdot_from_K1`; `x`, `x0`, `tangent` (3,) m the hand, its nearest path point X0 and the
+path direction there, `deviation_m` (1,) |X0 - X|, `s_m` (1,) arc length of X0; `F_g` (3,) N in force
+(resistance included), `v_t` (1,) m/s hand speed along the path (resistance); MFASMC `s` (dof,) rad/s the
+sliding variable y_d(k) - y(k), `u_mfa`, `u_sm` (dof,) the eq. 9 and Gamma eq. 15 parts, `phi1_norm`,
+`phi2_norm` (1,) Frobenius norms of the estimates, `phi2_diag` (dof,), `mfasmc_counters` [steps, resets,
+-]; `command` (dof,) and `bumpless_offset` (dof,) in input units (N m or V).
+
 Bumpless: every change (a mode's first step after `start(obs, u_prev)`, any `update_params`) is handed
 over by an offset u_prev - u_new that decays with `bumpless_s` (0.2 s): the command moves no faster than
 the new setting's own dynamics allow. MFASMC additionally starts its u_MFA at u_prev and PID its integral,
@@ -376,22 +386,24 @@ class Mode:
             # hand-over: hold the previous command for two steps (the law's first two outputs after a change
             # both jump: eq. 15's s(k) sees a new target one step late), then let the offset decay
             W[_OFF] = 0.0
-            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, tau_h, qdot, J, dt)
+            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, st.norms, tau_h, qdot, J, dt)
             W[_OFF] = self._pending_u - W[_CMD]
             W[_CMD] = np.clip(self._pending_u, self.u_min, self.u_max)
             self._pending_steps -= 1
             if self._pending_steps <= 0:
                 self._pending_u = None
         else:
-            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, tau_h, qdot, J, dt)
+            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, st.norms, tau_h, qdot, J, dt)
         self._command = W[_CMD]
         tel = self._telemetry
         if not tel:
-            tel.update({"tau_h_filtered": W[_FY], "qdot_d": W[_QD], "x": x, "x0": x0, "tangent": tan,
+            tel.update({"tau_h_raw": W[_FYP], "tau_h_filtered": W[_FY], "qdot_d": W[_QD], "x": x, "x0": x0,
+                        "tangent": tan,
                         "F_g": self._G[3], "s_m": P[_SM:_SM + 1], "v_t": P[_VT:_VT + 1],
                         "deviation_m": P[_DEV:_DEV + 1], "qdot_from_tau_h": W[_C0], "qdot_from_F_g": W[_C0 + 1],
                         "qdot_from_K1": W[_C0 + 2], "u_mfa": st.u_mfa, "u_sm": st.u_sm, "s": st.s,
-                        "phi2_diag": np.diagonal(st.Phi2), "mfasmc_counters": st.counters, "command": W[_CMD],
+                        "phi2_diag": np.diagonal(st.Phi2), "phi1_norm": st.norms[:1], "phi2_norm": st.norms[1:],
+                        "mfasmc_counters": st.counters, "command": W[_CMD],
                         "bumpless_offset": W[_OFF]})
         return W[_CMD].copy(), tel
 
@@ -405,7 +417,7 @@ _NP = 14
 
 
 @jit
-def _active_kernel(P, W, G, spar, V, M, cnt, tau_h, qdot, J, dt):  # pragma: no cover - compiled
+def _active_kernel(P, W, G, spar, V, M, cnt, nrm, tau_h, qdot, J, dt):  # pragma: no cover - compiled
     """The active/resistance chain in one call: filter (eq. 33) -> F_g' -> admittance (eq. 29) -> MFASMC
     (eq. 9-16) -> command with the decaying bumpless offset. G rows: x, x0, tangent, F_g in use, F_g base."""
     n = qdot.shape[0]
@@ -432,7 +444,7 @@ def _active_kernel(P, W, G, spar, V, M, cnt, tau_h, qdot, J, dt):  # pragma: no 
         room = W[_QHI, i] - W[_Q, i] if v > 0.0 else W[_Q, i] - W[_QLO, i]
         if v != 0.0 and room < marg:
             W[_QD, i] = v * room / marg if room > 0.0 else 0.0
-    smc._kernel(spar, V, M, qdot, W[_QD], dt, cnt)
+    smc._kernel(spar, V, M, qdot, W[_QD], dt, cnt, nrm)
     dec = P[_DEC]
     for i in range(n):
         off = W[_OFF, i] * dec

@@ -267,3 +267,22 @@ def test_any_bad_value_is_a_value_error_naming_the_key(setup, key):
             raise AssertionError(f"{key} = {v!r} was accepted")
         with pytest.raises(ValueError, match=key):
             m.update_params({key: v})
+
+
+def test_telemetry_carries_what_the_therapist_plots(setup):
+    _, tels, m = _run_active(setup, n=400)
+    plant = setup[0]
+    tel = tels[-1]
+    for key in ("tau_h_raw", "tau_h_filtered", "qdot_d", "s", "phi1_norm", "phi2_norm", "deviation_m", "x0",
+                "u_mfa", "u_sm", "mfasmc_counters"):
+        assert key in tel and np.all(np.isfinite(tel[key])), key
+    st = m._sst
+    assert tel["phi2_norm"][0] == pytest.approx(np.linalg.norm(st.Phi2), rel=1e-12)
+    assert tel["phi1_norm"][0] == pytest.approx(np.linalg.norm(st.Phi1), rel=1e-12)
+    assert tel["deviation_m"][0] == pytest.approx(np.linalg.norm(tel["x"] - tel["x0"]), rel=1e-12)
+    # the sliding variable is the previous target minus the speed the step saw
+    assert np.allclose(tel["s"], tels[-2]["qdot_d"] - plant.read().qdot, atol=0.05)
+    raw = np.array([t["tau_h_raw"] for t in tels])
+    filt = np.array([t["tau_h_filtered"] for t in tels])
+    # raw is the noisy sensor sample, filtered its eq. 33 low-pass: far smoother from step to step
+    assert np.all(np.diff(raw, axis=0).std(axis=0) > 5 * np.diff(filt, axis=0).std(axis=0))
