@@ -57,8 +57,8 @@ def _saturate(c, lo, hi, safe, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _check(qpos, qvel, qacc, warn, qacc_max, qvel_max):  # pragma: no cover - compiled
-    """0 ok, 1 non-finite state, 2 huge acceleration or speed; returns also the warning count."""
+def _check(qpos, qvel, qacc, warn, qacc_max, qvel_max, warn_count):  # pragma: no cover - compiled
+    """0 ok, 1 non-finite state, 2 huge acceleration or speed, 3 a new MuJoCo warning."""
     code = 0
     for i in range(qpos.shape[0]):
         if not (math.isfinite(qpos[i])):
@@ -73,10 +73,12 @@ def _check(qpos, qvel, qacc, warn, qacc_max, qvel_max):  # pragma: no cover - co
             code = 1
         elif abs(a) > qacc_max and code == 0:
             code = 2
+    if code:
+        return code
     n = 0
     for i in range(warn.shape[0]):
         n += warn[i]
-    return code, n
+    return 3 if n != warn_count else 0
 
 
 @njit(cache=True)
@@ -178,6 +180,9 @@ class MujocoPlant:
         self._broken: str | None = None
         self._warn_count = 0
         self._steps = 0
+        # PAM devices: one compiled call for the actuation and the torque sum
+        fused = getattr(actuation, "fused_args", None)
+        self._fused, self._fused_lead = fused() if callable(fused) else (None, ())
         self._rng = np.random.default_rng(self._seed)
         self._noise = np.zeros((_NOISE_BLOCK, dof))
         self._noise_i = 0
@@ -234,22 +239,32 @@ class MujocoPlant:
     def step(self) -> None:
         if self._broken is not None:
             raise PlantError(f"plant stopped after: {self._broken}; reset() first")
-        m, d = self.model, self.data
-        tau = self._act.torque(self._u, self._qpos, self._qvel, self._dt)
         if self._patient is not None or self._has_force:
             self._external_torque()
         if self._noise_i >= _NOISE_BLOCK:
             self._refill_noise()
-        _apply(tau, self._tau_ext, self._tau_dist, self._noise, self._noise_i, self._qfrc, self._tau_h)
-        self._noise_i += 1
-        for _ in range(self._nsub):
+        k = self._noise_i
+        self._noise_i = k + 1
+        if self._fused is not None:
+            act = self._act
+            self._fused(*self._fused_lead, self._u, self._qpos, self._qvel, self._dt, act._fscale, act._hscale,
+                        act._tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
+        else:
+            tau = self._act.torque(self._u, self._qpos, self._qvel, self._dt)
+            _apply(tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
+        m, d = self.model, self.data
+        if self._nsub == 1:
             mujoco.mj_step2(m, d)
             mujoco.mj_step1(m, d)
+        else:
+            for _ in range(self._nsub):
+                mujoco.mj_step2(m, d)
+                mujoco.mj_step1(m, d)
         self._steps += 1
-        code, nwarn = _check(self._qpos, self._qvel, self._qacc, self._warn, self._qacc_max,
-                             self._qvel_max)
-        if code or nwarn != self._warn_count:
-            self._fail(code, nwarn)
+        code = _check(self._qpos, self._qvel, self._qacc, self._warn, self._qacc_max, self._qvel_max,
+                      self._warn_count)
+        if code:
+            self._fail(code, int(self._warn.sum()))
 
     def safe_state(self) -> np.ndarray:
         return self._safe.copy()

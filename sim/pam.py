@@ -303,6 +303,17 @@ def _pam_step(par, geo, st, ring, idx, u, q, qdot, dt, fscale, hscale, tau):  # 
     return idx
 
 
+@njit(cache=True)
+def _pam_step_apply(par, geo, st, ring, ix, u, q, qdot, dt, fscale, hscale, tau, tau_ext, tau_dist, noise, k,
+                    qfrc, tau_h):  # pragma: no cover - compiled
+    """`_pam_step` and the plant's torque sum in one call (MujocoPlant's fast path for PAM devices):
+    qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]; ix[0] is the valve ring index."""
+    ix[0] = _pam_step(par, geo, st, ring, ix[0], u, q, qdot, dt, fscale, hscale, tau)
+    for i in range(qfrc.shape[0]):
+        qfrc[i] = tau[i] + tau_ext[i] + tau_dist[i]
+        tau_h[i] = tau_ext[i] + noise[k, i]
+
+
 # ---------------------------------------------------------------------------------------------- actuation
 @dataclass
 class PamActuation:
@@ -352,7 +363,7 @@ class PamActuation:
         self._ring = np.zeros((n, nd))
         self._st = np.zeros((n, _NSTATE))
         self._tau = np.zeros(n)
-        self._idx = 0
+        self._ix = np.zeros(1, dtype=np.int64)
         self._fscale = float(self.force_scale)
         self._hscale = float(self.hysteresis_scale)
         self.reset()
@@ -366,13 +377,19 @@ class PamActuation:
         self._ring[:] = 0.0
         self._st[:] = 0.0
         self._tau[:] = 0.0
-        self._idx = 0
+        self._ix[0] = 0
 
     def torque(self, u: np.ndarray, q: np.ndarray, qdot: np.ndarray, dt: float) -> np.ndarray:
         """Advance valves and friction by dt and return the joints' PAM torques, (dof,) N m (internal buffer)."""
-        self._idx = _pam_step(self._par, self._geo, self._st, self._ring, self._idx, u, q, qdot, dt,
-                              self._fscale, self._hscale, self._tau)
+        self._ix[0] = _pam_step(self._par, self._geo, self._st, self._ring, self._ix[0], u, q, qdot, dt,
+                                self._fscale, self._hscale, self._tau)
         return self._tau
+
+    def fused_args(self):
+        """(kernel, leading arguments) of the compiled step that also sums the plant's torques; used by
+        `MujocoPlant` to save a call per step. The kernel's remaining arguments are u, q, qdot, dt, fscale,
+        hscale, tau, tau_ext, tau_dist, noise, k, qfrc, tau_h (see `_pam_step_apply`)."""
+        return _pam_step_apply, (self._par, self._geo, self._st, self._ring, self._ix)
 
     def state(self) -> np.ndarray:
         """Muscle pressures, (dof,) MPa (copy)."""
