@@ -184,3 +184,31 @@ def test_plant_overrides_are_validated_and_applied():
     loaded = _hold(make_plant("pam3", plant_overrides={"payload_kg": 1.0}), np.full(3, 4.0), 4.0)
     assert np.all(weak.q < nominal.q)
     assert loaded.q[2] < nominal.q[2]
+
+
+def test_valve_is_first_order_plus_dead_time_and_exhausts_slower():
+    act = pam3.pam_actuation(0.001)
+    q = np.zeros(3)
+    p = []
+    for _ in range(600):
+        act.torque(np.full(3, 5.0), q, q, 0.001)
+        p.append(act.state())
+    p = np.array(p)
+    target = 0.3                                                  # 5 V -> 0.3 MPa
+    assert np.all(p[18] == 0.0)                                   # nothing before the 20 ms dead time
+    for j, v in enumerate(act.valves):
+        k63 = int(np.argmax(p[:, j] >= 0.632 * target))
+        assert abs(k63 * 0.001 - (v.delay_s + v.tau_fill_s)) < 0.003, (j, k63)
+    assert np.all(np.abs(p[-1] - target) < 0.01)
+    down = []
+    for _ in range(600):
+        act.torque(np.zeros(3), q, q, 0.001)
+        down.append(act.state())
+    down = np.array(down)
+    k_up = np.argmax(p >= 0.5 * target, axis=0)
+    k_down = np.argmax(down <= 0.5 * p[-1], axis=0)
+    assert np.all(k_down > k_up)                                  # exhausting is the slower way
+    # the valve saturates: 12 V is 10 V is 0.6 MPa, a NaN vents
+    for _ in range(3000):
+        act.torque(np.array([12.0, 10.0, np.nan]), q, q, 0.001)
+    np.testing.assert_allclose(act.state(), [0.6, 0.6, 0.0], atol=1e-6)
