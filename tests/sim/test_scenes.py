@@ -40,3 +40,14 @@ def test_pam3_mjcf_follows_the_menagerie_layout():
     np.testing.assert_allclose(np.degrees(model.jnt_range[:, 1]), (47.7, 78.6, 105.6))
     np.testing.assert_allclose(model.jnt_range[:, 0], 0.0)
     assert (MODEL_DIR / "README.md").exists()
+
+
+def test_pam3_xml_holds_the_default_sizing():
+    """The MJCF on disk is the model `build` makes for the default Sizing (so it can be opened on its own)."""
+    from sim.devices import Sizing
+    from sim.devices.pam3 import MODEL_DIR, build
+
+    disk = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "scene.xml"))
+    built, _, _ = build(Sizing(), {})
+    for name in ("body_mass", "body_inertia", "body_pos", "body_ipos", "site_pos", "dof_damping", "jnt_range"):
+        np.testing.assert_allclose(getattr(disk, name), getattr(built, name), atol=1e-4, err_msg=name)

@@ -11,7 +11,7 @@
 
   <default>
     <default class="pam3">
-      <joint type="hinge" limited="true" damping="0.15" armature="0.002" solreflimit="0.004 1" solimplimit="0.95 0.99 0.001"/>
+      <joint type="hinge" limited="true" damping="1.2" armature="0.002" solreflimit="0.004 1" solimplimit="0.95 0.99 0.001"/>
       <default class="visual">
         <geom type="capsule" group="2" contype="0" conaffinity="0" density="0"/>
         <default class="exo_visual">
@@ -37,27 +37,27 @@
       <body name="link1">
         <!-- link 1 (seed Fig. 7: OB-BC-CD-DE): abduction axis along x through the base origin O -->
         <joint name="shoulder_abduction" axis="1 0 0" range="0 47.7"/>
-        <inertial pos="0.105 0.05 0" mass="1.2" diaginertia="0.012 0.010 0.006"/>
+        <inertial pos="0.105 0.05 0" mass="1.2" diaginertia="0.00244 0.00466 0.00477"/>
         <geom name="link1_frame" class="exo_visual" fromto="0 0 0 0.21 0.06 0"/>
         <site name="pam1_anchor" pos="0 0.0492 -0.0087"/>
         <body name="link2" pos="0.21 0.06 0">
           <!-- link 2: upper-arm link, shoulder flexion axis -y through the shoulder centre -->
           <joint name="shoulder_flexion" axis="0 -1 0" range="0 78.6"/>
-          <inertial pos="0 0 -0.16" mass="0.9" diaginertia="0.0077 0.0077 0.0004"/>
+          <inertial pos="0 0 -0.16" mass="0.9" diaginertia="0.00768 0.00768 0.000405"/>
           <geom name="link2_bar" class="exo_visual" fromto="0 0 0 0 0 -0.32"/>
           <geom name="pam2" class="pam_visual" fromto="0.02 0 -0.02 0.02 0 -0.22"/>
           <body name="patient_upper_arm" pos="0 0 -0.13952">
-            <inertial pos="0 0 0" mass="2.1" diaginertia="0.02230 0.02230 0.00537"/>
+            <inertial pos="0 0 0" mass="2.1" diaginertia="0.022296 0.022296 0.005368"/>
             <geom name="upper_arm_skin" class="arm_visual" fromto="0 0 0.13952 0 0 -0.18048"/>
           </body>
           <body name="link3" pos="0 0 -0.32">
             <!-- link 3: forearm link, elbow flexion axis -y -->
-            <joint name="elbow_flexion" axis="0 -1 0" range="0 105.6"/>
-            <inertial pos="0 0 -0.1255" mass="0.5" diaginertia="0.0026 0.0026 0.0002"/>
+            <joint name="elbow_flexion" axis="0 -1 0" range="0 105.6" damping="0.6"/>
+            <inertial pos="0 0 -0.1255" mass="0.5" diaginertia="0.002625 0.002625 0.000225"/>
             <geom name="link3_bar" class="exo_visual" fromto="0 0 0 0 0 -0.251"/>
             <geom name="pam3" class="pam_visual" fromto="0.018 0 -0.01 0.018 0 -0.2"/>
             <body name="patient_forearm_hand" pos="0 0 -0.17118">
-              <inertial pos="0 0 0" mass="1.65" diaginertia="0.02287 0.02287 0.00213"/>
+              <inertial pos="0 0 0" mass="1.65" diaginertia="0.022768 0.022768 0.001522"/>
               <geom name="forearm_skin" class="arm_visual" size="0.032" fromto="0 0 0.17118 0 0 -0.07982"/>
             </body>
             <site name="hand" pos="0 0 -0.251"/>
