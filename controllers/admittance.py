@@ -130,7 +130,7 @@ def _kernel(K1, K2, jn2_min, dead, f_g, qmax, tau_h, J, x, x0, qd, comp, scal): 
     tn2 = 0.0
     for c in range(n):
         th = tau_h[c]
-        if th == th and not math.isinf(th):
+        if math.isfinite(th):
             tn2 += th * th
     shrink = 1.0
     if dead > 0.0:
@@ -149,7 +149,7 @@ def _kernel(K1, K2, jn2_min, dead, f_g, qmax, tau_h, J, x, x0, qd, comp, scal): 
     scal[1] = math.sqrt(ex * ex + ey * ey + ez * ez)
     for c in range(n):
         th = tau_h[c]
-        if not (th == th) or math.isinf(th):
+        if not math.isfinite(th):
             th = 0.0
         a = th * shrink * inv
         b = (J[0, c] * f_g[0] + J[1, c] * f_g[1] + J[2, c] * f_g[2]) * inv

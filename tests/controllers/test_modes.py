@@ -175,7 +175,7 @@ def _k1_zero_after_stop(setup, params, stop_s=1.5, n=3000):
     m = make_mode("active", "mfasmc", desc, {"K1": 0.0, **params}, kinematics=kin, u0=_hold_torque(plant))
     xs = []
     for _ in range(n):
-        u, tel = m.step(obs, path, 0.001)
+        u, _ = m.step(obs, path, 0.001)
         plant.write(u)
         plant.step()
         obs = plant.read()
