@@ -8,8 +8,14 @@ behind the protocol); this process runs the server side, a `BridgePlant` in the 
 - command-to-state round trip: COMMAND sent -> arrival of the first STATE whose `last_command_seq`
   covers it (`BridgePlant.rtt_s`), p50/p99/max. The device applies a COMMAND at its next period, so
   this is one period minus the server's reaction time plus the link latency;
+- its two parts on this host (device and server share CLOCK_MONOTONIC, so the STATE header's
+  timestamp can be compared): the STATE's one-way latency (device send -> `step()` returns) and the
+  server's reaction (`step()` returns -> COMMAND sent); round trip + latency + reaction = one period;
 - the link counters (late, lost, skipped STATEs, drops) and the emulator's overruns;
 - peak RSS of both processes.
+Both loops run as deployed: the emulator as a device's firmware loop (`--rt-priority 20`, SCHED_FIFO)
+and the server loop as a session process (SCHED_FIFO 10, as `backend.runtime` asks for; this thread
+only, restored afterwards); without CAP_SYS_NICE both run at normal priority, as the table says.
 Targets (issue 6): p99 round trip < 1 ms, p99 period error < 0.5 ms. On a shared 2-core machine the
 figures carry the other processes' load: the table prints the load average beside them.
 Results: benchmarks/results/bridge_loop.{json,md}.
@@ -31,6 +37,8 @@ import numpy as np
 NAME = "bridge_loop"
 DURATION_S = 30.0
 DEVICE = "pam3"
+EMULATOR_RT_PRIORITY = 20
+SERVER_RT_PRIORITY = 10
 RTT_TARGET_S = 0.001
 PERIOD_ERR_TARGET_S = 0.0005
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,7 +47,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 
 def _start_emulator() -> tuple[subprocess.Popen, tuple[str, int], list]:
     proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "device-emulator", "--device", DEVICE,
-                             "--listen", "127.0.0.1:0"], cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                             "--listen", "127.0.0.1:0", "--rt-priority", str(EMULATOR_RT_PRIORITY)], cwd=ROOT, stdout=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONPATH": str(ROOT)})
     events: list[dict] = []
     first = threading.Event()
@@ -70,6 +78,24 @@ def _vm_hwm_mb(pid: int) -> float | None:
     return None
 
 
+def _raise_thread_priority() -> tuple[str, object]:
+    """SCHED_FIFO for this thread (as a session process's loop); returns (what, how to restore)."""
+    try:
+        old = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SERVER_RT_PRIORITY))
+        return f"fifo:{SERVER_RT_PRIORITY}", old
+    except (OSError, AttributeError):
+        return "normal", None
+
+
+def _restore_thread_priority(old) -> None:
+    if old is not None:
+        try:
+            os.sched_setscheduler(0, old[0], old[1])
+        except OSError:
+            pass
+
+
 def _pct(x: np.ndarray, p) -> list[float]:
     return [float(v) for v in np.percentile(x, p)] if len(x) else [float("nan")] * len(p)
 
@@ -87,19 +113,27 @@ def run() -> dict:
         plant.reset()
         n = int(DURATION_S / desc.control_period_s)
         stamps = np.zeros(n)
+        latency = np.zeros(n)
+        reaction = np.zeros(n)
+        server_priority, old_priority = _raise_thread_priority()
         t0 = time.perf_counter()
         k = 0
         try:
+            t_ret = time.perf_counter()
             for k in range(n):
                 obs = plant.read()
                 q_ref = desc.q_min + (0.3 + 0.1 * np.sin(2 * np.pi * 0.2 * obs.t_s)) * (desc.q_max - desc.q_min)
                 u = np.clip(3.0 + 20.0 * (q_ref - obs.q), lo, hi)
                 plant.write(u)
+                reaction[k] = time.perf_counter() - t_ret
                 plant.step()
-                stamps[k] = time.perf_counter()
+                t_ret = stamps[k] = time.perf_counter()
+                latency[k] = time.monotonic_ns() / 1e9 - plant.last_state_t_us / 1e6
             k = n
         except BridgeLinkError as exc:
             fault = str(exc)
+        finally:
+            _restore_thread_priority(old_priority)
         wall = time.perf_counter() - t0
         counters = plant.counters()
         rtt = np.fromiter(plant.rtt_s, float)
@@ -120,6 +154,8 @@ def run() -> dict:
     p_err = _pct(err, [50, 99])
     p_per = _pct(periods, [50, 99])
     p_rtt = _pct(rtt, [50, 99])
+    p_lat = _pct(latency[1:k], [50, 99])
+    p_rea = _pct(reaction[1:k], [50, 99])
     load = os.getloadavg()
     result = {
         "name": NAME, "device": DEVICE, "duration_s": DURATION_S, "steps": int(k), "wall_s": wall,
@@ -129,10 +165,13 @@ def run() -> dict:
         "period_error_p50_ms": p_err[0] * 1e3, "period_error_p99_ms": p_err[1] * 1e3,
         "rtt_p50_ms": p_rtt[0] * 1e3, "rtt_p99_ms": p_rtt[1] * 1e3,
         "rtt_max_ms": float(rtt.max() * 1e3) if len(rtt) else float("nan"), "rtt_samples": len(rtt),
+        "state_latency_p50_ms": p_lat[0] * 1e3, "state_latency_p99_ms": p_lat[1] * 1e3,
+        "reaction_p50_ms": p_rea[0] * 1e3, "reaction_p99_ms": p_rea[1] * 1e3,
         "states_late": counters["states_late"], "states_lost": counters["states_lost"],
         "states_skipped": counters["states_skipped"], "dropped": counters["dropped"],
         "emulator_overruns": emu.get("overruns"), "emulator_ticks": emu.get("ticks"),
         "fault": fault, "load_avg_1m": load[0], "cpus": os.cpu_count(),
+        "server_priority": server_priority, "emulator_priority": events[0].get("priority"),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "emulator_peak_rss_mb": emu_rss,
     }
@@ -160,11 +199,16 @@ def _table(r: dict) -> str:
          "p99 < 0.5"),
         ("command-to-state round trip p50 / p99 / max (ms)",
          f"{f(r['rtt_p50_ms'])} / {f(r['rtt_p99_ms'])} / {f(r['rtt_max_ms'])}", "p99 < 1"),
+        ("STATE one-way latency p50 / p99 (ms)",
+         f"{f(r['state_latency_p50_ms'])} / {f(r['state_latency_p99_ms'])}", ""),
+        ("server reaction STATE -> COMMAND p50 / p99 (ms)",
+         f"{f(r['reaction_p50_ms'])} / {f(r['reaction_p99_ms'])}", ""),
         ("loop rate (Hz)", f"{r['rate_hz']:.1f}", "1000"),
         ("STATEs late / lost / skipped", f"{r['states_late']} / {r['states_lost']} / {r['states_skipped']}", ""),
         ("emulator overruns (stalls > 20 ms)", str(r["emulator_overruns"]), "0"),
         ("peak RSS server / emulator (MB)", f"{r['peak_rss_mb']:.0f} / {f(r['emulator_peak_rss_mb'])}", ""),
         ("load average (1 min) on cores", f"{r['load_avg_1m']:.2f} on {r['cpus']}", ""),
+        ("scheduling server / emulator", f"{r['server_priority']} / {r['emulator_priority']}", ""),
     ]
     out = [f"### Bridge loop over loopback: {r['device']}, {r['duration_s']:.0f} s at 1 kHz, {r['steps']} steps",
            "", "| figure | measured | target |", "|---|---|---|"]

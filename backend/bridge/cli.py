@@ -29,6 +29,10 @@ def register(subparsers) -> None:
     p.add_argument("--duration-s", type=float, default=None, help="stop after this much wall time")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each tick for a tighter period (costs CPU)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="run the device loop in the real-time class SCHED_FIFO at priority N (1-99; needs "
+                        "CAP_SYS_NICE), as a device's firmware loop would")
+    p.add_argument("--nice", type=int, default=None, help="niceness if the real-time class is not granted")
     p.add_argument("--plant-factory", default=None, metavar="MODULE:CALLABLE",
                    help="emulate a custom plant: a callable returning a sim.plant.Plant (instead of --device)")
     p.set_defaults(func=run)
@@ -43,7 +47,7 @@ def _make_plant(args):
 
 
 def run(args: argparse.Namespace) -> int:
-    from backend.bridge.emulator import Emulator, json_line_emitter, parse_address
+    from backend.bridge.emulator import Emulator, json_line_emitter, parse_address, raise_priority
     try:
         listen = parse_address(args.listen)
         if not 1.0 <= args.watchdog_ms <= 1000.0:
@@ -52,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--duration-s must be positive, got {args.duration_s}")
         if not 0.0 <= args.spin_us <= 1000.0:
             raise ValueError(f"--spin-us must be in [0, 1000], got {args.spin_us}")
+        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+            raise ValueError(f"--rt-priority must be in [1, 99], got {args.rt_priority}")
         plant = _make_plant(args)
     except (ValueError, TypeError, KeyError, ImportError) as exc:
         print(f"exo device-emulator: {exc}", file=sys.stderr)
@@ -62,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"exo device-emulator: cannot listen on {args.listen}: {exc}", file=sys.stderr)
         return 2
+    emu.priority = raise_priority(args.rt_priority, args.nice)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: emu.stop())
     try:

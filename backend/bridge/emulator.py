@@ -33,6 +33,7 @@ imported only lazily, to read the gravity and inertia of a plant's own model.
 from __future__ import annotations
 
 import json
+import os
 import select
 import socket
 import sys
@@ -484,6 +485,7 @@ class Emulator:
                  watchdog_s: float = WATCHDOG_S, peer_timeout_s: float = 1.0, spin_s: float = 0.0,
                  max_behind_s: float = 0.020, lockstep: bool = False, **core_kw) -> None:
         self.lockstep = bool(lockstep)
+        self.priority = "normal"             # what raise_priority() obtained, for the listening event
         if lockstep:
             core_kw["capabilities"] = int(core_kw.get("capabilities", P.Capability.RESET | P.Capability.SIMULATED)
                                           ) | P.Capability.LOCKSTEP
@@ -591,7 +593,8 @@ class Emulator:
         self.emit({"event": "listening", "t_s": 0.0, "address": f"{self.address[0]}:{self.address[1]}",
                    "device": self.core.desc.device, "dof": self.core.dof,
                    "period_s": period, "watchdog_s": self.core.watchdog_ticks * period,
-                   "safe_speed_rad_s": SAFE_LOWERING_SPEED_RAD_S})
+                   "safe_speed_rad_s": SAFE_LOWERING_SPEED_RAD_S, "lockstep": self.lockstep,
+                   "priority": self.priority})
         sock = self.sock
         if self.lockstep:
             while not self._stop and (end is None or clock() < end):
@@ -637,6 +640,31 @@ class Emulator:
         t = threading.Thread(target=self.serve, name=f"emulator-{self.address[1]}", daemon=True)
         t.start()
         return t
+
+
+def raise_priority(rt_priority: int | None = None, nice: int | None = None) -> str:
+    """Run the device loop ahead of ordinary processes, as a device's real-time loop would: SCHED_FIFO
+    at `rt_priority` if given and allowed, else `nice` if given and allowed; and 1 us of timer slack
+    (Linux' default 50 us would blur every sleep). Returns "fifo:<p>", "nice:<n>" or "normal"."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(1000), 0, 0, 0)  # PR_SET_TIMERSLACK
+        except (OSError, AttributeError):
+            pass
+    if rt_priority is not None and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
+            return f"fifo:{int(rt_priority)}"
+        except (OSError, ValueError):
+            pass
+    if nice is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, int(nice))
+            return f"nice:{os.getpriority(os.PRIO_PROCESS, 0)}"
+        except (OSError, ValueError):
+            pass
+    return "normal"
 
 
 def json_line_emitter(stream=None) -> Emit:

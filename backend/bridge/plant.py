@@ -104,6 +104,7 @@ class BridgePlant:
         self._lost_t: deque[float] = deque()
         self._state: P.State | None = None
         self._state_rx_t = 0.0
+        self.last_state_t_us = 0
         self._used_tick: int | None = None
         self._last_rx_tick: int | None = None
         self._new_states = 0
@@ -173,6 +174,7 @@ class BridgePlant:
     def _handle(self, packet: P.Packet) -> None:
         msg = packet.msg
         if isinstance(msg, P.State):
+            self.last_state_t_us = packet.t_us     # the device's clock when it sent the STATE
             self._on_state(msg)
         elif isinstance(msg, P.Fault):
             self._c["faults_received"] += 1
