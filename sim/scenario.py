@@ -438,8 +438,6 @@ def run_scenario(scn: Scenario | dict | str | Path, log_path: str | Path | None 
     events: list[dict] = []
     x0 = np.zeros(3)
     tan = np.zeros(3)
-    s_acc = 0.0
-    x0_prev = None
     dist_force = np.zeros(3)
     dist_tau = np.zeros(dof)
     has_dist = bool(scn.disturbances)
@@ -449,17 +447,10 @@ def run_scenario(scn: Scenario | dict | str | Path, log_path: str | Path | None 
         t = obs.t_s
         if traj is not None:
             qr = traj.q_ref(t)
-            if cart:
-                s_m = traj.nearest_into(obs.x_ee, x0, tan)
-            else:
-                x0[:] = kin.fk(qr)
-                if x0_prev is not None:
-                    s_acc += float(np.linalg.norm(x0 - x0_prev))
-                x0_prev = x0.copy()
-                s_m = s_acc
             S["q_ref"][k] = qr
-            S["x0"][k] = x0
-            S["s_m"][k] = s_m
+            if cart:
+                S["s_m"][k] = traj.nearest_into(obs.x_ee, x0, tan)
+                S["x0"][k] = x0
         command, _tel = mode.step(obs, traj, dt)
         if sup is not None:
             # the deviation-too-far stop is about leaving a path: only Cartesian references give X0
@@ -503,10 +494,25 @@ def run_scenario(scn: Scenario | dict | str | Path, log_path: str | Path | None 
     if show is not None and k_done < n:
         show(n)
     S = {key: v[:k_done] for key, v in S.items()}
+    if traj is not None and not cart and k_done:
+        S["x0"], S["s_m"] = _joint_path(kin, S["q_ref"])
     metrics = _metrics(scn, desc, S, events, dt, wall, traj is not None)
     if log_path is not None:
         write_log(log_path, S, desc)
     return Result(scenario=scn, metrics=metrics, samples=S if keep_samples else {}, events=events, wall_s=wall)
+
+
+def _joint_path(kin, q_ref: np.ndarray, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """X0 = fk(q_ref) of a joint-space reference, (N, 3) m, and its arc length s (N,) m. The reference is
+    smooth, so fk is evaluated every `every` samples and interpolated in between (error far below a
+    micrometre at rehabilitation speeds)."""
+    n = len(q_ref)
+    idx = np.unique(np.r_[np.arange(0, n, every), n - 1])
+    pts = np.array([kin.fk(q_ref[i]) for i in idx])
+    k = np.arange(n)
+    x0 = np.column_stack([np.interp(k, idx, pts[:, a]) for a in range(3)])
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(x0, axis=0), axis=1))]
+    return x0, s
 
 
 def _jsonable(v: Any) -> Any:
