@@ -54,6 +54,11 @@ class BridgeLinkError(PlantError):
         self.counters = counters
 
 
+class DeviceUnavailable(PlantError, ValueError):
+    """No device (or another device) answers at the address: a PlantError, and a ValueError so that a
+    session being set up reports it as a bad "device" rather than as a failure of the server."""
+
+
 def _kind(code: P.ActuatorCode) -> str:
     return "valve_voltage" if code == P.ActuatorCode.VALVE_VOLTAGE else "motor_torque"
 
@@ -120,7 +125,7 @@ class BridgePlant:
         d = self._descriptor
         if expected_device is not None and d.device != expected_device:
             self._sock.close()
-            raise PlantError(f"device at {self._addr_text()} is {d.device!r}, expected {expected_device!r}")
+            raise DeviceUnavailable(f"device at {self._addr_text()} is {d.device!r}, expected {expected_device!r}")
         self.dt = d.period_us / 1e6
         self.lockstep = bool(d.capabilities & P.Capability.LOCKSTEP)
         self.state_timeout_s = float(state_timeout_s) if state_timeout_s is not None else 1.5 * self.dt
@@ -250,8 +255,8 @@ class BridgePlant:
                         self._rx.filter.reset()
                         self._rx.admit(packet)
                         return packet.msg
-        raise PlantError(f"no device answered HELLO at {self._addr_text()} within "
-                         f"{self.connect_timeout_s:g} s")
+        raise DeviceUnavailable(f"no device answered HELLO at {self._addr_text()} within "
+                                f"{self.connect_timeout_s:g} s")
 
     # ---- the Plant protocol ------------------------------------------------------------------
 

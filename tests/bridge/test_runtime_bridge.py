@@ -62,3 +62,17 @@ def test_emulator_killed_mid_session_faults_it_with_an_event_and_keeps_its_data(
     n = samples["n"]
     assert n >= 1500 and n == s["steps_run"], (n, s["steps_run"])          # every step is on record
     assert samples["data"]["t_s"][-1] == pytest.approx((n - 1) * 0.001)
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+def test_a_session_without_its_device_is_refused_naming_it_not_a_server_error(
+        device, client, therapist_headers, make_patient, monkeypatch, db_kind):
+    emu, address = device
+    emu.kill()
+    monkeypatch.setenv("EXO_BRIDGE_OPTIONS", json.dumps({"connect_timeout_s": 0.3}))
+    patient = make_patient(therapist_headers)
+    r = client.post(f"{API}/sessions", json={**PASSIVE_BODY, "patient_id": patient["id"]},
+                    headers=therapist_headers)
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"][0]
+    assert detail["loc"][-1] == "device" and f"no device answered HELLO at {address}" in detail["msg"]
