@@ -11,10 +11,17 @@
   sign corrected) -> MFASMC velocity loop (eq. 9, 11, 15, 16). X0 is the reference path's point nearest the
   hand. No joint is driven further into its range limit: the target speed toward a limit is ramped to zero
   over the last `limit_margin_deg` (5 deg), so the velocity loop does not press the joint stop.
-- resistance: the active chain with the compensation force turned against the direction of progress:
-  F_g' = F_g - resistance_n * t * tanh(v_t / resistance_v0_m_s), t the path tangent at X0, v_t the hand's
-  speed along it (20 ms low-pass). Opposing the motion (not the path direction) means a patient who stops
-  is not pushed back; the tanh keeps the force continuous through zero speed.
+- resistance: the active chain with the compensation force turned against the direction of progress, which
+  is the patient's intent along the path: F_g' = F_g - R tanh(f_t / R) t, t the path tangent at X0, f_t
+  the tangential hand force that gives the tangential speed the patient's torque alone asks for through
+  eq. 29, R = `resistance_n` N. |R tanh(f_t / R)| <= |f_t|: a patient pushing less than R barely moves the
+  hand, one pushing harder moves it at the speed of f_t - R, and a patient who stops is never pushed back.
+  The force is computed from the intent, not from the hand's measured speed: speed feedback through a
+  saturating force (the first version, slope R / 0.02 m/s against K2 = 2 N s/m) made a high-gain loop
+  that, on a switch into resistance while the arm moved, reversed qdot_d to the speed limit and chattered
+  the command between the torque limits. R follows `resistance_n` with the time constant bumpless_s, from
+  zero when the mode starts. Telemetry: `f_t` (1,) N, `F_g` the force in use, `v_t` the hand's speed along
+  the path (20 ms low-pass).
 
 `ref` is the reference trajectory object (duck-typed, `sim.trajectories`): passive uses `q_ref(t)`; active
 and resistance use `nearest_into(x, x0_out, tangent_out)` of a Cartesian path (or, for a joint-space
@@ -27,7 +34,7 @@ the sample the filter took (a lost sample held), `tau_h_filtered` (dof,) N m (eq
 rad/s the target (eq. 29 after the noise floor and joint limits) with its parts `qdot_from_tau_h`,
 `qdot_from_F_g`, `qdot_from_K1`; `x`, `x0`, `tangent` (3,) m the hand, its nearest path point X0 and the
 path direction there, `deviation_m` (1,) |X0 - X|, `s_m` (1,) arc length of X0; `F_g` (3,) N in force
-(resistance included), `v_t` (1,) m/s hand speed along the path (resistance); MFASMC `s` (dof,) rad/s the
+(resistance included), `v_t` (1,) m/s hand speed along the path, `f_t` (1,) N the intent along it (resistance); MFASMC `s` (dof,) rad/s the
 sliding variable y_d(k) - y(k), `u_mfa`, `u_sm` (dof,) the eq. 9 and Gamma eq. 15 parts, `phi1_norm`,
 `phi2_norm` (1,) Frobenius norms of the estimates, `phi2_diag` (dof,), `mfasmc_counters` [steps, resets,
 -]; `command` (dof,) and `bumpless_offset` (dof,) in input units (N m or V).
@@ -82,7 +89,7 @@ _ACTIVE_KEYS = {"sigma", "K1", "K2", "F_g", "mu", "eta", "lambda", "rho", "q", "
 # 0.015 N m stops the noise's random walk with K1 = 0 and costs a patient pushing with 0.2-0.4 N m 4-7 % of
 # their effort. Raise it for a noisier sensor; 0 gives seed eq. 29 exactly.
 TAU_DEADBAND_NM = 0.015
-_RESIST_KEYS = _ACTIVE_KEYS | {"resistance_n", "resistance_v0_m_s"}
+_RESIST_KEYS = _ACTIVE_KEYS | {"resistance_n"}
 _PID_KEYS = {"kp", "ki", "kd", "d_filter_s", "error_unit", "bumpless_s"}
 _DIMAP_KEYS = {"gamma", "n_operators", "eps", "w0", "bumpless_s"}
 
@@ -149,7 +156,7 @@ class Mode:
             d["phi2_0"] = list(smc.PHI2_0_5 if self.dof == 5 else smc.PHI2_0_3 if self.dof == 3
                                else (1.0,) * self.dof)
         if self.mode == "resistance":
-            d.update({"resistance_n": 5.0, "resistance_v0_m_s": 0.02})
+            d.update({"resistance_n": 5.0})
         return d
 
     def _allowed(self) -> set:
@@ -201,8 +208,7 @@ class Mode:
         _float("limit_margin_deg", p["limit_margin_deg"], 0.0, 30.0)
         extra = None
         if self.mode == "resistance":
-            extra = (_float("resistance_n", p["resistance_n"], 0.0, 100.0),
-                     _float("resistance_v0_m_s", p["resistance_v0_m_s"], 1e-4, 1.0))
+            extra = _float("resistance_n", p["resistance_n"], 0.0, 100.0)
         return fp, ap, sp, extra
 
     def params_dict(self) -> dict:
@@ -227,7 +233,7 @@ class Mode:
             self._sp = sp
             self._fg_base[:] = ap.F_g
             if extra is not None:
-                self._res_n, self._res_v0 = extra
+                self._res_n = extra
             self._load_scalars()
         self._pending_u = self._command.copy()
         self._pending_steps = 2
@@ -257,7 +263,7 @@ class Mode:
         self._sst = smc.init_state(self._sp)
         self._fg_base = self._G[4]
         self._fg_base[:] = self._ap.F_g
-        self._res_n, self._res_v0 = extra if extra is not None else (0.0, 0.02)
+        self._res_n = extra if extra is not None else 0.0
         self._W[_ULO] = self.u_min
         self._W[_UHI] = self.u_max
         self._W[_QLO] = np.asarray(self.desc.q_min, float)
@@ -279,7 +285,6 @@ class Mode:
         P[_QMARG] = math.radians(float(self._params["limit_margin_deg"]))
         P[_RON] = 1.0 if self.mode == "resistance" else 0.0
         P[_RN] = self._res_n
-        P[_RV0] = self._res_v0
         self._dt_cached = -1.0
 
     def start(self, obs: Any, u_prev: np.ndarray | None = None) -> None:
@@ -296,6 +301,8 @@ class Mode:
             self._W[_FYP] = 0.0 if obs is None else np.asarray(obs.tau_h, float)
             self._W[_FY] = self._W[_FYP]
             smc.set_bias(self._sst, u0)
+            self._P[_RNE] = 0.0            # resistance ramps in from none
+            self._P[_VT] = 0.0
         self._pending_u = u0.copy() if u_prev is not None else None
         self._pending_steps = 2
 
@@ -399,7 +406,7 @@ class Mode:
         if not tel:
             tel.update({"tau_h_raw": W[_FYP], "tau_h_filtered": W[_FY], "qdot_d": W[_QD], "x": x, "x0": x0,
                         "tangent": tan,
-                        "F_g": self._G[3], "s_m": P[_SM:_SM + 1], "v_t": P[_VT:_VT + 1],
+                        "F_g": self._G[3], "s_m": P[_SM:_SM + 1], "v_t": P[_VT:_VT + 1], "f_t": P[_FT:_FT + 1],
                         "deviation_m": P[_DEV:_DEV + 1], "qdot_from_tau_h": W[_C0], "qdot_from_F_g": W[_C0 + 1],
                         "qdot_from_K1": W[_C0 + 2], "u_mfa": st.u_mfa, "u_sm": st.u_sm, "s": st.s,
                         "phi2_diag": np.diagonal(st.Phi2), "phi1_norm": st.norms[:1], "phi2_norm": st.norms[1:],
@@ -409,34 +416,62 @@ class Mode:
 
 
 # rows of the per-joint block W
-_FD, _FYP, _FY, _QMAX, _QD, _C0, _OFF, _CMD, _ULO, _UHI, _Q, _QLO, _QHI = 0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13, 14
-_NW = 15
+_FD, _FYP, _FY, _QMAX, _QD, _C0, _OFF, _CMD, _ULO, _UHI, _Q, _QLO, _QHI, _JT = 0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13, 14, 15
+_NW = 16
 # scalars P
-_SIG, _K1, _K2, _JMIN, _RON, _RN, _RV0, _VT, _JN2, _DEV, _SM, _DEC, _DEAD, _QMARG = range(14)
-_NP = 14
+_SIG, _K1, _K2, _JMIN, _RON, _RN, _FT, _VT, _JN2, _DEV, _SM, _DEC, _DEAD, _QMARG, _RNE = range(15)
+_NP = 15
 
 
 @jit
 def _active_kernel(P, W, G, spar, V, M, cnt, nrm, tau_h, qdot, J, dt):  # pragma: no cover - compiled
-    """The active/resistance chain in one call: filter (eq. 33) -> F_g' -> admittance (eq. 29) -> MFASMC
-    (eq. 9-16) -> command with the decaying bumpless offset. G rows: x, x0, tangent, F_g in use, F_g base."""
+    """The active/resistance chain in one call: filter (eq. 33) -> admittance (eq. 29) -> resistance -> joint
+    limits -> MFASMC (eq. 9-16) -> command with the decaying bumpless offset. G rows: x, x0, tangent, F_g in
+    force (base + resistance), F_g base."""
     n = qdot.shape[0]
     mfa._kernel(P[_SIG], W[_FD], W[_FYP], W[_FY], tau_h)
-    if P[_RON] > 0.5:
-        vt = 0.0
-        for r in range(3):
-            acc = 0.0
-            for c in range(n):
-                acc += J[r, c] * qdot[c]
-            vt += G[2, r] * acc
-        a = dt / 0.02
-        a = min(a, 1.0)
-        P[_VT] += a * (vt - P[_VT])
-        k = -P[_RN] * math.tanh(P[_VT] / P[_RV0])
-        for r in range(3):
-            G[3, r] = G[4, r] + k * G[2, r]
-    adm._kernel(P[_K1], P[_K2], P[_JMIN], P[_DEAD], G[3], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
+    adm._kernel(P[_K1], P[_K2], P[_JMIN], P[_DEAD], G[4], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
                 P[_JN2:_JN2 + 2])
+    for r in range(3):
+        G[3, r] = G[4, r]
+    # the hand's speed along the path (20 ms low-pass; telemetry)
+    vt = 0.0
+    for r in range(3):
+        acc = 0.0
+        for c in range(n):
+            acc += J[r, c] * qdot[c]
+        vt += G[2, r] * acc
+    a = min(dt / 0.02, 1.0)
+    P[_VT] += a * (vt - P[_VT])
+    if P[_RON] > 0.5:
+        # resistance against the patient's intent along the path: f_t is the tangential hand force that would
+        # give the tangential speed the patient's torque alone asks for (eq. 29's tau_h part); the robot
+        # answers -R tanh(f_t / R) along the tangent, never more than f_t (no push back), about f_t when
+        # f_t << R (the hand stays), R when the patient pushes harder. The magnitude in force R approaches
+        # resistance_n with bumpless_s, from 0 when the mode starts.
+        P[_RNE] = P[_RN] + P[_DEC] * (P[_RNE] - P[_RN])
+        inv = 1.0 / (P[_K2] * P[_JN2])
+        tjjt = 0.0
+        vint = 0.0
+        for c in range(n):
+            jt = J[0, c] * G[2, 0] + J[1, c] * G[2, 1] + J[2, c] * G[2, 2]
+            W[_JT, c] = jt
+            tjjt += jt * jt
+            vint += jt * W[_C0, c]
+        ft = vint / (tjjt * inv) if tjjt > 1e-12 else 0.0
+        re = P[_RNE]
+        fr = -re * math.tanh(ft / re) if re > 1e-9 else 0.0
+        P[_FT] = ft
+        for r in range(3):
+            G[3, r] += fr * G[2, r]
+        for c in range(n):
+            W[_C0 + 1, c] += W[_JT, c] * fr * inv
+            v = W[_C0, c] + W[_C0 + 1, c] + W[_C0 + 2, c]
+            if v > W[_QMAX, c]:
+                v = W[_QMAX, c]
+            elif v < -W[_QMAX, c]:
+                v = -W[_QMAX, c]
+            W[_QD, c] = v
     # joint range: no target speed further into a limit, ramped to zero over the last limit_margin_deg
     marg = P[_QMARG]
     for i in range(n):

@@ -286,3 +286,55 @@ def test_telemetry_carries_what_the_therapist_plots(setup):
     filt = np.array([t["tau_h_filtered"] for t in tels])
     # raw is the noisy sensor sample, filtered its eq. 33 low-pass: far smoother from step to step
     assert np.all(np.diff(raw, axis=0).std(axis=0) > 5 * np.diff(filt, axis=0).std(axis=0))
+
+
+def test_switching_into_resistance_while_the_arm_moves_is_smooth(setup):
+    """The patient moves the hand fast (0.17 m/s) in active mode; the therapist switches to resistance (5 N).
+    The first resistance law fed the measured hand speed back through a saturating force: on this switch
+    it reversed qdot_d to the speed limit and the command jumped by up to 15.8 N m per step, hitting 40."""
+    plant, desc, kin, path = setup
+    patient = VirtualPatient("moderate", 5, path, seed=3, tremor_nm=0.0, jump_nm=0.0, pause_rate_hz=0.0)
+    plant.set_patient(patient)
+    obs = plant.reset(path.q_start())
+    m = make_mode("active", "mfasmc", desc, {}, kinematics=kin, u0=_hold_torque(plant))
+    us, tels = [], []
+    for k in range(1200):
+        if k == 600:
+            m = make_mode("resistance", "mfasmc", desc, {"resistance_n": 5.0}, kinematics=kin)
+            m.start(obs, us[-1])
+        u, tel = m.step(obs, path, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        us.append(u)
+        tels.append({key: np.array(v, copy=True) for key, v in tel.items()})
+    plant.set_patient(None)
+    du = np.abs(np.diff(np.array(us), axis=0))
+    assert np.all(du[599:].max(axis=0) < 3 * du[400:599].max(axis=0) + 0.3)
+    assert np.abs(np.array(us[600:])).max(axis=0).max() < 0.5 * desc.u_max.max()
+    # the resistance opposes the patient's intent and is never larger than it (no push back)
+    fr = np.array([(t["F_g"] - 0.0) @ t["tangent"] for t in tels[600:]])
+    ft = np.array([t["f_t"][0] for t in tels[600:]])
+    assert np.all(fr * ft <= 1e-12) and np.all(np.abs(fr) <= np.abs(ft) + 1e-9)
+    assert np.abs(fr[-100:]).mean() > 0.5                           # and it is there
+
+
+def test_resistance_does_not_push_a_patient_who_stops_back(setup):
+    _, tels, _ = _run_active(setup, mode="resistance", params={"resistance_n": 2.0}, n=10, )
+    plant, desc, kin, path = setup
+    patient = VirtualPatient("moderate", 5, path, seed=3, stop_after_s=1.0, tremor_nm=0.0, jump_nm=0.0,
+                             pause_rate_hz=0.0, strength=3.0)
+    plant.set_patient(patient)
+    obs = plant.reset(path.q_start())
+    m = make_mode("resistance", "mfasmc", desc, {"resistance_n": 2.0}, kinematics=kin, u0=_hold_torque(plant))
+    s = []
+    for _ in range(2500):
+        u, tel = m.step(obs, path, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        s.append(tel["s_m"][0])
+    plant.set_patient(None)
+    s = np.array(s)
+    assert s[1000] - s[0] > 0.02                                    # the strong patient made progress
+    assert s[-1] > s[1000] - 0.002                                  # and is not pushed back once stopped
