@@ -320,21 +320,26 @@ def test_switching_into_resistance_while_the_arm_moves_is_smooth(setup):
 
 
 def test_resistance_does_not_push_a_patient_who_stops_back(setup):
-    _, tels, _ = _run_active(setup, mode="resistance", params={"resistance_n": 2.0}, n=10, )
+    """After the patient stops, the resistance force goes with their intent: the hand settles no further
+    back than it does in active mode (where only gravity and the velocity loop act)."""
     plant, desc, kin, path = setup
-    patient = VirtualPatient("moderate", 5, path, seed=3, stop_after_s=1.0, tremor_nm=0.0, jump_nm=0.0,
-                             pause_rate_hz=0.0, strength=3.0)
-    plant.set_patient(patient)
-    obs = plant.reset(path.q_start())
-    m = make_mode("resistance", "mfasmc", desc, {"resistance_n": 2.0}, kinematics=kin, u0=_hold_torque(plant))
-    s = []
-    for _ in range(2500):
-        u, tel = m.step(obs, path, 0.001)
-        plant.write(u)
-        plant.step()
-        obs = plant.read()
-        s.append(tel["s_m"][0])
+    back = {}
+    for mode in ("active", "resistance"):
+        patient = VirtualPatient("moderate", 5, path, seed=3, stop_after_s=1.0, tremor_nm=0.0, jump_nm=0.0,
+                                 pause_rate_hz=0.0, strength=1.5)
+        plant.set_patient(patient)
+        obs = plant.reset(path.q_start())
+        m = make_mode(mode, "mfasmc", desc, {"resistance_n": 1.0} if mode == "resistance" else {},
+                      kinematics=kin, u0=_hold_torque(plant))
+        s = []
+        for _ in range(2500):
+            u, tel = m.step(obs, path, 0.001)
+            plant.write(u)
+            plant.step()
+            obs = plant.read()
+            s.append(tel["s_m"][0])
+        s = np.array(s)
+        assert s[1000] - s[0] > 0.05                                # the patient made progress
+        back[mode] = s[1000:].max() - s[-1]
     plant.set_patient(None)
-    s = np.array(s)
-    assert s[1000] - s[0] > 0.02                                    # the strong patient made progress
-    assert s[-1] > s[1000] - 0.002                                  # and is not pushed back once stopped
+    assert back["resistance"] <= back["active"] + 1e-3
