@@ -236,7 +236,15 @@ class Mode:
                 self._res_n = extra
             self._load_scalars()
         self._pending_u = self._command.copy()
-        self._pending_steps = 2
+        self._pending_steps = self._handover_steps()
+
+    def _handover_steps(self) -> int:
+        """Steps the previous command is held after a change: two for the MFASMC chain (eq. 15's s(k) sees a
+        new target one step late) and DIM+AP; PID's filtered derivative needs about five filter time
+        constants to reach its value on a moving arm (it starts from zero)."""
+        if self.mode == "passive" and self.controller == "pid":
+            return 2 + math.ceil(5.0 * float(self._params["d_filter_s"]) / self.T)
+        return 2
 
     # ------------------------------------------------------------------ lifecycle
     def _build(self, p: dict) -> None:
@@ -304,7 +312,7 @@ class Mode:
             self._P[_RNE] = 0.0            # resistance ramps in from none
             self._P[_VT] = 0.0
         self._pending_u = u0.copy() if u_prev is not None else None
-        self._pending_steps = 2
+        self._pending_steps = self._handover_steps()
 
     # ------------------------------------------------------------------ the step
     def step(self, obs: Any, ref: Any, dt: float):
@@ -312,14 +320,19 @@ class Mode:
         if self.mode != "passive":
             return self._step_active(obs, ref, dt)
         u, tel = self._step_passive(obs, ref, dt)
-        # bumpless hand-over: an offset that decays with bumpless_s
-        if self._pending_u is not None:
-            self._offset[:] = self._pending_u - u
+        # bumpless hand-over: hold the previous command while the new law settles (its derivative filter),
+        # then an offset that decays with bumpless_s
+        hold = self._pending_u is not None
+        if hold:
+            np.subtract(self._pending_u, u, out=self._offset)
             self._offset_on = True
-            self._pending_u = None
+            self._pending_steps -= 1
+            if self._pending_steps <= 0:
+                self._pending_u = None
         tb = self._params["bumpless_s"]
         if tb > 0 and self._offset_on:
-            self._offset *= math.exp(-dt / tb)
+            if not hold:
+                self._offset *= math.exp(-dt / tb)
             if np.abs(self._offset).max() < 1e-9:
                 self._offset[:] = 0.0
                 self._offset_on = False

@@ -343,3 +343,30 @@ def test_resistance_does_not_push_a_patient_who_stops_back(setup):
         back[mode] = s[1000:].max() - s[-1]
     plant.set_patient(None)
     assert back["resistance"] <= back["active"] + 1e-3
+
+
+def test_switch_from_active_to_passive_on_a_moving_arm_is_bumpless(setup):
+    """The patient moves the arm; the therapist switches to passive PID holding the present pose. PID's
+    derivative filter starts from zero and reaches -kd qdot a few steps later: the old hand-over took its
+    offset on the first step and let that kick through (3 N m on the shoulder in one step)."""
+    plant, desc, kin, path = setup
+    patient = VirtualPatient("moderate", 5, path, seed=3, tremor_nm=0.0, jump_nm=0.0, pause_rate_hz=0.0)
+    plant.set_patient(patient)
+    obs = plant.reset(path.q_start())
+    m = make_mode("active", "mfasmc", desc, {}, kinematics=kin, u0=_hold_torque(plant))
+    ref = path
+    us = []
+    for k in range(900):
+        if k == 600:
+            assert np.abs(obs.qdot).max() > 0.2                    # the arm is moving
+            m = make_mode("passive", "pid", desc, {})
+            m.start(obs, us[-1])
+            ref = make_trajectory({"kind": "hold", "angles_deg": np.degrees(obs.q).tolist()}, desc, kin)
+        u, _ = m.step(obs, ref, 0.001)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        us.append(u)
+    plant.set_patient(None)
+    du = np.abs(np.diff(np.array(us), axis=0))
+    assert np.all(du[599:].max(axis=0) < 2 * du[400:599].max(axis=0) + 0.05)
