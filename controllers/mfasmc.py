@@ -38,6 +38,16 @@ stable for a < 0.69, and joint 1's inertia drops to 0.075 kg m^2 when the arm po
 about 0.01 kg m^2. Estimates drifting below phi2_min = phi2_0 / 2 are reset for the same reason. The seed
 does not give Phi1(0), Phi2(0).
 
+What the seed's gains give (a limitation of the law as parametrised, not of the code): eq. 9 is an integral
+of the velocity error at rho phi2_i / (||Phi2||_F^2 + lambda) per step, 79, 40, 20, 12, 20 N m/s per rad/s
+for motor5 with rho = 0.3, lambda = 2 and the Phi2(0) above, and u_SM acts as a proportional gain of about
+1.1 Gamma_i / phi2_i (47, 28, 6.6, 3.7, 4.4 N m s/rad). The velocity loop is thus a PI whose slow mode decays
+at only Ki / Kp = 1.7, 1.4, 3.0, 3.2, 4.5 1/s: a load that keeps changing (the arm's weight as it rises)
+leaves a constant velocity lag, load rate / Ki (20 % of a 0.3 rad/s step on motor5's shoulder flexion), and
+a step in load (the patient letting go) a creep that dies out with a time constant of about 0.6 s. The
+shared ||Phi2||^2 in eq. 9 means a larger phi2 on one joint slows every other joint's integral; rho = 1
+(the top of the seed's range) halves the lag.
+
 `step(params, state, y, y_d, dt) -> (state, u, telemetry)` updates `state` in place (preallocated, no
 allocation, compiled with numba when available) and returns it; `u` is the state's buffer.
 Pure numpy: no mujoco, no I/O, no clock.

@@ -22,13 +22,13 @@ def _hold_torque(plant):
     return plant.data.qfrc_bias.copy()      # the torque that holds the arm still (gravity), N m
 
 
-def test_mfasmc_tracks_a_velocity_step_on_the_mujoco_plant(setup):
+def _velocity_step_errors(setup, **kw):
     from controllers.mfasmc import MfasmcParams, init_state, step
 
     plant, desc, _, path = setup
     plant.set_patient(None)
     obs = plant.reset(path.q_start())
-    p = MfasmcParams(u_min=tuple(desc.u_min), u_max=tuple(desc.u_max))
+    p = MfasmcParams(u_min=tuple(desc.u_min), u_max=tuple(desc.u_max), **kw)
     s = init_state(p, _hold_torque(plant))
     yd = np.array([0.0, 0.3, -0.4, 0.5, -0.5])
     log = []
@@ -38,13 +38,22 @@ def test_mfasmc_tracks_a_velocity_step_on_the_mujoco_plant(setup):
         plant.step()
         obs = plant.read()
         log.append(obs.qdot.copy())
-    err = np.abs(np.array(log) - yd)
-    # within 25 % of the step after 0.5 s (most joints within 3 %): what remains on the shoulder is the lag
-    # behind the arm's weight, which grows as it rises (a ramp disturbance of about 2 N m/s); the MFA law
-    # integrates it out at only rho phi2 / (||Phi2||^2 + lambda) per step, 40 N m per rad/s per second
-    assert np.all(err[500:].mean(axis=0) < 0.25 * np.abs(yd) + 0.01)
-    assert np.all(err[500:].max(axis=0) < 0.3 * np.abs(yd) + 0.02)
-    assert np.median(err[500:].mean(axis=0)) < 0.02
+    return np.abs(np.array(log) - yd)[500:], yd
+
+
+def test_mfasmc_tracks_a_velocity_step_on_the_mujoco_plant(setup):
+    err, yd = _velocity_step_errors(setup)
+    # after 0.5 s the elbow and the wrist are within 3 % of the step, the held abduction joint within 0.01
+    assert np.all(err[:, 2:].mean(axis=0) < 0.03 * np.abs(yd[2:]))
+    assert err[:, 0].max() < 0.01
+    # the shoulder flexion lags: it lifts the arm, whose weight grows as it rises (about 2.4 N m/s), and eq. 9's
+    # integral follows a rising load only at rho phi2 / (||Phi2||^2 + lambda) per step (40 N m/s per rad/s
+    # with the seed's rho, lambda): a type-1 loop keeps a constant lag of load rate / integral rate
+    lag = err[:, 1].mean() / abs(yd[1])
+    assert 0.1 < lag < 0.25
+    # ... which the integral rate sets: rho = 1 (the top of the seed's range, instead of 0.3) cuts it by half
+    err1, _ = _velocity_step_errors(setup, rho=1.0)
+    assert err1[:, 1].mean() / abs(yd[1]) < 0.5 * lag
 
 
 def _run_active(setup, switch_at=None, update=None, n=1200, bumpless_s=0.2, mode="active", params=None):
