@@ -109,3 +109,23 @@ def test_outputs_are_finite_and_within_limits(gamma, n, lo, span, refs, meas):
         s, u, tel = dim_ap.step(p, s, np.array([r]), np.array([m]), DT)
         assert np.isfinite(u[0]) and lo - 1e-9 <= u[0] <= lo + span + 1e-9
         assert np.all(np.isfinite(tel["w"]))
+
+
+def test_update_is_eq36_exactly_previous_operators_and_previous_tracking_error():
+    """w(t) = w(t-T) + gamma u_r(t-T) e(t-T) / (||u_r(t-T)||^2 + eps), e = theta_d - theta in deg,
+    one update per call, then u(t) = w(t)^T u_r(t)."""
+    p = dim_ap.DimApParams(theta_max_deg=(60.0,), n_operators=4, gamma=0.3, eps=1e-4, w0=0.05)
+    state = dim_ap.init_state(p)
+    refs_deg, meas_deg = [10.0, 12.0, 15.0, 13.0], [9.0, 11.5, 16.0, 12.0]
+    w, ur, e = np.full(4, 0.05), None, None
+    r = p.r[0]
+    for th_d, th in zip(refs_deg, meas_deg):
+        state, u, _ = dim_ap.step(p, state, np.radians([th_d]), np.radians([th]), 0.001)
+        if ur is None:
+            ur = dim_ap.play(np.full(4, th_d), r, np.zeros(4))                     # eq. 32
+        else:
+            w = w + p.gamma * ur * e / (ur @ ur + p.eps)                       # eq. 36
+            ur = dim_ap.play(np.full(4, th_d), r, ur)                               # eq. 34
+        e = th_d - th
+        np.testing.assert_allclose(state.w[0], w, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(u[0], w @ ur, rtol=1e-12)
