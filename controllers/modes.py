@@ -280,8 +280,15 @@ class Mode:
         self._x, self._x0, self._tan = self._G[0], self._G[1], self._G[2]
         self._J = np.zeros((3, n))
         self._qbuf = self._W[_Q]
+        self._cmd_view = self._W[_CMD]
+        self._command = self._cmd_view
+        self._kargs = (self._P, self._W, self._G, self._sst.par, self._sst.V, self._sst.M, self._sst.counters,
+                       self._sst.norms)
+        self._ref = None
+        self._nearest = None
         self._dt_cached = -1.0
         self._fast_kin = hasattr(self.kin, "fk_jac_into")
+        self._fk_jac = getattr(self.kin, "fk_jac_into", None)
 
     def _load_scalars(self) -> None:
         P = self._P
@@ -376,16 +383,20 @@ class Mode:
     def _step_active(self, obs, ref, dt):
         x, J, x0, tan = self._x, self._J, self._x0, self._tan
         q = obs.q
-        self._qbuf[:] = q
+        if q.dtype != np.float64:
+            q = np.asarray(q, float)
         if self._fast_kin:
-            self.kin.fk_jac_into(self._qbuf, x, J)
+            self._fk_jac(q, x, J)
         else:
             x[:] = self.kin.fk(q)
             J[:] = self.kin.jacobian(q)
         P = self._P
         # X0 and the tangent
-        if hasattr(ref, "nearest_into"):
-            P[_SM] = ref.nearest_into(x, x0, tan)
+        if ref is not self._ref:
+            self._ref = ref
+            self._nearest = getattr(ref, "nearest_into", None)
+        if self._nearest is not None:
+            P[_SM] = self._nearest(x, x0, tan)
         elif getattr(ref, "cartesian", False):
             p0, sm, t = ref.nearest(x)
             x0[:] = p0
@@ -399,22 +410,28 @@ class Mode:
             P[_DEC] = math.exp(-dt / tb) if tb > 0 else 0.0
             self._dt_cached = dt
         W = self._W
-        tau_h = obs.tau_h if obs.tau_h.dtype == np.float64 else np.asarray(obs.tau_h, float)
-        qdot = obs.qdot if obs.qdot.dtype == np.float64 else np.asarray(obs.qdot, float)
-        st = self._sst
+        tau_h = obs.tau_h
+        if tau_h.dtype != np.float64:
+            tau_h = np.asarray(tau_h, float)
+        qdot = obs.qdot
+        if qdot.dtype != np.float64:
+            qdot = np.asarray(qdot, float)
         if self._pending_u is not None:
             # hand-over: hold the previous command for two steps (the law's first two outputs after a change
             # both jump: eq. 15's s(k) sees a new target one step late), then let the offset decay
             W[_OFF] = 0.0
-            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, st.norms, tau_h, qdot, J, dt)
+            _active_kernel(*self._kargs, q, tau_h, qdot, J, dt)
             W[_OFF] = self._pending_u - W[_CMD]
             W[_CMD] = np.clip(self._pending_u, self.u_min, self.u_max)
             self._pending_steps -= 1
             if self._pending_steps <= 0:
                 self._pending_u = None
         else:
-            _active_kernel(P, W, self._G, st.par, st.V, st.M, st.counters, st.norms, tau_h, qdot, J, dt)
-        self._command = W[_CMD]
+            _active_kernel(*self._kargs, q, tau_h, qdot, J, dt)
+        return self._cmd_view.copy(), self._active_telemetry()
+
+    def _active_telemetry(self) -> dict:
+        W, P, st, x, x0, tan = self._W, self._P, self._sst, self._x, self._x0, self._tan
         tel = self._telemetry
         if not tel:
             tel.update({"tau_h_raw": W[_FYP], "tau_h_filtered": W[_FY], "qdot_d": W[_QD], "x": x, "x0": x0,
@@ -425,7 +442,7 @@ class Mode:
                         "phi2_diag": np.diagonal(st.Phi2), "phi1_norm": st.norms[:1], "phi2_norm": st.norms[1:],
                         "mfasmc_counters": st.counters, "command": W[_CMD],
                         "bumpless_offset": W[_OFF]})
-        return W[_CMD].copy(), tel
+        return tel
 
 
 # rows of the per-joint block W
@@ -437,11 +454,13 @@ _NP = 15
 
 
 @jit
-def _active_kernel(P, W, G, spar, V, M, cnt, nrm, tau_h, qdot, J, dt):  # pragma: no cover - compiled
+def _active_kernel(P, W, G, spar, V, M, cnt, nrm, q, tau_h, qdot, J, dt):  # pragma: no cover - compiled
     """The active/resistance chain in one call: filter (eq. 33) -> admittance (eq. 29) -> resistance -> joint
     limits -> MFASMC (eq. 9-16) -> command with the decaying bumpless offset. G rows: x, x0, tangent, F_g in
     force (base + resistance), F_g base."""
     n = qdot.shape[0]
+    for i in range(n):
+        W[_Q, i] = q[i]
     mfa._kernel(P[_SIG], W[_FD], W[_FYP], W[_FY], tau_h)
     adm._kernel(P[_K1], P[_K2], P[_JMIN], P[_DEAD], G[4], W[_QMAX], W[_FY], J, G[0], G[1], W[_QD], W[_C0:_C0 + 3],
                 P[_JN2:_JN2 + 2])
