@@ -8,9 +8,16 @@ toward the body) and forward (+x).
 
 Per joint and controller, against the same run without the push (so tracking lag and ripple cancel):
 swing = max |q_push - q_free| in the 7 s after the push; settle = time from the push until
-|q_push - q_free| stays within 0.5 deg. A fifth case pushes down at the triangle's peak (30 s): DIM+AP
-learns the push into its weights along the operator vector u_r, and a rising reference then amplifies that
-change (u = w^T u_r grows with theta_d) while a falling one shrinks it, so the phase of the push matters. Seed: PID about 1.5 s and 3 deg on the elbow, visible swing on the shoulder; DIM+AP about
+|q_push - q_free| stays within 0.5 deg. A fifth case pushes down at the triangle's peak (30 s).
+
+Diagnosis of the primary case, printed with it (`diagnosis`): (1) the same 5 N is not the same push for both:
+the elbow torque J^T f grows with flexion, and DIM+AP leads the rising reference (arm about 2.5 deg higher at
+25 s) where PID lags, so DIM+AP's arm takes a larger torque impulse; (2) the passive part: the free run's
+commands replayed open loop with the push show the muscles alone bring the arm back within about 1 s; what
+the controller adds (overshoot after release, and the 4-5 s settle) is its integral action. Toward a push,
+eq. 36 with the seed's gamma changes the output by gamma e ||u_r||^2 / (||u_r||^2 + eps) ~ gamma e per
+period, an integrator of gamma / T = 0.16 V/(deg s) beside PID's kI = 0.2 V/(deg s) (kP = 0.001 V/deg is
+negligible), so per unit of torque impulse the two respond alike. Seed: PID about 1.5 s and 3 deg on the elbow, visible swing on the shoulder; DIM+AP about
 1.2 s and 1.4 deg, no visible swing on the shoulder. Must hold: DIM+AP settles faster and swings less on the
 elbow (down push). Results: benchmarks/results/seed000_fig15.{json,md}, seed000_fig15_push.png.
 """
@@ -21,7 +28,7 @@ import time
 
 import numpy as np
 
-from benchmarks.seed000_common import JOINT_LABELS, RESULTS, mpl, passive_run, peak_rss_mb
+from benchmarks.seed000_common import DT, JOINT_LABELS, RESULTS, mpl, passive_run, peak_rss_mb
 
 NAME = "seed000_fig15"
 TRAJECTORY = {"kind": "triangle", "frequency_hz": 0.05, "amplitude_deg": 15.0, "offset_deg": 16.0}
@@ -57,6 +64,42 @@ def _response(free, pushed, t_push: float = PUSH_T_S) -> dict:
             "t_peak_s": (after.argmax(axis=0) * (t[1] - t[0])).tolist()}
 
 
+def _impulse_nms(run_pushed, t_push: float, force_n) -> np.ndarray:
+    """(dof,) joint torque impulse of the push, N m s: sum of J(q)^T f dt over the push (q of the pushed run)."""
+    from sim.devices import Sizing, kinematics
+
+    kin = kinematics("pam3", Sizing())
+    t = run_pushed.samples["t_s"]
+    ks = np.nonzero((t >= t_push) & (t < t_push + PUSH_S))[0]
+    f = np.asarray(force_n, float)
+    return sum(kin.jacobian(run_pushed.samples["q"][k]).T @ f for k in ks) * DT
+
+
+def _open_loop_swing(free, t_push: float, force_n) -> list[float]:
+    """Max |q_push - q_free| (deg) over the window when the free run's applied commands are replayed open
+    loop, with and without the push: the arm's passive response at the same operating point."""
+    from sim.devices import make_plant
+
+    cmds = free.samples["applied"]
+    qs = []
+    for push in (False, True):
+        plant = make_plant("pam3")
+        obs = plant.reset(None)
+        q = np.empty_like(free.samples["q"])
+        f = np.asarray(force_n, float)
+        for k in range(cmds.shape[0]):
+            if push:
+                plant.set_hand_force(f if t_push <= obs.t_s < t_push + PUSH_S else None)
+            plant.write(cmds[k])
+            q[k] = obs.q
+            plant.step()
+            obs = plant.read()
+        qs.append(q)
+    t = free.samples["t_s"]
+    k0, k1 = int(np.searchsorted(t, t_push)), int(np.searchsorted(t, t_push + WINDOW_S))
+    return np.degrees(np.abs(qs[1][k0:k1] - qs[0][k0:k1])).max(axis=0).tolist()
+
+
 def run(plots: bool = True, write: bool = True) -> dict:
     t0 = time.perf_counter()
     free = {c: passive_run(c, TRAJECTORY, DURATION_S) for c in ("pid", "dim_ap")}
@@ -69,6 +112,16 @@ def run(plots: bool = True, write: bool = True) -> dict:
             res.setdefault(name, {})[c] = dict(_response(free[c], r, t_push), t_push_s=t_push)
             if name == "down":
                 pushed_runs[c] = r
+    diagnosis = {}
+    f_down = [PUSH_N * v for v in DIRECTIONS["down"]]
+    for c in ("pid", "dim_ap"):
+        imp = _impulse_nms(pushed_runs[c], PUSH_T_S, f_down)
+        diagnosis[c] = {"impulse_nms": imp.tolist(),
+                        "lead_deg": np.degrees(free[c].samples["q"][int(round(PUSH_T_S / DT))]
+                                               - free[c].samples["q_ref"][int(round(PUSH_T_S / DT))]).tolist(),
+                        "open_loop_swing_deg": _open_loop_swing(free[c], PUSH_T_S, f_down),
+                        "swing_per_impulse_deg_per_nms": (np.array(res["down"][c]["swing_deg"])
+                                                          / np.abs(imp)).tolist()}
     down = res["down"]
     checks = {
         "elbow (down push): DIM+AP settles faster than PID":
@@ -86,7 +139,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
     out = {"name": NAME, "trajectory": TRAJECTORY, "duration_s": DURATION_S, "window_s": WINDOW_S,
            "secondary": secondary,
            "push": {"t_s": PUSH_T_S, "duration_s": PUSH_S, "force_n": PUSH_N, "band_deg": BAND_DEG},
-           "seed": SEED, "results": res, "checks": checks, "all_checks_pass": all(checks.values()),
+           "seed": SEED, "results": res, "diagnosis": diagnosis, "checks": checks, "all_checks_pass": all(checks.values()),
            "peak_rss_mb": peak_rss_mb(), "bench_wall_s": time.perf_counter() - t0}
     text = _table(out)
     print(text)
@@ -112,6 +165,17 @@ def _table(out: dict) -> str:
             lines.append(f"| {name} | {'DIM+AP' if c == 'dim_ap' else 'PID'} | "
                          + " / ".join(f"{v:.2f}" for v in r["swing_deg"]) + " | "
                          + " / ".join(f"{v:.2f}" for v in r["settle_s"]) + " |")
+    lines += ["", "Down push at 25 s, why (see the module docstring): arm position against the reference at "
+              "the push (deg, + = ahead), the push's joint torque impulse J^T f dt (N m s), the swing of the "
+              "free run's commands replayed open loop with the push (deg: the muscles alone), closed-loop "
+              "swing per unit impulse (deg per N m s)", "",
+              "| controller | lead at push (deg) | impulse (N m s) | open-loop swing (deg) | swing / impulse |",
+              "|---|---|---|---|---|"]
+    for c, d in out["diagnosis"].items():
+        lines.append(f"| {'DIM+AP' if c == 'dim_ap' else 'PID'} | "
+                     + " | ".join(" / ".join(f"{v:{fm}}" for v in d[k]) for k, fm in
+                                  (("lead_deg", "+.2f"), ("impulse_nms", ".4f"), ("open_loop_swing_deg", ".2f"),
+                                   ("swing_per_impulse_deg_per_nms", ".1f"))) + " |")
     lines += ["", "| check | holds |", "|---|---|"]
     lines += [f"| {k} | {'yes' if v else 'NO'} |" for k, v in out["checks"].items()]
     lines += [f"| (secondary) {k} | {'yes' if v else 'no'} |" for k, v in out["secondary"].items()]
