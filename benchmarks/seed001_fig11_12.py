@@ -15,7 +15,8 @@ reference is a forward reach rising 8 deg, 0.35 m long (the seed does not give i
 at rest at the path's start, held by the previous mode (u_MFA starts at the holding torque).
 
 Checks printed and kept: the orderings, the return-and-stop after 4.5 s (within 5 mm of the path and slower
-than 1 mm/s within 1 s), the K1 = 0 stop, and the MFASMC velocity-tracking RMSE per joint.
+than 1 mm/s within 1 s), the K1 = 0 stop (loosely: under a tenth of its speed while pushed; and to the K1 > 0
+standard: under 1 mm/s within 1 s), and the MFASMC velocity-tracking RMSE per joint.
 Results: benchmarks/results/seed001_fig11_12.{json,md} and seed001_fig10/11/12/13 PNGs.
 """
 from __future__ import annotations
@@ -152,6 +153,13 @@ def metrics(r: dict) -> dict:
         if ok[k:].all():
             settle = float(t[k] - STOP_S)
             break
+    # still: first time after 4.5 s from which the end point stays below 1 mm/s (wherever it is)
+    still = None
+    slow = speed < 1e-3
+    for k in range(k45, len(t)):
+        if slow[k:].all():
+            still = float(t[k] - STOP_S)
+            break
     vel_err = r["qdot"] - r["qdot_d"]
     return {
         "progress_m": float(s[-1] - s[0]),
@@ -164,6 +172,7 @@ def metrics(r: dict) -> dict:
         "speed_end_mm_s": float(speed[-1] * 1000),
         "displacement_last_1s_mm": float(np.linalg.norm(x[-1] - x[-int(1.0 / DT)]) * 1000),
         "settle_after_stop_s": settle,
+        "still_after_stop_s": still,
         "vel_rmse_rad_s": np.sqrt(np.mean(vel_err**2, axis=0)).round(5).tolist(),
         "mfasmc_resets": r["resets"],
         "mean_abs_tau_h_nm": float(np.abs(r["tau_true"][: k45]).mean()),
@@ -284,6 +293,9 @@ def run(plots: bool = True, write: bool = True) -> dict:
         # "stops where it is": below 10 % of its speed while the patient pushed, < 5 mm in the last second
         checks[f"{device}: K1 0 stops where it is (< 10 % of its active speed, < 5 mm in the last 1 s)"] = bool(
             m0["speed_end_mm_s"] < 0.1 * m0["mean_active_speed_mm_s"] and m0["displacement_last_1s_mm"] < 5.0)
+        # the same standard as K1 > 0: slower than 1 mm/s within 1 s of the patient letting go
+        checks[f"{device}: K1 0 slower than 1 mm/s within 1 s of 4.5 s (as K1 > 0)"] = bool(
+            m0["still_after_stop_s"] is not None and m0["still_after_stop_s"] <= 1.0)
         table[device] = {f"{k[0]}={k[1]:g}": v for k, v in m.items()}
     out = {"name": NAME, "duration_s": DURATION_S, "stop_s": STOP_S, "sizing": SEED_SIZING,
            "path": {"start_pose_deg": PATH_START_POSE_DEG, "rise_deg": PATH_RISE_DEG, "length_m": PATH_LENGTH_M},
@@ -306,22 +318,26 @@ def run(plots: bool = True, write: bool = True) -> dict:
 def _table(out: dict) -> str:
     lines = ["## Seed 001 Fig. 11/12 reproduced (active mode, seed_fig10 patient, tau_h stops at 4.5 s)", "",
              "| device | run | progress (m) | at 4.5 s (m) | drift after 4.5 s (m) | max dev (mm) | dev 1 s after (mm) "
-             "| speed 1 s after (mm/s) | settle (s) | speed at 6 s (mm/s) | MFASMC vel. RMSE per joint (rad/s) | resets |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| speed 1 s after (mm/s) | settle (s) | still (s) | speed at 6 s (mm/s) | MFASMC vel. RMSE per joint (rad/s) "
+             "| resets |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for device, rows in out["results"].items():
         for run_name, m in rows.items():
             if run_name == "K1=800":
                 continue        # the same run as F_gy=0
             name = "K1=800, F_gy=0" if run_name == "F_gy=0" else run_name
             st = "-" if m["settle_after_stop_s"] is None else f"{m['settle_after_stop_s']:.2f}"
+            sl = "-" if m["still_after_stop_s"] is None else f"{m['still_after_stop_s']:.2f}"
             lines.append(f"| {device} | {name} | {m['progress_m']:.3f} | {m['progress_at_stop_m']:.3f} | "
                          f"{m['drift_after_stop_m']:+.3f} | {m['max_deviation_mm']:.1f} | "
-                         f"{m['deviation_1s_after_stop_mm']:.2f} | {m['speed_1s_after_stop_mm_s']:.2f} | {st} | "
+                         f"{m['deviation_1s_after_stop_mm']:.2f} | {m['speed_1s_after_stop_mm_s']:.2f} | {st} | {sl} | "
                          f"{m['speed_end_mm_s']:.2f} | "
                          f"{', '.join(f'{v:.3f}' for v in m['vel_rmse_rad_s'])} | {m['mfasmc_resets']} |")
     lines += ["", "Seed 001: F_gy = -2 N travels shorter and +2 N longer than 0 N, drifting down/up after 4.5 s; "
               "K1 = 800 deviates least, 200 more, 0 most; with K1 > 0 the end point returns to the path and stops, "
-              "with K1 = 0 it stops where it is. (The seed gives figures, not numbers.)", "", "| check | holds |",
+              "with K1 = 0 it stops where it is. (The seed gives figures, not numbers.) settle: back within 5 mm of the "
+              "path and below 1 mm/s for good; still: below 1 mm/s for good, wherever it is (both counted from 4.5 s).",
+              "", "| check | holds |",
               "|---|---|"]
     lines += [f"| {k} | {'yes' if v else '**no**'} |" for k, v in out["checks"].items()]
     lines.append(f"\npeak RSS {out['peak_rss_mb']:.0f} MB, whole benchmark {out['bench_wall_s']:.1f} s wall")
