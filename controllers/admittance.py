@@ -12,8 +12,9 @@ point; X0 (3,) m the nearest point of the reference path; K1 N/m stiffness towar
 damping. Since J J^T / ||J||_F^2 has eigenvalues in [0, 1], the end point moves at most as fast as
 (F + K1 (X0 - X)) / K2: K1/K2 (1/s) is the rate at which a deviation is corrected.
 
-The output is limited to +-qdot_max per joint (the device's rated speed), and ||J||_F^2 is floored at
-`jnorm2_min` m^2 (a singular, folded arm does not make the command blow up).
+The output is limited to +-qdot_max per joint (the device's rated speed) by scaling the whole vector, so
+that the hand keeps its direction, and ||J||_F^2 is floored at `jnorm2_min` m^2 (a singular, folded arm
+does not make the command blow up). The telemetry's parts (tau_h, F_g, K1) are before the limit.
 
 Sensor noise floor (our addition; `tau_deadband_nm` = 0 is eq. 29 exactly): with K1 = 0 the law integrates
 whatever tau_h carries, so force-sensor noise alone makes the arm wander (a random walk of millimetres per
@@ -157,12 +158,25 @@ def _kernel(K1, K2, jn2_min, dead, f_g, qmax, tau_h, J, x, x0, qd, comp, scal): 
         comp[0, c] = a
         comp[1, c] = b
         comp[2, c] = k
-        v = a + b + k
-        if v > qmax[c]:
-            v = qmax[c]
-        elif v < -qmax[c]:
-            v = -qmax[c]
-        qd[c] = v
+        qd[c] = a + b + k
+    limit_speed(qd, qmax)
+
+
+@jit
+def limit_speed(qd, qmax):  # pragma: no cover - compiled
+    """Scale qd (n,) in place so that no joint exceeds its qmax (n,): the whole vector by one factor, so the
+    hand keeps its direction (clipping joint by joint would turn it off the path). NaN entries become 0."""
+    n = qd.shape[0]
+    scale = 1.0
+    for c in range(n):
+        v = qd[c]
+        if not math.isfinite(v):
+            qd[c] = 0.0
+        elif abs(v) > qmax[c]:
+            scale = min(scale, qmax[c] / abs(v))
+    if scale < 1.0:
+        for c in range(n):
+            qd[c] *= scale
 
 
 def step(params: AdmittanceParams, state: AdmittanceState, tau_h: np.ndarray, J: np.ndarray, x: np.ndarray,

@@ -59,7 +59,7 @@ from controllers import mfa_filter as mfa
 from controllers import mfasmc as smc
 from controllers._jit import drop_stale_cache, jit
 
-drop_stale_cache(__file__, mfa.__file__, adm.__file__, smc.__file__)
+drop_stale_cache(__file__, mfa.__file__, adm.__file__, smc.__file__)  # the fused kernel calls their kernels
 
 __all__ = ["MODES", "MOTOR_PID_GAINS", "PAM3_ACTIVE_DEFAULTS", "Mode", "make_mode"]
 
@@ -498,12 +498,8 @@ def _active_kernel(P, W, G, spar, V, M, cnt, nrm, q, tau_h, qdot, J, dt):  # pra
             G[3, r] += fr * G[2, r]
         for c in range(n):
             W[_C0 + 1, c] += W[_JT, c] * fr * inv
-            v = W[_C0, c] + W[_C0 + 1, c] + W[_C0 + 2, c]
-            if v > W[_QMAX, c]:
-                v = W[_QMAX, c]
-            elif v < -W[_QMAX, c]:
-                v = -W[_QMAX, c]
-            W[_QD, c] = v
+            W[_QD, c] = W[_C0, c] + W[_C0 + 1, c] + W[_C0 + 2, c]
+        adm.limit_speed(W[_QD], W[_QMAX])
     # joint range: no target speed further into a limit, ramped to zero over the last limit_margin_deg
     marg = P[_QMARG]
     for i in range(n):

@@ -121,3 +121,22 @@ def test_qdot_max_per_joint_must_match_the_joints():
     p = AdmittanceParams(qdot_max=(1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match="qdot_max has 3 entries"):
         init_state(p, 5)
+
+
+def test_speed_limit_keeps_the_hand_direction():
+    """A strong push beyond the joints' rated speed: the target is scaled as a whole (the hand keeps the
+    direction the law asks for; clipping joint by joint turned it)."""
+    q0 = PATH.Q[len(PATH.Q) // 2]
+    x, J = KIN.fk_jac(q0)
+    p_free = AdmittanceParams(K1=0.0, qdot_max=50.0)
+    p = AdmittanceParams(K1=0.0, qdot_max=(2.5, 2.5, 3.0, 4.0, 4.0))
+    tau = np.array([3.0, 8.0, -2.0, 0.3, 0.5])
+    _, free, _ = step(p_free, init_state(p_free, 5), tau, J, x, x)
+    free = free.copy()
+    _, lim, _ = step(p, init_state(p, 5), tau, J, x, x)
+    assert np.any(np.abs(free) > np.array(p.qdot_max))             # the push is beyond the rating
+    assert np.all(np.abs(lim) <= np.array(p.qdot_max) + 1e-12)
+    assert np.isclose(np.abs(lim / np.array(p.qdot_max)).max(), 1.0)
+    v_free, v_lim = J @ free, J @ lim
+    cos = v_free @ v_lim / (np.linalg.norm(v_free) * np.linalg.norm(v_lim))
+    assert cos > 1 - 1e-12

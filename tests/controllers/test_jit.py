@@ -13,7 +13,8 @@ from controllers import modes
 
 
 def _kernels():
-    return [(mfa, "_kernel"), (adm, "_kernel"), (smc, "_kernel"), (smc, "_reset_phi"), (modes, "_active_kernel")]
+    return [(mfa, "_kernel"), (adm, "_kernel"), (adm, "limit_speed"), (smc, "_kernel"), (smc, "_reset_phi"),
+            (modes, "_active_kernel")]
 
 
 @pytest.mark.skipif(not _jit.HAVE_NUMBA, reason="without numba both paths are the same Python")
