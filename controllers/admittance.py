@@ -176,7 +176,8 @@ def limit_speed(qd, qmax):  # pragma: no cover - compiled
             scale = min(scale, qmax[c] / abs(v))
     if scale < 1.0:
         for c in range(n):
-            qd[c] *= scale
+            v = qd[c] * scale
+            qd[c] = min(max(v, -qmax[c]), qmax[c])     # rounding only
 
 
 def step(params: AdmittanceParams, state: AdmittanceState, tau_h: np.ndarray, J: np.ndarray, x: np.ndarray,

@@ -5,11 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from controllers import _jit
+from controllers import _jit, modes
 from controllers import admittance as adm
 from controllers import mfa_filter as mfa
 from controllers import mfasmc as smc
-from controllers import modes
 
 
 def _kernels():

@@ -2,6 +2,8 @@
 resistance direction, validation."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controllers.modes import _RESIST_KEYS, make_mode
 from sim.devices import kinematics, make_plant
@@ -379,3 +381,32 @@ def test_switch_from_active_to_passive_on_a_moving_arm_is_bumpless(setup):
     plant.set_patient(None)
     du = np.abs(np.diff(np.array(us), axis=0))
     assert np.all(du[599:].max(axis=0) < 2 * du[400:599].max(axis=0) + 0.05)
+
+
+class _Obs:
+    def __init__(self, t, q, qdot, tau_h):
+        self.t_s, self.q, self.qdot, self.tau_h = t, q, qdot, tau_h
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from(["active", "resistance"]),
+       st.floats(0, 1e4), st.floats(0.01, 100), st.lists(st.floats(-20, 20), min_size=3, max_size=3),
+       st.floats(0.0, 50.0), st.lists(st.floats(-50, 50), min_size=5, max_size=5),
+       st.lists(st.floats(-20, 20), min_size=5, max_size=5), st.lists(st.floats(0, 1), min_size=5, max_size=5))
+def test_property_the_chain_is_finite_and_within_limits(setup, mode, K1, K2, fg, res, tau, qdot, frac):
+    """Valid parameters, bounded inputs (any pose in range, joint speeds up to 20 rad/s, torques up to
+    50 N m, with a lost sample): every command is finite and within the actuator limits, every target
+    within the rated speeds."""
+    _, desc, kin, path = setup
+    params = {"K1": K1, "K2": K2, "F_g": fg}
+    if mode == "resistance":
+        params["resistance_n"] = res
+    m = make_mode(mode, "mfasmc", desc, params, kinematics=kin)
+    q = desc.q_min + np.array(frac) * (desc.q_max - desc.q_min)
+    for k in range(15):
+        th = np.array(tau) * (1 + 0.1 * k)
+        if k == 7:
+            th[1] = np.nan
+        u, tel = m.step(_Obs(k * 0.001, q, np.array(qdot) * (-1) ** k, th), path, 0.001)
+        assert np.all(np.isfinite(u)) and np.all(u >= desc.u_min) and np.all(u <= desc.u_max)
+        assert np.all(np.isfinite(tel["qdot_d"])) and np.all(np.abs(tel["qdot_d"]) <= desc.qdot_max + 1e-12)
