@@ -7,7 +7,10 @@ the API - cycling motor5 active with the "moderate" virtual patient, pam3 passiv
 motor3 resistance - each with one WebSocket watcher that reads every frame and sends a heartbeat a second. After
 `RUN_S` seconds they are stopped and checked:
 - lateness: every session's own loop histogram (deadline -> start of the step, 0.01 ms bins, from its final
-  `runtime.stats` event); the level passes when the worst session's p99 is under 5 ms;
+  `runtime.stats` event; deadlines skipped after a stall count, each with its lateness); the level passes
+  when the worst session's p99 is under 5 ms;
+- the e-stop still works: the first session is e-stopped over REST at the end of the level (latency from
+  request to safe command < 20 ms wanted; the HTTP round trip is reported beside);
 - no lost chunk: per session, chunk seq 0..k-1 without a gap, and the samples on record equal the steps the loop
   ran (`runtime.stats`), to the sample;
 - the stream: frames received per watcher per second (the loop sends 50 Hz; a watcher starved of CPU loses
@@ -155,7 +158,12 @@ async def _level(base: str, token: str, patient_id: int, n: int) -> dict:
         await asyncio.sleep(RUN_S * 0.25)
         stop.set()
         await asyncio.gather(*tasks, return_exceptions=True)
-        await asyncio.gather(*(c.post(f"/sessions/{sid}/stop") for sid in sids))
+        # the e-stop still gets through while the level runs: request -> safe command, and the round trip
+        t_req = time.monotonic()
+        r = await c.post(f"/sessions/{sids[0]}/estop")
+        estop = {"http_round_trip_ms": (time.monotonic() - t_req) * 1000.0,
+                 "latency_ms": ((r.json().get("result") or {}).get("latency_ms") if r.status_code == 200 else None)}
+        await asyncio.gather(*(c.post(f"/sessions/{sid}/stop") for sid in sids[1:]))
         # wait until every session has written its final stats
         finals = {}
         deadline = time.monotonic() + 60
@@ -169,7 +177,7 @@ async def _level(base: str, token: str, patient_id: int, n: int) -> dict:
                         row["steps_run"] == ev[-1]["data"]["steps"]:
                     finals[sid] = (ev[-1]["data"], row)
             await asyncio.sleep(0.3)
-    return {"sids": sids, "start_s": start_s, "watch": watch, "mem": mem, "finals": finals}
+    return {"sids": sids, "start_s": start_s, "watch": watch, "mem": mem, "finals": finals, "estop": estop}
 
 
 def _check_chunks(engine, sid: int, steps: int) -> tuple[bool, int, int]:
@@ -230,7 +238,11 @@ def run() -> dict:
                 "worst_p99_ms": max(p99s) if p99s else None,
                 "lateness": total.summary(),
                 "chunks_ok": all(p["chunks_ok"] for p in per) and len(res["finals"]) == n,
-                "faulted": [p["sid"] for p in per if p["state"] not in ("stopped",)],
+                "faulted": [p["sid"] for p in per[1:] if p["state"] not in ("stopped",)],
+                "estop_latency_ms": res["estop"]["latency_ms"],
+                "estop_round_trip_ms": round(res["estop"]["http_round_trip_ms"], 1),
+                "missed_fraction": (sum(p["overruns"] or 0 for p in per) / max(1, sum(p["steps"] or 0 for p in per)
+                                                                               + sum(p["overruns"] or 0 for p in per))),
                 "frame_hz_min": min((w.get("frame_hz", 0.0) for w in watch), default=0.0),
                 "frame_hz_median": statistics.median([w.get("frame_hz", 0.0) for w in watch]),
                 "rss_mb_median": statistics.median([m["rss_mb"] for m in mem]) if mem else None,
@@ -244,7 +256,8 @@ def run() -> dict:
             level["stream_ok"] = level["frame_hz_median"] >= STREAM_HZ_WANTED
             level["pass"] = bool(level["all_final"] and level["worst_p99_ms"] is not None
                                  and level["worst_p99_ms"] < P99_TARGET_MS and level["chunks_ok"]
-                                 and not level["faulted"])
+                                 and not level["faulted"] and per[0]["state"] == "estopped"
+                                 and level["estop_latency_ms"] is not None and level["estop_latency_ms"] < 20.0)
             levels.append(level)
             _print_level(level)
             if not level["pass"]:
@@ -288,14 +301,23 @@ def run() -> dict:
 
 def _print_level(lv: dict) -> None:
     la = lv["lateness"]
-    print(f"| {lv['sessions']:3d} | {la['p50_ms']:.3f} | {la['p90_ms']:.3f} | {la['p99_ms']:.3f} | "
-          f"{lv['worst_p99_ms']:.3f} | {la['max_ms']:.1f} | {'yes' if lv['chunks_ok'] else 'NO'} | "
-          f"{lv['frame_hz_median']:.1f} | {lv['rss_mb_median']} | {lv['pss_mb_median']} | {lv['uss_mb_median']} | "
-          f"{lv['busy_fraction_median']:.2f} | {'pass' if lv['pass'] else 'FAIL'} |", flush=True)
+    print(_row(lv), flush=True)
 
 
-HEADER = ("| sessions | p50 ms | p90 ms | p99 ms (all) | worst p99 ms | max ms | chunks ok | median stream Hz | "
-          "RSS MB | PSS MB | USS MB | loop busy | result |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+def _row(lv: dict) -> str:
+    la = lv["lateness"]
+    est = lv["estop_latency_ms"]
+    return (f"| {lv['sessions']} | {la['p50_ms']:.2f} | {la['p90_ms']:.2f} | {la['p99_ms']:.2f} | "
+            f"{lv['worst_p99_ms']:.2f} | {la['max_ms']:.1f} | {100 * lv['missed_fraction']:.2f} | "
+            f"{'yes' if lv['chunks_ok'] else 'NO'} | {'-' if est is None else f'{est:.1f}'} | "
+            f"{lv['estop_round_trip_ms']:.0f} | {lv['frame_hz_median']:.1f} | {lv['rss_mb_median']:.0f} | "
+            f"{lv['pss_mb_median']:.0f} | {lv['uss_mb_median']:.0f} | {lv['busy_fraction_median']:.2f} | "
+            f"{'pass' if lv['pass'] else 'FAIL'} |")
+
+
+HEADER = ("| sessions | p50 ms | p90 ms | p99 ms (all) | worst p99 ms | max ms | missed % | chunks ok | e-stop ms | "
+          "e-stop HTTP ms | median stream Hz | RSS MB | PSS MB | USS MB | loop busy | result |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _write(result: dict) -> None:
@@ -306,11 +328,7 @@ def _write(result: dict) -> None:
              f"p99 lateness < {P99_TARGET_MS} ms in every session, no lost chunk, every stream watched).", "",
              HEADER]
     for lv in result["levels"]:
-        la = lv["lateness"]
-        lines.append(f"| {lv['sessions']} | {la['p50_ms']} | {la['p90_ms']} | {la['p99_ms']} | {lv['worst_p99_ms']} | "
-                     f"{la['max_ms']} | {'yes' if lv['chunks_ok'] else 'no'} | {lv['frame_hz_median']:.1f} | "
-                     f"{lv['rss_mb_median']} | {lv['pss_mb_median']} | {lv['uss_mb_median']} | "
-                     f"{lv['busy_fraction_median']} | {'pass' if lv['pass'] else 'fail'} |")
+        lines.append(_row(lv))
     lines += ["", "RSS counts the pages a session shares with its siblings (forked from one warmed server); PSS "
               "splits them between the sharers, USS is what the session alone holds. Load average at the end: "
               f"{[round(x, 2) for x in result['load_average_at_end']]}."]

@@ -44,7 +44,12 @@ can only take energy out) until `reset()`. Each intervention returns one event d
 report their onset per joint (at most once a second per joint), not every step, so the event log stays
 readable.
 
-Pure numpy: no MuJoCo, no I/O, no clock (time comes in as `t_s`). Must not import `sim` or `backend`.
+Guards 1-4 run in one kernel over preallocated arrays, compiled by numba where it is installed
+(`controllers._jit`, as the control laws; plain Python otherwise, same numbers); events and the latched
+states are handled around it in Python, only when something changes.
+
+Numpy (and optionally numba) only: no MuJoCo, no I/O, no clock (time comes in as `t_s`). Must not import
+`sim` or `backend`.
 """
 from __future__ import annotations
 
@@ -53,6 +58,8 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
+
+from controllers._jit import jit
 
 __all__ = ["SafetyLimits", "SafetySupervisor", "SAFE_STATES", "EVENT_KINDS"]
 
@@ -154,6 +161,136 @@ class SafetyLimits:
                 for f in fields(self)}
 
 
+# ---------------------------------------------------------------------------------------------- the kernel
+# rows of the per-joint parameter block P and entries of the scalar block C of `_guard_kernel`
+_P_QMIN, _P_QMAX, _P_UMIN, _P_UMAX, _P_MARGIN, _P_PULL, _P_VSOFT, _P_VTRIP = range(8)
+_P_ROWS = 8
+_C_PAM, _C_KWALL, _C_BWALL, _C_RTRIP, _C_BLEED = range(5)
+# scalars written back: deviation |X - X0| (m), the joint of a range or overspeed trip
+_S_DEV, _S_JOINT = 0, 1
+# bits of the kernel's return code
+_BAD_CMD, _BAD_Q, _BAD_QDOT, _BAD_X, _BAD_X0 = 1, 2, 4, 8, 16
+_BAD_MASK = 31
+_BAD_BITS = ((_BAD_CMD, "command"), (_BAD_Q, "q"), (_BAD_QDOT, "qdot"), (_BAD_X, "x_ee"), (_BAD_X0, "x0"))
+_RANGE, _OVERSPEED, _SAT, _CUT, _SCUT = 32, 64, 128, 256, 512
+
+
+@jit
+def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # pragma: no cover - compiled
+    """Guards 1-4 of the module docstring for one period (compiled where numba is present).
+
+    cmd, q, qdot, last (dof,); x, x0 (3,); P (_P_ROWS, dof); C (5,). Writes the command to apply into u (dof,),
+    flags (4, dof) (saturated, margin cut, speed cut, zone +1 upper / -1 lower) and S (deviation, trip joint).
+    Returns the code bits: non-finite inputs (then nothing else is computed), a range or overspeed trip,
+    and which continuous guards acted.
+    """
+    n = cmd.shape[0]
+    code = 0
+    for j in range(n):
+        if not math.isfinite(cmd[j]):
+            code |= _BAD_CMD
+        if not math.isfinite(q[j]):
+            code |= _BAD_Q
+        if not math.isfinite(qdot[j]):
+            code |= _BAD_QDOT
+    for i in range(3):
+        if not math.isfinite(x[i]):
+            code |= _BAD_X
+        if has_x0 and not math.isfinite(x0[i]):
+            code |= _BAD_X0
+    if code:
+        return code
+    if has_x0:
+        S[_S_DEV] = math.sqrt((x[0] - x0[0]) ** 2 + (x[1] - x0[1]) ** 2 + (x[2] - x0[2]) ** 2)
+    rt = C[_C_RTRIP]
+    for j in range(n):
+        if q[j] > P[_P_QMAX, j] + rt or q[j] < P[_P_QMIN, j] - rt:
+            S[_S_JOINT] = j
+            return code | _RANGE
+        if abs(qdot[j]) > P[_P_VTRIP, j]:
+            S[_S_JOINT] = j
+            return code | _OVERSPEED
+    is_pam = C[_C_PAM] > 0.5
+    kw = C[_C_KWALL]
+    bw = C[_C_BWALL]
+    for j in range(n):
+        umin = P[_P_UMIN, j]
+        umax = P[_P_UMAX, j]
+        c = cmd[j]
+        # 2. saturation
+        v = umin if c < umin else (umax if c > umax else c)
+        flags[0, j] = 1.0 if v != c else 0.0
+        if v != c:
+            code |= _SAT
+        qj = q[j]
+        vj = qdot[j]
+        # 3. joint range soft margin
+        top = P[_P_QMAX, j] - P[_P_MARGIN, j]
+        bottom = P[_P_QMIN, j] + P[_P_MARGIN, j]
+        up = qj > top
+        lo = qj < bottom
+        flags[1, j] = 0.0
+        flags[3, j] = 1.0 if up else (-1.0 if lo else 0.0)
+        if up or lo:
+            before = v
+            if is_pam:
+                p = P[_P_PULL, j]
+                if (up and p > 0) or (lo and p < 0):       # this PAM drives toward the limit
+                    if v > last[j]:
+                        v = last[j]
+                    if vj * p > 0:                         # ... and the joint is moving there: vent
+                        v = umin
+            else:
+                if up:
+                    cap = -kw * (qj - top) - bw * (vj if vj > 0 else 0.0)
+                    if v > cap:
+                        v = cap
+                else:
+                    floor = kw * (bottom - qj) + bw * (-vj if vj < 0 else 0.0)
+                    if v < floor:
+                        v = floor
+                v = umin if v < umin else (umax if v > umax else v)
+            if abs(v - before) > 1e-12:
+                flags[1, j] = 1.0
+                code |= _CUT
+        # 4. speed limit
+        flags[2, j] = 0.0
+        vs = P[_P_VSOFT, j]
+        if abs(vj) > vs:
+            before = v
+            if is_pam:
+                p = P[_P_PULL, j]
+                if vj * p > 0:     # moving with the pull: bleed the valve (its pressure lags the command)
+                    bleed = umin + C[_C_BLEED] * (last[j] - umin)
+                    if v > bleed:
+                        v = bleed
+                elif vj * p < 0 and v < last[j]:           # falling against it: do not vent faster
+                    v = last[j]
+            else:
+                excess = abs(vj) - vs
+                if vj > 0 and v > -bw * excess:
+                    v = -bw * excess
+                elif vj < 0 and v < bw * excess:
+                    v = bw * excess
+            v = umin if v < umin else (umax if v > umax else v)
+            if abs(v - before) > 1e-12:
+                flags[2, j] = 1.0
+                code |= _SCUT
+        u[j] = v
+    return code
+
+
+_F8 = np.dtype(np.float64)
+
+
+def _vec(v, n: int) -> np.ndarray:
+    """(n,) contiguous float64 from an array or sequence (no copy when it already is one; a strided view
+    would make numba compile another variant of the kernel in the middle of a session)."""
+    if type(v) is np.ndarray and v.dtype is _F8 and v.shape == (n,) and v.strides[0] == 8:
+        return v
+    return np.ascontiguousarray(np.asarray(v, dtype=float).reshape(n))
+
+
 class SafetySupervisor:
     """Filters commands for one plant. See the module docstring for the guards.
 
@@ -212,7 +349,12 @@ class SafetySupervisor:
         self.cause: str | None = None
         self.trip_t_s: float | None = None
         self.last_heartbeat_t_s: float | None = None
-        self._last_list = self._safe_base.tolist()
+        self._last = self._safe_base.copy()            # (dof,) the command applied last
+        self._u = np.zeros(dof)                         # kernel output: the command to apply
+        self._kern = np.zeros((4, dof))                 # kernel flags: saturated, margin cut, speed cut, zone
+        self._scal = np.zeros(4)                        # kernel scalars: deviation, joint of a trip
+        self._zero3 = np.zeros(3)
+        self._any_active = False
         self._active = {k: [False] * dof for k in ("saturation", "joint_limit", "speed_limit")}
         self._reported = {k: [-math.inf] * dof for k in self._active}
         # plain-float copies for the per-step arithmetic
@@ -221,6 +363,15 @@ class SafetySupervisor:
         self._margin_l, self._pull_l = self.margin.tolist(), self.pull.tolist()
         self._vsoft_l = (limits.speed_soft_fraction * self.qdot_max).tolist()
         self._vtrip_l = (limits.overspeed_trip_factor * self.qdot_max).tolist()
+        # per-joint parameters of the kernel, one row each (_P_*), and its scalars (_C_*)
+        P = np.zeros((_P_ROWS, dof))
+        P[_P_QMIN], P[_P_QMAX], P[_P_UMIN], P[_P_UMAX] = self.q_min, self.q_max, self.u_min, self.u_max
+        P[_P_MARGIN], P[_P_PULL] = self.margin, self.pull
+        P[_P_VSOFT] = limits.speed_soft_fraction * self.qdot_max
+        P[_P_VTRIP] = limits.overspeed_trip_factor * self.qdot_max
+        self._P = P
+        self._C = np.array([1.0 if self.is_pam else 0.0, limits.wall_stiffness_nm_per_rad,
+                            limits.wall_damping_nms_per_rad, limits.range_trip_rad, PAM_SPEED_BLEED])
         self._dev_warned = False
         self._dev_armed = False
         self._dev_unarmed_noted = False
@@ -257,8 +408,7 @@ class SafetySupervisor:
         self._dev_warned = False
         self._dev_armed = False
         self._dev_unarmed_noted = False
-        for key in self._active:
-            self._active[key] = [False] * self.dof
+        self._clear_active()
         if self.state == "ok":
             return []
         ev = self._event(t_s, "reset", f"reset from {self.state}",
@@ -294,37 +444,24 @@ class SafetySupervisor:
         x0: (3,) m nearest point of the reference path, or None when the mode has no path.
         Returns (applied (dof,), events).
         """
-        # Per-joint scalar arithmetic: for 3-5 joints plain floats cost a fraction of numpy's per-call
-        # overhead, and this runs every millisecond beside the controller and the plant.
         events: list[dict] = []
-        intervening: list[str] = []
         dof = self.dof
-        isfinite = math.isfinite
-
         # 1. NaN/Inf guard (also catches wrong shapes, which are a programming fault of the caller).
-        bad: list[str] = []
-        cmd = q = qdot = x = x0l = None
         try:
-            cmd = _as_list(command, dof)
-            q = _as_list(obs.q, dof)
-            qdot = _as_list(obs.qdot, dof)
-            x = _as_list(obs.x_ee, 3)
-            x0l = None if x0 is None else _as_list(x0, 3)
-            for name, vals in (("command", cmd), ("q", q), ("qdot", qdot), ("x_ee", x), ("x0", x0l)):
-                if vals is not None and not all(map(isfinite, vals)):
-                    bad.append(name)
+            cmd = _vec(command, dof)
+            q = _vec(obs.q, dof)
+            qdot = _vec(obs.qdot, dof)
+            x = _vec(obs.x_ee, 3)
+            has_x0 = x0 is not None
+            x0a = _vec(x0, 3) if has_x0 else self._zero3
         except (TypeError, ValueError, AttributeError) as exc:
-            bad = [f"malformed input ({exc})"]
-        if bad:
-            if self.state not in ("estop", "fault"):
-                values = {"fields": bad}
-                if cmd is not None:
-                    values["command"] = cmd
-                events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
-            self.intervening = ("nonfinite",)
-            applied = self._safe_base.copy()   # qdot itself may be the bad value: no braking term
-            self._last_list = applied.tolist()
-            return applied, events
+            return self._nonfinite(t_s, [f"malformed input ({exc})"], None, events)
+        S = self._scal
+        k = self._kern
+        code = _guard_kernel(cmd, q, qdot, x, x0a, has_x0, self._P, self._C, self._last, k, S, self._u)
+        if code & _BAD_MASK:
+            bad = [name for bit, name in _BAD_BITS if code & bit]
+            return self._nonfinite(t_s, bad, cmd, events)
 
         lim = self.limits
         # 6. watchdog (checked first among the trips so a silent client pauses even while all is calm)
@@ -338,8 +475,8 @@ class SafetySupervisor:
                                          {"last_heartbeat_t_s": self.last_heartbeat_t_s, "timeout_s": to}))
 
         # 5. deviation from the path
-        if x0l is not None:
-            dev = math.sqrt((x[0] - x0l[0]) ** 2 + (x[1] - x0l[1]) ** 2 + (x[2] - x0l[2]) ** 2)
+        if has_x0:
+            dev = float(S[_S_DEV])
             self.last_deviation_m = dev
             if lim.deviation_stop and self.state == "ok" and not self._dev_armed:
                 if dev <= lim.deviation_max_m:
@@ -355,7 +492,7 @@ class SafetySupervisor:
                                              f"end point {dev * 1000:.0f} mm from the path "
                                              f"(limit {lim.deviation_max_m * 1000:.0f} mm)",
                                              {"deviation_m": dev, "limit_m": lim.deviation_max_m,
-                                              "x_ee_m": x, "x0_m": x0l}))
+                                              "x_ee_m": x, "x0_m": x0a}))
                 elif dev > lim.deviation_warn_fraction * lim.deviation_max_m:
                     if not self._dev_warned:
                         self._dev_warned = True
@@ -367,113 +504,79 @@ class SafetySupervisor:
         else:
             self.last_deviation_m = None
 
-        # hard range and overspeed trips
-        qmin, qmax, rt = self._qmin_l, self._qmax_l, lim.range_trip_rad
-        if self.state == "ok":
-            for j in range(dof):
-                if q[j] > qmax[j] + rt or q[j] < qmin[j] - rt:
-                    events.append(self._trip(t_s, "fault", "range_trip",
-                                             f"{self.joint_names[j]} at {math.degrees(q[j]):.1f} deg, outside "
-                                             f"[{math.degrees(qmin[j]):.1f}, {math.degrees(qmax[j]):.1f}] deg",
-                                             {"joint": self.joint_names[j], "q_rad": q}))
-                    break
-                if abs(qdot[j]) > self._vtrip_l[j]:
-                    events.append(self._trip(t_s, "fault", "overspeed",
-                                             f"{self.joint_names[j]} at {qdot[j]:.2f} rad/s "
-                                             f"(trip {self._vtrip_l[j]:.2f})",
-                                             {"joint": self.joint_names[j], "qdot_rad_s": qdot}))
-                    break
+        # hard range and overspeed trips (found by the kernel)
+        if self.state == "ok" and code & (_RANGE | _OVERSPEED):
+            j = int(S[_S_JOINT])
+            name = self.joint_names[j]
+            if code & _RANGE:
+                events.append(self._trip(t_s, "fault", "range_trip",
+                                         f"{name} at {math.degrees(q[j]):.1f} deg, outside "
+                                         f"[{math.degrees(self.q_min[j]):.1f}, {math.degrees(self.q_max[j]):.1f}] deg",
+                                         {"joint": name, "q_rad": q}))
+            else:
+                events.append(self._trip(t_s, "fault", "overspeed",
+                                         f"{name} at {qdot[j]:.2f} rad/s (trip {self._vtrip_l[j]:.2f})",
+                                         {"joint": name, "qdot_rad_s": qdot}))
 
         if self.state != "ok":
             applied = self.safe_command(obs)
             self.intervening = (self.state,)
-            self._last_list = applied.tolist()
+            self._last[:] = applied
+            if self._any_active:
+                self._clear_active()
             return applied, events
 
-        umin, umax, last = self._umin_l, self._umax_l, self._last_list
-        margin, pull, vsoft = self._margin_l, self._pull_l, self._vsoft_l
-        k_wall, b_wall = lim.wall_stiffness_nm_per_rad, lim.wall_damping_nms_per_rad
-        is_pam = self.is_pam
-        u = [0.0] * dof
-        sat = [False] * dof
-        cut = [False] * dof
-        scut = [False] * dof
-        zone = [""] * dof
-        for j in range(dof):
-            # 2. saturation
-            c = cmd[j]
-            v = umin[j] if c < umin[j] else (umax[j] if c > umax[j] else c)
-            sat[j] = v != c
-            qj, vj = q[j], qdot[j]
-            # 3. joint range soft margin
-            up = qj > qmax[j] - margin[j]
-            lo = qj < qmin[j] + margin[j]
-            if up or lo:
-                zone[j] = "upper" if up else "lower"
-                before = v
-                if is_pam:
-                    p = pull[j]
-                    if (up and p > 0) or (lo and p < 0):       # this PAM drives toward the limit
-                        if v > last[j]:
-                            v = last[j]
-                        if vj * p > 0:                         # ... and the joint is moving there: vent
-                            v = umin[j]
+        u = self._u
+        if code & (_SAT | _CUT | _SCUT) or self._any_active:
+            intervening = []
+            for bit, kind, row in ((_SAT, "saturation", 0), (_CUT, "joint_limit", 1), (_SCUT, "speed_limit", 2)):
+                now = [bool(v) for v in k[row]]
+                if code & bit:
+                    intervening.append(kind)
+                    self._edges(t_s, kind, now, events, self._describe(kind, cmd, q, qdot, k), 
+                                self._values(kind, cmd, q, qdot, u))
                 else:
-                    if up:
-                        cap = -k_wall * (qj - (qmax[j] - margin[j])) - b_wall * (vj if vj > 0 else 0.0)
-                        if v > cap:
-                            v = cap
-                    else:
-                        floor = k_wall * ((qmin[j] + margin[j]) - qj) + b_wall * (-vj if vj < 0 else 0.0)
-                        if v < floor:
-                            v = floor
-                    v = umin[j] if v < umin[j] else (umax[j] if v > umax[j] else v)
-                cut[j] = abs(v - before) > 1e-12
-            # 4. speed limit
-            if abs(vj) > vsoft[j]:
-                before = v
-                if is_pam:
-                    p = pull[j]
-                    if vj * p > 0:     # moving with the pull: bleed the valve (its pressure lags the command)
-                        bleed = umin[j] + PAM_SPEED_BLEED * (last[j] - umin[j])
-                        if v > bleed:
-                            v = bleed
-                    elif vj * p < 0 and v < last[j]:           # falling against it: do not vent faster
-                        v = last[j]
-                else:
-                    brake = -(b_wall * (abs(vj) - vsoft[j])) if vj > 0 else b_wall * (abs(vj) - vsoft[j])
-                    if vj > 0 and v > brake:
-                        v = brake
-                    elif vj < 0 and v < brake:
-                        v = brake
-                v = umin[j] if v < umin[j] else (umax[j] if v > umax[j] else v)
-                scut[j] = abs(v - before) > 1e-12
-            u[j] = v
+                    self._active[kind] = now
+            self._any_active = bool(code & (_SAT | _CUT | _SCUT))
+            self.intervening = tuple(intervening)
+        else:
+            self.intervening = ()
+        self._last[:] = u
+        return u.copy(), events
 
-        if any(sat):
-            intervening.append("saturation")
-            self._edges(t_s, "saturation", sat, events, lambda j: (
-                f"{self.joint_names[j]} command {cmd[j]:.3g} outside [{umin[j]:.3g}, {umax[j]:.3g}]"),
-                {"asked": cmd, "applied": u})
-        else:
-            self._active["saturation"] = sat
-        if any(cut):
-            intervening.append("joint_limit")
-            self._edges(t_s, "joint_limit", cut, events, lambda j: (
-                f"{self.joint_names[j]} at {math.degrees(q[j]):.1f} deg within {math.degrees(margin[j]):.1f} deg "
-                f"of its {zone[j]} limit: command cut"), {"q_rad": q, "asked": cmd, "applied": u})
-        else:
-            self._active["joint_limit"] = cut
-        if any(scut):
-            intervening.append("speed_limit")
-            self._edges(t_s, "speed_limit", scut, events, lambda j: (
-                f"{self.joint_names[j]} at {qdot[j]:.2f} rad/s above {vsoft[j]:.2f} rad/s: command cut"),
-                {"qdot_rad_s": qdot, "asked": cmd, "applied": u})
-        else:
-            self._active["speed_limit"] = scut
-        self.intervening = tuple(intervening)
-        self._last_list = u
-        return np.array(u), events
+    def _nonfinite(self, t_s: float, bad: list[str], cmd, events: list) -> tuple[np.ndarray, list[dict]]:
+        if self.state not in ("estop", "fault"):
+            values = {"fields": bad}
+            if cmd is not None:
+                values["command"] = cmd
+            events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
+        self.intervening = ("nonfinite",)
+        applied = self._safe_base.copy()   # qdot itself may be the bad value: no braking term
+        self._last[:] = applied
+        return applied, events
+
+    def _clear_active(self) -> None:
+        for key in self._active:
+            self._active[key] = [False] * self.dof
+        self._any_active = False
+
+    def _describe(self, kind: str, cmd, q, qdot, k):
+        names, umin, umax = self.joint_names, self.u_min, self.u_max
+        if kind == "saturation":
+            return lambda j: f"{names[j]} command {cmd[j]:.3g} outside [{umin[j]:.3g}, {umax[j]:.3g}]"
+        if kind == "joint_limit":
+            return lambda j: (f"{names[j]} at {math.degrees(q[j]):.1f} deg within "
+                              f"{math.degrees(self.margin[j]):.1f} deg of its "
+                              f"{'upper' if k[3, j] > 0 else 'lower'} limit: command cut")
+        return lambda j: f"{names[j]} at {qdot[j]:.2f} rad/s above {self._vsoft_l[j]:.2f} rad/s: command cut"
+
+    @staticmethod
+    def _values(kind: str, cmd, q, qdot, u) -> dict:
+        if kind == "saturation":
+            return {"asked": cmd, "applied": u}
+        if kind == "joint_limit":
+            return {"q_rad": q, "asked": cmd, "applied": u}
+        return {"qdot_rad_s": qdot, "asked": cmd, "applied": u}
 
     # ------------------------------------------------------------------ helpers
     def _event(self, t_s: float, kind: str, cause: str, values: dict) -> dict:
@@ -494,17 +597,6 @@ class SafetySupervisor:
                 last[j] = t_s
                 events.append(self._event(t_s, kind, describe(j), {"joint": self.joint_names[j], **values}))
         self._active[kind] = now
-
-
-def _as_list(v, n: int) -> list[float]:
-    """(n,) floats from an array or sequence; ValueError on the wrong length."""
-    if isinstance(v, np.ndarray):
-        out = v.astype(float, copy=False).ravel().tolist()
-    else:
-        out = [float(a) for a in v]
-    if len(out) != n:
-        raise ValueError(f"expected {n} values, got {len(out)}")
-    return out
 
 
 def _jsonable(v):

@@ -208,6 +208,8 @@ class SessionLoop:
         except BaseException:
             self.plant.close()
             raise
+        # a simulated device has no clock of its own (the session process may step it in short bursts)
+        self.simulated = bool(getattr(self.plant, "simulated", type(self.plant).__module__.startswith("sim.")))
         self.ramp_s = float(spec.get("ramp_s", RAMP_S_DEFAULT))
         self.settle_s = float(spec.get("settle_s", SETTLE_S_DEFAULT))
         self.duration_s = spec.get("duration_s")

@@ -235,7 +235,14 @@ class SessionManager:
             live = LiveSession(session_id, proc, cmd_w, up_r, owner_id=owner_id)
             live.ready = self._loop.create_future()
             self.live[session_id] = live
-            await asyncio.to_thread(proc.start)
+            try:
+                await asyncio.to_thread(proc.start)
+            except Exception as exc:  # noqa: BLE001 - no process: nothing runs, say so
+                del self.live[session_id]
+                for conn in (cmd_r, cmd_w, up_r, up_w):
+                    conn.close()
+                log.error("session %s: could not start its process: %s", session_id, exc)
+                raise CommandRefused(503, f"the session process could not start: {exc}") from None
             cmd_r.close()
             up_w.close()
             threading.Thread(target=self._reader, args=(live,), name=f"session-{session_id}-reader",

@@ -6,7 +6,8 @@ deadline and then spins on `time.perf_counter()`; the process's timer slack is l
 (a long spin would burn the core that the other sessions share). Lateness, the time between a period's
 deadline and the moment the loop actually starts it, is kept in a histogram (0.01 ms bins up to 50 ms)
 for percentiles. A loop that falls more than `max_behind_s` behind skips ahead instead of bursting to
-catch up, and counts the skipped periods as overruns.
+catch up, and counts the skipped periods as overruns; each skipped deadline also enters the histogram
+with the lateness it had, so the percentiles cover every period, whether it ran or not.
 
 Standard library and numpy only.
 """
@@ -87,7 +88,7 @@ class LatenessStats:
 class Pacer:
     """Deadlines every `period_s` from the first `wait()`; see the module docstring."""
 
-    def __init__(self, period_s: float, *, spin_s: float = 100e-6, max_behind_s: float = 0.1) -> None:
+    def __init__(self, period_s: float, *, spin_s: float = 30e-6, max_behind_s: float = 0.1) -> None:
         self.period_s = float(period_s)
         self.spin_s = float(spin_s)
         self.max_behind_s = float(max_behind_s)
@@ -109,7 +110,11 @@ class Pacer:
         else:
             self.deadline += self.period_s
             if now - self.deadline > self.max_behind_s:
+                # the deadlines skipped count as missed, each by how late it is now: the percentiles are
+                # over every period, run or not
                 skipped = int((now - self.deadline) / self.period_s)
+                for i in range(skipped):
+                    self.stats.add((now - self.deadline - i * self.period_s) * 1000.0)
                 self.overruns += skipped
                 self.deadline += skipped * self.period_s
                 self.skips += 1

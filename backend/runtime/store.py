@@ -15,6 +15,7 @@ Imports SQLAlchemy, `backend.db`, `backend.models` and `backend.runtime.samples`
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -88,6 +89,17 @@ class SessionWriter(threading.Thread):
 
     # -- the thread -----------------------------------------------------------------------------------
     def run(self) -> None:
+        # Below the loop's real-time priority: compressing a chunk takes ~20 ms of CPU and a real-time thread
+        # is not preempted by another of its own priority, so at the loop's priority it would hold up a loop
+        # waking on its core. It stays real-time (only lower): a writer of the normal class can be preempted
+        # by any process while it holds the GIL, and the loop would wait for it (tens of ms under load).
+        if hasattr(os, "sched_getscheduler"):
+            try:
+                if os.sched_getscheduler(0) == os.SCHED_FIFO:
+                    prio = os.sched_getparam(0).sched_priority
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, prio - 5)))
+            except OSError:
+                pass
         pending: list = []
         closing = False
         while True:

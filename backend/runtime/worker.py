@@ -13,7 +13,8 @@ builds a `SessionLoop`, then paces it to the wall clock (`Pacer`) and between tw
 If the server disappears (its end of the command pipe closes: a crash, a `kill -9`), the session goes to
 its safe state, is marked `interrupted`, its last samples are written, and the process exits. SIGTERM
 does the same. The e-stop latency (server receipt of the request -> the safe command written to the
-plant) is measured here on the shared monotonic clock and logged with the e-stop.
+plant) is measured here on the shared monotonic clock and logged with the e-stop. A simulated plant is
+stepped `SIM_STEPS_PER_WAKE` periods per wake-up (see `_serve`); lateness is then per wake-up.
 
 Imports the runtime and (through the loop's factories) the simulation and controllers; never the web app.
 """
@@ -33,6 +34,7 @@ from backend.runtime.pacing import Pacer, lower_timer_slack
 
 UPLINK_MAX_RELIABLE = 10000
 OVERLOAD_FRACTION = 0.6
+SIM_STEPS_PER_WAKE = 4
 OVERLOAD_S = 3
 MEMORY_EVERY_S = 2.0
 
@@ -202,13 +204,21 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
     stream_hz = float(options.get("stream_hz", 50.0))
     frame_every = max(1, int(round(1.0 / (stream_hz * loop.dt))))
     stats_every = int(round(1.0 / loop.dt))
-    # A missed period is missed (as on the device): after a stall the loop starts again on the next deadline
-    # instead of running the missed periods back to back; the skipped periods are counted as overruns.
-    pacer = Pacer(loop.dt, max_behind_s=2 * loop.dt)
+    # A simulated device has no clock of its own: the loop wakes every `spw` periods and runs that many steps
+    # (each a full control period of plant time), staying within spw ms of the wall clock at a fraction of
+    # the cost (a step right after a wake-up, with cold caches, costs 2-3 times one that follows another).
+    # A real device (the bridge) is stepped once per period, on its deadline.
+    spw = int(options.get("steps_per_wake") or (SIM_STEPS_PER_WAKE if loop.simulated else 1))
+    spw = max(1, min(spw, frame_every))
+    # A missed wake-up is missed (as on the device): after a stall the loop starts again on the next
+    # deadline instead of running the missed periods back to back; the skipped periods are overruns.
+    pacer = Pacer(loop.dt * spw, max_behind_s=2 * loop.dt * spw)
     loop.start(options.get("who"))
     writer.put_session(state="running", started_at=_utcnow())
     uplink.send(("ready", {"state": loop.state, "columns": loop.columns, "pid": os.getpid(),
-                           "dt_s": loop.dt, "dof": loop.dof, "priority": options.get("priority")}))
+                           "dt_s": loop.dt, "dof": loop.dof, "priority": options.get("priority"),
+                           "steps_per_wake": spw}))
+    next_frame, next_stats = frame_every, stats_every
     priority = options.get("priority") or "normal"
     busy_mark, hot_seconds = 0.0, 0
     last_state = loop.state
@@ -245,8 +255,12 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
             parent_gone = True
             loop.interrupt("server connection lost")
 
-        # -- the step
+        # -- the steps of this wake-up
         loop.step(pacer.last_lateness_ms)
+        for _ in range(spw - 1):
+            if loop.done:
+                break
+            loop.step(0.0)
 
         if estop_wait is not None:
             rid, t_req = estop_wait
@@ -281,9 +295,11 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
             for t0, rows in loop.take_chunks():
                 writer.put_chunk(t0, rows)
             chunk_started = now
-        if loop.steps % frame_every == 0:
+        if loop.steps >= next_frame:
+            next_frame += frame_every
             uplink.offer_frame(json.dumps(loop.frame(), separators=(",", ":")))
-        if loop.steps % stats_every == 0:
+        if loop.steps >= next_stats:
+            next_stats += stats_every
             # a real-time loop that eats more than OVERLOAD_FRACTION of a core for OVERLOAD_S seconds would
             # starve the rest of the server: it goes back to the normal class
             busy, busy_mark = pacer.busy_s - busy_mark, pacer.busy_s
@@ -310,9 +326,14 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
     uplink.send(("stats", stats))
 
 
+def pacer_steps(pacer: Pacer, loop: SessionLoop) -> int:
+    """Control periods per wake-up of the pacer."""
+    return max(1, int(round(pacer.period_s / loop.dt)))
+
+
 def _stats(loop: SessionLoop, pacer: Pacer, writer, uplink: Uplink) -> dict:
     return {"steps": loop.steps, "lateness": pacer.stats.summary(), "lateness_hist": pacer.stats.to_dict(),
-            "overruns": pacer.overruns, "busy_fraction": round(pacer.busy_s / max(loop.steps * loop.dt, 1e-9), 4),
+            "overruns": pacer.overruns * pacer_steps(pacer, loop), "busy_fraction": round(pacer.busy_s / max(loop.steps * loop.dt, 1e-9), 4),
             "chunks_written": writer.chunks_written, "samples_written": writer.samples_written,
             "write_retries": writer.retries, "frames_sent": uplink.frames_sent,
             "frames_dropped": uplink.frames_dropped, **uplink.memory,
