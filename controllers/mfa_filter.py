@@ -6,6 +6,9 @@ The patient's torque signal y_s(k) is modelled as y_s(k) = y_s(k-1) + d(k) (eq. 
     d_hat(k) = d_hat(k-1) + sigma (y_s(k) - y_s(k-1) - d_hat(k-1))
     y_f(k)   = y_f(k-1) + d_hat(k)
 
+A lost (non-finite) sample holds the signal; a channel whose state is not valid (the filter was started on a
+lost sample) starts on its next valid sample.
+
 sigma in (0, 1] sets the smoothing (smaller is smoother; seed 001 3.2 uses 0.05). From rest
 (y_s(-1) = y_f(-1) = d_hat(-1) = 0) eq. 33 equals the first-order low-pass
 y_f(k) = (1 - sigma) y_f(k-1) + sigma y_s(k) (both recursions obey the same difference equation), which the
@@ -52,7 +55,8 @@ class MfaFilterState:
 
 
 def init_state(n: int, y0: np.ndarray | None = None) -> MfaFilterState:
-    """From rest (zeros), or settled on the signal value y0 (n,) for a bumpless start."""
+    """From rest (zeros), or settled on the signal value y0 (n,) for a bumpless start (a non-finite entry
+    of y0 starts that channel on its first valid sample instead)."""
     s = MfaFilterState(np.zeros(n), np.zeros(n), np.zeros(n))
     if y0 is not None:
         s.y_prev[:] = y0
@@ -64,8 +68,15 @@ def init_state(n: int, y0: np.ndarray | None = None) -> MfaFilterState:
 def _kernel(sigma, d_hat, y_prev, y_f, y_s):  # pragma: no cover - compiled
     for i in range(y_s.shape[0]):
         x = y_s[i]
-        if not (x == x) or math.isinf(x):   # a lost sample: hold the signal (no change)
+        if not math.isfinite(x):            # a lost sample: hold the signal (no change)
             x = y_prev[i]
+        if not (math.isfinite(y_prev[i]) and math.isfinite(y_f[i]) and math.isfinite(d_hat[i])):
+            # the state was never valid (started on a lost sample): start the channel on this one
+            if not math.isfinite(x):
+                x = 0.0
+            y_prev[i] = x
+            y_f[i] = x
+            d_hat[i] = 0.0
         d = d_hat[i] + sigma * (x - y_prev[i] - d_hat[i])
         d_hat[i] = d
         y_f[i] += d

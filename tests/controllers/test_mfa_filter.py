@@ -52,3 +52,32 @@ def test_property_output_finite_and_bounded(sigma, xs):
 def test_invalid_sigma_is_named_with_range(sigma):
     with pytest.raises(ValueError, match=r"sigma.*\(0, 1\]"):
         MfaFilterParams(sigma)
+
+
+def test_start_on_a_lost_sample_does_not_kill_the_channel():
+    """A bumpless start on a sample that was lost (NaN) used to leave NaN in the state for good: the
+    filtered torque stayed NaN and the admittance saw no intent from that joint again."""
+    p, s = MfaFilterParams(0.05), init_state(2, y0=np.array([np.nan, 1.0]))
+    for _ in range(200):
+        _, y, _ = step(p, s, np.array([0.5, 0.5]))
+    assert np.allclose(y, [0.5, 0.5], atol=1e-3)
+
+
+def test_active_mode_started_on_a_lost_tau_h_sample_still_follows_the_patient():
+    from controllers.modes import make_mode
+    from sim.devices import kinematics, make_plant
+    from sim.trajectories import make_trajectory
+
+    kin = kinematics("motor5")
+    plant = make_plant("motor5")
+    desc = plant.describe()
+    path = make_trajectory({"kind": "line"}, desc, kin)
+    obs = plant.reset(path.q_start())
+    obs.tau_h[:] = np.nan
+    m = make_mode("active", "mfasmc", desc, {}, kinematics=kin)
+    m.start(obs, np.zeros(5))
+    obs.tau_h[:] = 0.2
+    for _ in range(200):
+        _, tel = m.step(obs, path, 0.001)
+    assert np.allclose(tel["tau_h_filtered"], 0.2, atol=1e-3)
+    assert np.abs(tel["qdot_from_tau_h"]).max() > 0.01
