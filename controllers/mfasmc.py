@@ -270,8 +270,10 @@ def apply_params(params: MfasmcParams, state: MfasmcState) -> None:
 
 
 def set_bias(state: MfasmcState, u0: np.ndarray) -> None:
-    """Start u_MFA at u0 (n,) (the input applied now) and forget the increments: a bumpless hand-over."""
-    state.u_mfa[:] = np.clip(np.asarray(u0, float), state.u_lo, state.u_hi)
+    """Start u_MFA at u0 (n,) (the input applied now) and forget the increments: a bumpless hand-over.
+    Non-finite entries of u0 start at 0 (clipped into the limits)."""
+    u0 = np.asarray(u0, float)
+    state.u_mfa[:] = np.clip(np.where(np.isfinite(u0), u0, 0.0), state.u_lo, state.u_hi)   # a lost value: 0
     state.u[:] = state.u_mfa
     state.du_mfa[:] = 0.0
     state.counters[2] = 0

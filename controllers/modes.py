@@ -305,8 +305,8 @@ class Mode:
     def start(self, obs: Any, u_prev: np.ndarray | None = None) -> None:
         """Take over from whatever drove the device: u_prev (dof,) is the command applied last."""
         n = self.dof
-        u0 = np.zeros(n) if u_prev is None else np.clip(np.asarray(u_prev, float).reshape(n), self.u_min,
-                                                         self.u_max)
+        u0 = np.zeros(n) if u_prev is None else np.asarray(u_prev, float).reshape(n)
+        u0 = np.clip(np.where(np.isfinite(u0), u0, 0.0), self.u_min, self.u_max)   # a lost value: 0
         self._command[:] = u0
         if self.mode == "passive":
             self._pst = None

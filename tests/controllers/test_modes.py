@@ -410,3 +410,21 @@ def test_property_the_chain_is_finite_and_within_limits(setup, mode, K1, K2, fg,
         u, tel = m.step(_Obs(k * 0.001, q, np.array(qdot) * (-1) ** k, th), path, 0.001)
         assert np.all(np.isfinite(u)) and np.all(u >= desc.u_min) and np.all(u <= desc.u_max)
         assert np.all(np.isfinite(tel["qdot_d"])) and np.all(np.abs(tel["qdot_d"]) <= desc.qdot_max + 1e-12)
+
+
+@pytest.mark.parametrize("mode", ["active", "passive"])
+def test_hand_over_from_a_lost_command_gives_finite_commands(setup, mode):
+    """The previous command is NaN in one joint (a fault upstream): the new mode starts that joint from 0
+    instead of carrying the NaN into its integral and every command after."""
+    plant, desc, kin, path = setup
+    plant.set_patient(None)
+    obs = plant.reset(path.q_start())
+    m = make_mode(mode, None, desc, {}, kinematics=kin)
+    u_prev = _hold_torque(plant)
+    u_prev[1] = np.nan
+    m.start(obs, u_prev)
+    ref = path if mode == "active" else make_trajectory({"kind": "hold", "angles_deg": np.degrees(
+        path.q_start()).tolist()}, desc, kin)
+    for _ in range(50):
+        u, _ = m.step(obs, ref, 0.001)
+        assert np.all(np.isfinite(u))
