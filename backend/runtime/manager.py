@@ -51,6 +51,8 @@ DEFAULT_SESSION_NICE = -10
 DEFAULT_SESSION_RT_PRIORITY = 10
 #: Live sessions per CPU core the manager accepts (benchmarks/live_sessions.py measures what a core holds).
 MAX_LIVE_PER_CORE = 8
+#: Environment variables handed to every session process as the server has them when the session starts.
+ENV_PREFIX = "EXO_"
 START_TIMEOUT_S = 60.0
 COMMAND_TIMEOUT_S = 5.0
 
@@ -228,8 +230,11 @@ class SessionManager:
             if running >= self.max_live:
                 raise CommandRefused(503, f"{running} sessions are running, the most this server runs at once "
                                           f"({self.max_live}): stop one first")
+            # the fork server's environment is the one it started with: hand over ExoRehab's settings as they
+            # are now (e.g. EXO_BRIDGE_ADDR, which `exo serve --bridge` sets)
+            env = {k: v for k, v in os.environ.items() if k.startswith(ENV_PREFIX)}
             options = {"factories": self.factories, "who": who, "stream_hz": self.stream_hz, "nice": self.nice,
-                       "rt_priority": self.rt_priority}
+                       "rt_priority": self.rt_priority, "env": env}
             proc = self._ctx.Process(target=worker.run, name=f"exo-session-{session_id}", daemon=True,
                                      args=(session_id, spec, cmd_r, up_w, self.database_url, options))
             live = LiveSession(session_id, proc, cmd_w, up_r, owner_id=owner_id)

@@ -103,6 +103,11 @@ class Uplink(threading.Thread):
 def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: dict) -> None:
     """Process entry point. `options`: factories, who (user id that started it), stream_hz, t_mono (start
     request time)."""
+    env = options.get("env")
+    if env is not None:                # the server's EXO_* settings now, not the fork server's at its start
+        for key in [k for k in os.environ if k.startswith("EXO_") and k not in env]:
+            del os.environ[key]
+        os.environ.update(env)
     sys.setswitchinterval(0.0002)      # the loop thread gets the GIL back quickly from the writer/uplink
     lower_timer_slack()
     priority = raise_priority(options.get("rt_priority"), options.get("nice"))   # before any thread starts
