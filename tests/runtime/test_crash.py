@@ -2,7 +2,9 @@
 
 After a restart the session is `interrupted`, its log intact: at most one second of samples missing (the
 session process notices its server is gone, writes what it has and marks the session itself; the restarted
-server marks whatever is left running). On SQLite and PostgreSQL.
+server marks whatever is left running). On SQLite and PostgreSQL. A harsher variant kills the session
+process too, at the same instant: then nothing is flushed on the way out, and what is on record is what the
+writer had committed - everything but the last second at most.
 """
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ import socket
 import subprocess
 import sys
 import time
+
+import threading
 
 import httpx
 import pytest
@@ -123,6 +127,78 @@ def test_kill_9_of_the_server_mid_session_loses_at_most_one_second(crash_db, tmp
         t_last = float(samples[-1].split(",")[0])
         assert t_last >= (steps_before_kill - 1) * 0.001
         assert orphan_lived_s < 10
+    finally:
+        server.kill()
+        server.wait(10)
+        if session_pid is not None:
+            try:
+                os.kill(session_pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+def test_kill_9_of_server_and_session_process_loses_at_most_one_second(crash_db, tmp_path):
+    from websockets.sync.client import connect
+
+    from backend.config import Settings
+    from backend.db import make_engine, make_sessionmaker
+    from backend.models import User
+    from backend.security import create_access_token, hash_password
+
+    settings = Settings(environment="test", database_url=crash_db, secret_key=TEST_SECRET_KEY, _env_file=None)
+    engine = make_engine(crash_db)
+    with make_sessionmaker(engine)() as db:
+        user = User(username="crash_t2", role="therapist", password_hash=hash_password("correct-horse-battery"))
+        db.add(user)
+        db.commit()
+        db.refresh(user)
+    engine.dispose()
+    token = create_access_token(user, settings)
+    h = {"Authorization": f"Bearer {token}"}
+    port = free_port()
+    base = f"http://127.0.0.1:{port}/api/v1"
+    log_path = tmp_path / "server.log"
+    server = start_server(crash_db, port, log_path)
+    session_pid = None
+    try:
+        with httpx.Client(base_url=base, headers=h, timeout=30) as c:
+            pid = c.post("/patients", json={"name": "Crash Patient", "record_number": "CR-2"}).json()["id"]
+            sid = c.post("/sessions", json={**PASSIVE_BODY, "patient_id": pid}).json()["id"]
+            r = c.post(f"/sessions/{sid}/start")
+            assert r.status_code == 200, r.text
+            session_pid = r.json()["result"]["pid"]
+        last = {"step": 0}
+        ws = connect(f"ws://127.0.0.1:{port}/api/v1/sessions/{sid}/stream?token={token}")
+
+        def read():
+            try:
+                for msg in ws:
+                    if msg.startswith('{"type":"frame"'):
+                        last["step"] = json.loads(msg)["step"]
+            except Exception:  # noqa: BLE001 - the server is killed under it
+                pass
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        wait_for(lambda: last["step"] > 2500, timeout_s=20, what="2.5 s of the session in the stream")
+        steps_seen = last["step"]
+        os.kill(session_pid, signal.SIGKILL)
+        server.send_signal(signal.SIGKILL)
+        server.wait(10)
+        ws.close()
+
+        server = start_server(crash_db, port, log_path)
+        with httpx.Client(base_url=base, headers=h, timeout=30) as c:
+            row = c.get(f"/sessions/{sid}").json()
+            assert row["state"] == "interrupted", row
+            csv = c.get(f"/sessions/{sid}/samples", params={"format": "csv"}).text.strip().splitlines()
+        n_samples = len(csv) - 1
+        assert n_samples == row["steps_run"]
+        # the stream showed `steps_seen` steps run; everything but the last second of them is on record
+        # (100 steps of slack for the frames between the last one read and the kill)
+        assert n_samples >= steps_seen - 1000 - 100, (n_samples, steps_seen)
+        t = [float(line.split(",")[0]) for line in csv[1:]]
+        assert t[0] == 0.0 and max(b - a for a, b in zip(t, t[1:])) < 0.0015     # no gap inside the record
     finally:
         server.kill()
         server.wait(10)
