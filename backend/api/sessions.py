@@ -27,7 +27,6 @@ the session processes, never on this event loop.
 from __future__ import annotations
 
 import asyncio
-import csv
 import datetime as dt
 import io
 import json
@@ -54,7 +53,7 @@ from backend.runtime.loop import SpecError
 from backend.runtime.manager import CommandRefused, SessionManager
 from backend.runtime.samples import units_for
 from backend.runtime.spec import check_json, check_spec, default_sizing_ranges, make_spec
-from backend.runtime.store import append_event, load_samples, sample_count
+from backend.runtime.store import append_event, count_samples, iter_samples, load_samples
 from backend.schemas.common import MAX_ID, ErrorResponse
 
 log = logging.getLogger("exorehab.sessions")
@@ -421,6 +420,7 @@ def list_events(session_id: SessionId, request: Request, db: SessionDep, user: C
                         total=total)
 
 
+_INF = float("inf")
 FiniteFloat = Annotated[float, Query(allow_inf_nan=False, ge=-1e9, le=1e9)]
 
 
@@ -438,31 +438,34 @@ def get_samples(session_id: SessionId, request: Request, db: SessionDep, user: C
         raise field_error(("query", "t1_s"), "t1_s must not be before t0_s")
     kind = (row.config or {}).get("facts", {}).get("actuator_kind", "valve_voltage")
     if format == "json":
-        n_est = sample_count(db, session_id) // decimate + 1
-        columns, rows = load_samples(db, session_id, t0_s, t1_s, decimate)
-        if rows.size > MAX_JSON_VALUES:
+        n_est, ncols = count_samples(db, session_id, t0_s, t1_s, decimate)
+        if n_est * ncols > MAX_JSON_VALUES:
             raise field_error(("query", "decimate"),
-                              f"{rows.shape[0]} samples x {rows.shape[1]} columns is too much for one JSON answer: "
+                              f"about {n_est} samples x {ncols} columns is too much for one JSON answer: "
                               "raise decimate, narrow t0_s/t1_s, or ask for csv")
-        del n_est
+        columns, rows = load_samples(db, session_id, t0_s, t1_s, decimate)
         data = {c: [None if not math.isfinite(v) else v for v in rows[:, i].tolist()] for i, c in enumerate(columns)}
         return JSONResponse({"session_id": session_id, "columns": columns, "units": units_for(columns, kind),
                              "n": int(rows.shape[0]), "decimate": decimate, "data": data})
-    columns, rows = load_samples(db, session_id, t0_s, t1_s, decimate)
-    units = units_for(columns, kind)
+    factory = request.app.state.sessionmaker
 
     def generate():
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow([f"{c} [{units[c]}]" for c in columns])
-        for start in range(0, rows.shape[0], 2000):
-            for r in rows[start:start + 2000].tolist():
-                w.writerow(["" if not math.isfinite(v) else repr(v) for v in r])
-            yield buf.getvalue()
-            buf.seek(0)
-            buf.truncate()
-        if buf.tell():
-            yield buf.getvalue()
+        # its own database session, one chunk in memory at a time: a long session streams out in constant memory
+        with factory() as sdb:
+            header = False
+            for columns, rows in iter_samples(sdb, session_id, t0_s, t1_s, decimate):
+                buf = io.StringIO()
+                if not header:
+                    units = units_for(columns, kind)
+                    buf.write(",".join(f"{c} [{units[c]}]" for c in columns) + "\n")
+                    header = True
+                # repr: the shortest text that reads back to the same float64 (the download is bit-exact)
+                for r in rows.tolist():
+                    buf.write(",".join(repr(v) if v == v and v not in (_INF, -_INF) else "" for v in r))
+                    buf.write("\n")
+                yield buf.getvalue()
+            if not header:
+                yield ""
 
     return StreamingResponse(generate(), media_type="text/csv",
                              headers={"Content-Disposition": f'attachment; filename="session-{session_id}.csv"'})

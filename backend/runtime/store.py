@@ -166,42 +166,58 @@ class SessionWriter(threading.Thread):
 
 
 # ---------------------------------------------------------------------------------------------- reading
-def load_samples(db, session_id: int, t0_s: float | None = None, t1_s: float | None = None,
-                 decimate: int = 1, max_rows: int | None = None) -> tuple[list[str], np.ndarray]:
-    """(columns, rows (n, ncols)) of a session between t0_s and t1_s (session time, inclusive), keeping every
-    `decimate`-th sample of the whole log (so windows line up across requests). `db` is a SQLAlchemy Session
-    or Connection."""
-    stmt = select(CHUNK_T.c.seq, CHUNK_T.c.t0_s, CHUNK_T.c.n_samples, CHUNK_T.c.columns, CHUNK_T.c.compression,
-                  CHUNK_T.c.payload).where(CHUNK_T.c.session_id == session_id).order_by(CHUNK_T.c.seq)
-    if t1_s is not None:
-        stmt = stmt.where(CHUNK_T.c.t0_s <= t1_s)
-    columns: list[str] = []
-    parts = []
+def iter_samples(db, session_id: int, t0_s: float | None = None, t1_s: float | None = None, decimate: int = 1):
+    """Yield (columns, rows (n, ncols)) chunk by chunk, in order: the samples of a session between t0_s and t1_s
+    (session time, inclusive), keeping every `decimate`-th sample of the whole log (so windows line up across
+    requests). One chunk's payload is in memory at a time. `db` is a SQLAlchemy Session or Connection."""
+    meta = select(CHUNK_T.c.id, CHUNK_T.c.t0_s, CHUNK_T.c.n_samples).where(
+        CHUNK_T.c.session_id == session_id).order_by(CHUNK_T.c.seq)
     index0 = 0
-    total = 0
-    for _seq, _t0, n, cols, comp, payload in db.execute(stmt):
-        if not columns:
-            columns = list(cols)
+    for cid, c_t0, n in db.execute(meta).all():
+        first = index0
+        index0 += n
+        if t1_s is not None and c_t0 > t1_s:
+            break
+        if t0_s is not None and n and c_t0 + n * 0.01 < t0_s:      # ends before the window (dt <= 10 ms)
+            continue
+        cols, comp, payload = db.execute(select(CHUNK_T.c.columns, CHUNK_T.c.compression, CHUNK_T.c.payload)
+                                         .where(CHUNK_T.c.id == cid)).one()
         arr = decode_chunk(payload, n, len(cols), comp)
         keep = np.ones(n, dtype=bool)
         if decimate > 1:
-            keep &= (np.arange(index0, index0 + n) % decimate) == 0
-        index0 += n
+            keep &= (np.arange(first, first + n) % decimate) == 0
         t = arr[:, 0]
         if t0_s is not None:
             keep &= t >= t0_s
         if t1_s is not None:
             keep &= t <= t1_s
         if keep.any():
-            sel = arr[keep]
-            parts.append(sel)
-            total += len(sel)
-            if max_rows is not None and total >= max_rows:
-                break
-    rows = np.concatenate(parts) if parts else np.zeros((0, len(columns)))
-    if max_rows is not None:
-        rows = rows[:max_rows]
-    return columns, rows
+            yield list(cols), arr[keep]
+
+
+def count_samples(db, session_id: int, t0_s: float | None = None, t1_s: float | None = None,
+                  decimate: int = 1) -> tuple[int, int]:
+    """(about how many rows iter_samples would give, columns per row), from the chunk table alone."""
+    q = select(func.coalesce(func.sum(CHUNK_T.c.n_samples), 0)).where(CHUNK_T.c.session_id == session_id)
+    if t1_s is not None:
+        q = q.where(CHUNK_T.c.t0_s <= t1_s)
+    if t0_s is not None:
+        q = q.where(CHUNK_T.c.t0_s >= t0_s - 1.0)
+    total = db.execute(q).scalar() or 0
+    cols = db.execute(select(CHUNK_T.c.columns).where(CHUNK_T.c.session_id == session_id)
+                      .order_by(CHUNK_T.c.seq).limit(1)).scalar()
+    return int(total) // max(1, decimate) + 1, (len(cols) if cols else 0)
+
+
+def load_samples(db, session_id: int, t0_s: float | None = None, t1_s: float | None = None,
+                 decimate: int = 1) -> tuple[list[str], np.ndarray]:
+    """(columns, rows (n, ncols)) of `iter_samples` in one array."""
+    columns: list[str] = []
+    parts = []
+    for cols, rows in iter_samples(db, session_id, t0_s, t1_s, decimate):
+        columns = cols
+        parts.append(rows)
+    return columns, (np.concatenate(parts) if parts else np.zeros((0, len(columns))))
 
 
 def sample_count(db, session_id: int) -> int:
