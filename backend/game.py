@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -42,8 +43,9 @@ class GameConfig:
     ball_timeout_s: float | None = None
     n_balls: int | None = None
 
-    RANGES = {"radius_m": (0.005, 0.2), "spacing_m": (0.01, 2.0), "flash_hz": (0.1, 10.0),
-              "ball_timeout_s": (0.5, 600.0), "n_balls": (1, 10000)}
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "radius_m": (0.005, 0.2), "spacing_m": (0.01, 2.0), "flash_hz": (0.1, 10.0),
+        "ball_timeout_s": (0.5, 600.0), "n_balls": (1, 10000)}
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -58,7 +60,7 @@ class GameConfig:
                 raise ValueError(f"game.n_balls must be an integer in [{lo}, {hi}], got {v!r}")
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "GameConfig":
+    def from_dict(cls, data: dict | None) -> GameConfig:
         data = dict(data or {})
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)

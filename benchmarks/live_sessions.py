@@ -116,7 +116,7 @@ async def _watch(ws_url: str, stop: asyncio.Event, out: dict) -> None:
             while not stop.is_set():
                 try:
                     msg = await asyncio.wait_for(ws.recv(), 0.5)
-                except asyncio.TimeoutError:
+                except TimeoutError:
                     continue
                 if msg.startswith('{"type":"frame"'):
                     frames += 1
@@ -300,7 +300,6 @@ def run() -> dict:
 
 
 def _print_level(lv: dict) -> None:
-    la = lv["lateness"]
     print(_row(lv), flush=True)
 
 
@@ -324,14 +323,14 @@ def _write(result: dict) -> None:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "live_sessions.json").write_text(json.dumps(result, indent=2, default=float))
     lines = [f"# Live sessions at once ({result['cpu_count']} cores)", "",
-             f"Most sessions passing: **{result['max_sessions_passing']}** (target {TARGET_SESSIONS}; "
-             f"p99 lateness < {P99_TARGET_MS} ms in every session, no lost chunk, every stream watched).", "",
+             (f"Most sessions passing: **{result['max_sessions_passing']}** (target {TARGET_SESSIONS}; "
+              f"p99 lateness < {P99_TARGET_MS} ms in every session, no lost chunk, every stream watched)."), "",
              HEADER]
     for lv in result["levels"]:
         lines.append(_row(lv))
-    lines += ["", "RSS counts the pages a session shares with its siblings (forked from one warmed server); PSS "
-              "splits them between the sharers, USS is what the session alone holds. Load average at the end: "
-              f"{[round(x, 2) for x in result['load_average_at_end']]}."]
+    lines += ["", ("RSS counts the pages a session shares with its siblings (forked from one warmed server); PSS "
+                   "splits them between the sharers, USS is what the session alone holds. Load average at the end: "
+                   f"{[round(x, 2) for x in result['load_average_at_end']]}.")]
     (RESULTS / "live_sessions.md").write_text("\n".join(lines) + "\n")
 
 

@@ -55,13 +55,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import ClassVar
 from typing import Any
 
 import numpy as np
 
 from controllers._jit import jit
 
-__all__ = ["SafetyLimits", "SafetySupervisor", "SAFE_STATES", "EVENT_KINDS"]
+__all__ = ["EVENT_KINDS", "SAFE_STATES", "SafetyLimits", "SafetySupervisor"]
 
 # Latched states of the supervisor; "ok" is the only one in which the controller's command passes.
 SAFE_STATES = ("estop", "fault", "stopped", "paused")
@@ -111,7 +112,7 @@ class SafetyLimits:
     pull_direction: tuple[int, ...] | None = None     # (dof,) PAMs: +1 pulls toward q_max, -1 toward q_min
 
     # name -> (lo, hi) of every scalar field; the API quotes these in its 422 answers.
-    RANGES = {
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "soft_margin_rad": (0.0, 0.3),
         "range_trip_rad": (1e-3, 0.5),
         "wall_stiffness_nm_per_rad": (0.0, 1e4),
@@ -142,7 +143,7 @@ class SafetyLimits:
             object.__setattr__(self, "pull_direction", tuple(int(v) for v in vals))
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "SafetyLimits":
+    def from_dict(cls, data: dict | None) -> SafetyLimits:
         """Build from a plain dict (API, scenario file); unknown keys are a ValueError naming them."""
         data = dict(data or {})
         known = {f.name for f in fields(cls)}
@@ -218,7 +219,7 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
         umax = P[_P_UMAX, j]
         c = cmd[j]
         # 2. saturation
-        v = umin if c < umin else (umax if c > umax else c)
+        v = umin if c < umin else (min(c, umax))
         flags[0, j] = 1.0 if v != c else 0.0
         if v != c:
             code |= _SAT
@@ -236,20 +237,17 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
             if is_pam:
                 p = P[_P_PULL, j]
                 if (up and p > 0) or (lo and p < 0):       # this PAM drives toward the limit
-                    if v > last[j]:
-                        v = last[j]
+                    v = min(v, last[j])
                     if vj * p > 0:                         # ... and the joint is moving there: vent
                         v = umin
             else:
                 if up:
                     cap = -kw * (qj - top) - bw * (vj if vj > 0 else 0.0)
-                    if v > cap:
-                        v = cap
+                    v = min(v, cap)
                 else:
                     floor = kw * (bottom - qj) + bw * (-vj if vj < 0 else 0.0)
-                    if v < floor:
-                        v = floor
-                v = umin if v < umin else (umax if v > umax else v)
+                    v = max(v, floor)
+                v = umin if v < umin else (min(v, umax))
             if abs(v - before) > 1e-12:
                 flags[1, j] = 1.0
                 code |= _CUT
@@ -262,8 +260,7 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
                 p = P[_P_PULL, j]
                 if vj * p > 0:     # moving with the pull: bleed the valve (its pressure lags the command)
                     bleed = umin + C[_C_BLEED] * (last[j] - umin)
-                    if v > bleed:
-                        v = bleed
+                    v = min(v, bleed)
                 elif vj * p < 0 and v < last[j]:           # falling against it: do not vent faster
                     v = last[j]
             else:
@@ -272,7 +269,7 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
                     v = -bw * excess
                 elif vj < 0 and v < bw * excess:
                     v = bw * excess
-            v = umin if v < umin else (umax if v > umax else v)
+            v = umin if v < umin else (min(v, umax))
             if abs(v - before) > 1e-12:
                 flags[2, j] = 1.0
                 code |= _SCUT

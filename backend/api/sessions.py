@@ -37,7 +37,18 @@ import time
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Path, Query, Request, WebSocket, WebSocketDisconnect, status
+from fastapi import (
+    APIRouter,
+    Body,
+    Depends,
+    HTTPException,
+    Path,
+    Query,
+    Request,
+    WebSocket,
+    WebSocketDisconnect,
+    status,
+)
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
@@ -47,8 +58,16 @@ from backend.api.common import ERROR_RESPONSES, PatientId, field_error
 from backend.api.patients import get_patient_for
 from backend.db import session_scope
 from backend.deps import CurrentUser, SessionDep
-from backend.models import (CONTROLLER_CHOICES, DEVICE_CHOICES, MODE_CHOICES, SESSION_FINAL_STATES, Patient,
-                            SessionEvent, TrainingSession, User)
+from backend.models import (
+    CONTROLLER_CHOICES,
+    DEVICE_CHOICES,
+    MODE_CHOICES,
+    SESSION_FINAL_STATES,
+    Patient,
+    SessionEvent,
+    TrainingSession,
+    User,
+)
 from backend.runtime.loop import SpecError
 from backend.runtime.manager import CommandRefused, SessionManager
 from backend.runtime.samples import units_for
@@ -159,7 +178,7 @@ def _factories(app) -> dict | None:
 def _metrics_hook(app):
     """Store a session's outcome metrics once its log is complete (`backend.outcomes_api.store_metrics`)."""
     try:
-        from backend.outcomes_api import store_metrics  # noqa: PLC0415 - optional part
+        from backend.outcomes_api import store_metrics
     except ImportError:
         return None
     return lambda session_id: store_metrics(app.state.sessionmaker, session_id)
@@ -185,9 +204,9 @@ async def lifespan(app):
             await run_in_threadpool(mgr.prepare)
         except Exception as exc:  # noqa: BLE001 - sessions still start (slower) without a warmed fork server
             log.error("could not start the session fork server: %s", exc)
-        import threading  # noqa: PLC0415
+        import threading
 
-        from backend.runtime.warm import warm_once  # noqa: PLC0415
+        from backend.runtime.warm import warm_once
 
         threading.Thread(target=warm_once, name="session-warm-up", daemon=True).start()
     try:
@@ -420,7 +439,6 @@ def list_events(session_id: SessionId, request: Request, db: SessionDep, user: C
                         total=total)
 
 
-_INF = float("inf")
 FiniteFloat = Annotated[float, Query(allow_inf_nan=False, ge=-1e9, le=1e9)]
 
 
@@ -461,7 +479,7 @@ def get_samples(session_id: SessionId, request: Request, db: SessionDep, user: C
                     header = True
                 # repr: the shortest text that reads back to the same float64 (the download is bit-exact)
                 for r in rows.tolist():
-                    buf.write(",".join(repr(v) if v == v and v not in (_INF, -_INF) else "" for v in r))
+                    buf.write(",".join(repr(v) if math.isfinite(v) else "" for v in r))
                     buf.write("\n")
                 yield buf.getvalue()
             if not header:
@@ -488,7 +506,7 @@ def list_patient_sessions(patient_id: PatientId, request: Request, db: SessionDe
 # ------------------------------------------------------------------------------------------------ stream
 async def _ws_user(ws: WebSocket) -> User | None:
     """The user of the token in the query or in the first message; None (socket closed) when invalid."""
-    from backend.security import InvalidToken, decode_access_token  # noqa: PLC0415
+    from backend.security import InvalidToken, decode_access_token
 
     token = ws.query_params.get("token")
     if not token:
@@ -496,7 +514,7 @@ async def _ws_user(ws: WebSocket) -> User | None:
             first = await asyncio.wait_for(ws.receive_text(), WS_AUTH_TIMEOUT_S)
             msg = json.loads(first)
             token = msg.get("token") if isinstance(msg, dict) and msg.get("type") in ("auth", None) else None
-        except (asyncio.TimeoutError, ValueError, TypeError, KeyError):
+        except (TimeoutError, ValueError, TypeError, KeyError):
             token = None
         except WebSocketDisconnect:
             return None
@@ -617,7 +635,7 @@ async def stream(ws: WebSocket, session_id: int) -> None:
 
     tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
     try:
-        done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        _done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         for t in pending:
             t.cancel()
         for t, res in zip(tasks, await asyncio.gather(*tasks, return_exceptions=True)):
@@ -632,4 +650,4 @@ async def stream(ws: WebSocket, session_id: int) -> None:
             pass
 
 
-__all__ = ["router", "lifespan", "SESSION_FINAL_STATES", "session_scope"]
+__all__ = ["SESSION_FINAL_STATES", "lifespan", "router", "session_scope"]

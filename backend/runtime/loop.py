@@ -33,8 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from backend.game import GameConfig, TouchBallGame
-from backend.runtime.samples import (CHUNK_MAX_SAMPLES, SAFETY_CODES, STATE_CODES, SampleBuffer,
-                                     columns_for)
+from backend.runtime.samples import CHUNK_MAX_SAMPLES, SAFETY_CODES, STATE_CODES, SampleBuffer, columns_for
 from controllers.safety import SafetyLimits, SafetySupervisor
 
 FINAL_STATES = ("stopped", "estopped", "faulted", "interrupted")
@@ -108,7 +107,7 @@ def make_virtual_patient(spec: dict | None, desc, trajectory, kin, seed: int):
     """The seed-001 virtual patient for a `[patient]`-shaped table (None: nobody in the device)."""
     if not spec:
         return None
-    from sim.patient import VirtualPatient  # noqa: PLC0415 - simulation only
+    from sim.patient import VirtualPatient
 
     spec = dict(spec)
     profile = spec.pop("profile", "passive")

@@ -94,7 +94,7 @@ class Subscriber:
             self.wake.clear()
             try:
                 await asyncio.wait_for(self.wake.wait(), timeout_s)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 return []
         out: list = list(self.messages)
         self.messages.clear()
@@ -198,7 +198,7 @@ class SessionManager:
             remaining = max(0.1, deadline - time.monotonic())
             try:
                 await asyncio.wait_for(live.ended.wait(), remaining)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 log.error("session %s did not end in time; terminating its process", live.session_id)
                 if live.process.pid is not None:
                     live.process.terminate()
@@ -206,7 +206,7 @@ class SessionManager:
     def prepare(self) -> None:
         """Start the fork server now (it warms up in its own process), so the first session starts fast."""
         if self.start_method == "forkserver":
-            from multiprocessing import forkserver  # noqa: PLC0415
+            from multiprocessing import forkserver
 
             forkserver.ensure_running()
 
@@ -224,7 +224,7 @@ class SessionManager:
                 raise CommandRefused(409, f"session {session_id} is already {self.live[session_id].state}")
             cmd_r, cmd_w = self._ctx.Pipe(duplex=False)
             up_r, up_w = self._ctx.Pipe(duplex=False)
-            from backend.runtime import worker  # noqa: PLC0415
+            from backend.runtime import worker
 
             running = sum(1 for x in self.live.values() if not x.ended.is_set())
             if running >= self.max_live:
@@ -254,7 +254,7 @@ class SessionManager:
                              daemon=True).start()
             try:
                 info = await asyncio.wait_for(asyncio.shield(live.ready), START_TIMEOUT_S)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 proc.terminate()
                 raise CommandRefused(503, f"session {session_id} did not start within {START_TIMEOUT_S:.0f} s")
             return info
@@ -277,7 +277,7 @@ class SessionManager:
             raise CommandRefused(409, f"session {session_id} is not running") from None
         try:
             ok, result = await asyncio.wait_for(fut, timeout_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             raise CommandRefused(503, f"session {session_id} did not answer within {timeout_s:.0f} s") from None
         finally:
             live.pending.pop(rid, None)

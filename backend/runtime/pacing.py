@@ -49,10 +49,9 @@ class LatenessStats:
         self.hist[i if 0 <= i < N_BINS else (N_BINS if i >= N_BINS else 0)] += 1
         self.n += 1
         self.sum_ms += ms
-        if ms > self.max_ms:
-            self.max_ms = ms
+        self.max_ms = max(self.max_ms, ms)
 
-    def merge(self, other: "LatenessStats") -> None:
+    def merge(self, other: LatenessStats) -> None:
         self.hist += other.hist
         self.n += other.n
         self.sum_ms += other.sum_ms
@@ -77,7 +76,7 @@ class LatenessStats:
                 "bins": {int(i): int(self.hist[i]) for i in nz}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "LatenessStats":
+    def from_dict(cls, d: dict) -> LatenessStats:
         s = cls()
         s.n, s.max_ms, s.sum_ms = int(d["n"]), float(d["max_ms"]), float(d["sum_ms"])
         for i, c in d["bins"].items():

@@ -107,7 +107,7 @@ def make_spec(fields: dict, *, patient=None, heartbeat_timeout_s: float | None =
 
 
 def default_sizing_ranges(factories: Factories | dict | None = None) -> dict | None:
-    from backend.runtime.loop import resolve  # noqa: PLC0415
+    from backend.runtime.loop import resolve
 
     f = Factories(**factories) if isinstance(factories, dict) else (factories or Factories())
     try:

@@ -141,7 +141,7 @@ class SessionWriter(threading.Thread):
             if kind == "chunk":
                 t0_s, rows = payload
                 chunk_rows.append({"session_id": self.session_id, "seq": seq, "t0_s": t0_s,
-                                   "n_samples": int(len(rows)), "columns": self.columns,
+                                   "n_samples": len(rows), "columns": self.columns,
                                    "compression": COMPRESSION, "payload": encode_chunk(rows),
                                    "created_at": utcnow()})
                 seq += 1

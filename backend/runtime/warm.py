@@ -41,7 +41,7 @@ def warm_once() -> None:
 def warm(steps: int = 5) -> float:
     """Build and step one session of each device and mode (no database). Returns the seconds it took."""
     t0 = time.perf_counter()
-    from backend.runtime.loop import SessionLoop  # noqa: PLC0415
+    from backend.runtime.loop import SessionLoop
 
     for device, mode, controller, traj in WARM_CASES:
         spec = {"device": device, "mode": mode, "controller": controller, "trajectory": traj, "params": {},
@@ -65,8 +65,8 @@ def warm(steps: int = 5) -> float:
         finally:
             loop.close()
     try:
-        import backend.runtime.store  # noqa: F401, PLC0415 - SQLAlchemy and the models, for the writer
-        import backend.runtime.worker  # noqa: F401, PLC0415
+        import backend.runtime.store
+        import backend.runtime.worker  # noqa: F401
     except ImportError as exc:
         log.info("warm-up import failed: %s", exc)
     return time.perf_counter() - t0

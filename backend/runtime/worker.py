@@ -125,7 +125,7 @@ def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: di
         except SpecError as exc:
             uplink.send(("fatal", {"status": 422, "field": exc.field, "message": exc.message}))
             return
-        from backend.runtime.store import SessionWriter  # noqa: PLC0415 - after the loop: fail fast on bad specs
+        from backend.runtime.store import SessionWriter
         writer = SessionWriter(db_url, session_id, loop.columns)
         writer.start()
         options = {**options, "priority": priority}
@@ -200,7 +200,7 @@ def demote_priority(nice: int | None) -> str:
 
 
 def _utcnow():
-    from backend.db import utcnow  # noqa: PLC0415
+    from backend.db import utcnow
     return utcnow()
 
 

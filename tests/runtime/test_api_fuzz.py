@@ -3,7 +3,8 @@ parameter patches for a live session (hypothesis), on SQLite (the route code is 
 from __future__ import annotations
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 API = "/api/v1"
 

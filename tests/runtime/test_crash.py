@@ -14,9 +14,8 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-
 import threading
+import time
 
 import httpx
 import pytest

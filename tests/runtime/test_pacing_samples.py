@@ -7,8 +7,14 @@ import numpy as np
 import pytest
 
 from backend.runtime.pacing import LatenessStats, Pacer
-from backend.runtime.samples import (CHUNK_MAX_SAMPLES, SampleBuffer, columns_for, decode_chunk, encode_chunk,
-                                     units_for)
+from backend.runtime.samples import (
+    CHUNK_MAX_SAMPLES,
+    SampleBuffer,
+    columns_for,
+    decode_chunk,
+    encode_chunk,
+    units_for,
+)
 
 
 def test_pacer_keeps_the_period_on_average_and_measures_lateness():
