@@ -53,7 +53,7 @@ DEFAULT_SESSION_RT_PRIORITY = 10
 MAX_LIVE_PER_CORE = 8
 #: Environment variables handed to every session process as the server has them when the session starts.
 ENV_PREFIX = "EXO_"
-START_TIMEOUT_S = 60.0
+START_TIMEOUT_S = 180.0         # the first start waits for the fork server to load and compile everything
 COMMAND_TIMEOUT_S = 5.0
 
 
