@@ -243,7 +243,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     for name, value in (("EXO_DATABASE_URL", args.database_url), ("EXO_PLANT", args.plant),
-                        ("EXO_BRIDGE_ADDR", args.bridge)):
+                        ("EXO_BRIDGE_ADDR", args.bridge), ("EXO_HOST", args.host)):
         if value:
             os.environ[name] = value
     os.environ.setdefault("EXO_VIEWER_PORT", "8081")  # the 3D view (backend/viewer.py) beside the server

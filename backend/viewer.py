@@ -18,10 +18,18 @@ gizmo drags), reads each watched session's newest stream frame from the session 
 loop), and pushes the poses in one `client.atomic()` batch per client at `PUSH_HZ`. viser's callbacks (they
 run on its event loop or thread pool) only enqueue.
 
+The tab may add options to its websocket path, `/s/<id>/<token>?hz=15&lang=zh`: `hz` the scene updates per
+second it wants (5-30; the live page asks for fewer when the browser renders WebGL in software, so that the
+3D view does not starve the page's own controls and plots), `lang` the language of its status text (en, zh).
+A scene is pushed only when the session has a newer frame: a paused, ended or not yet started session costs
+the browser no rendering at all.
+
 Started by the app's lifespan (`lifespan(app)`, listed in `backend.api.router_lifespans`) when a viewer port
 is configured: `Settings.viewer_port` if the settings have it, else the environment variable
-`EXO_VIEWER_PORT` (`exo serve` sets 8081 by default; unset or 0: no viewer, as in the test suite). While it
-runs, `GET /api/v1/viewer` tells the web app the port (404 when there is no viewer).
+`EXO_VIEWER_PORT` (`exo serve` sets 8081 by default; unset or 0: no viewer, as in the test suite). It listens
+on `EXO_VIEWER_HOST` when set, else on the host the web server listens on (`exo serve --host`, `EXO_HOST`), so
+that a clinic opening the server to its network opens the 3D view with it. While it runs, `GET
+/api/v1/viewer` tells the web app the port (404 when there is no viewer).
 
 Imports numpy and, when started, viser, mujoco, `sim.devices`, `sim.trajectories` and the database models;
 never the API routes (it reaches the session runtime through `app.state.session_manager`).
@@ -54,6 +62,8 @@ TRAIL_EVERY = 2                # trail redrawn every n-th push (it is the larges
 DRAG_STIFFNESS_N_PER_M = 300.0  # the spring between the dragged gizmo and the hand
 DRAG_FORCE_MAX_N = 40.0        # well under the runtime's 150 N limit
 PATH_RE = re.compile(r"^/s/(\d{1,10})/([A-Za-z0-9_\-\.]{10,4096})/?$")
+PUSH_HZ_MIN = 5.0
+LANGS = ("en", "zh")
 
 EXO_COLOR = (140, 148, 158)
 PATH_COLOR = (13, 148, 136)
@@ -77,6 +87,31 @@ def viewer_port(settings: Any = None) -> int | None:
     if not 1 <= port <= 65535:
         raise ValueError(f"{VIEWER_PORT_ENV} must be a port number 1-65535 or 0 (off), got {port}")
     return port
+
+
+def viewer_host(settings: Any = None) -> str:
+    """Where the viewer listens: `EXO_VIEWER_HOST`, else the web server's host (`Settings.host`)."""
+    return os.environ.get(VIEWER_HOST_ENV) or getattr(settings, "host", None) or "127.0.0.1"
+
+
+def parse_client_options(path: str | None) -> dict:
+    """The options a tab puts in the query of its websocket path: {"hz": float, "lang": "en"|"zh"}.
+    Unknown or malformed values fall back to the defaults (PUSH_HZ, English)."""
+    from urllib.parse import parse_qs
+
+    out = {"hz": PUSH_HZ, "lang": "en"}
+    if not path or "?" not in path:
+        return out
+    q = parse_qs(path.split("?", 1)[1])
+    try:
+        hz = float(q.get("hz", [PUSH_HZ])[0])
+        if math.isfinite(hz):
+            out["hz"] = min(PUSH_HZ, max(PUSH_HZ_MIN, hz))
+    except (TypeError, ValueError):
+        pass
+    lang = q.get("lang", ["en"])[0]
+    out["lang"] = lang if lang in LANGS else "en"
+    return out
 
 
 def parse_client_path(path: str | None) -> tuple[int, str] | None:
@@ -165,6 +200,85 @@ class SceneModel:
 
 
 _GEOM_KIND = {2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box"}
+MESH_SEGMENTS = 16               # around the axis of round geoms
+MESH_RINGS = 4                   # per quarter circle of the caps of capsules and spheres
+
+
+def _revolve(profile: np.ndarray, segments: int = MESH_SEGMENTS) -> tuple[np.ndarray, np.ndarray]:
+    """A surface of revolution about z. profile: (k, 2) (radius, z) m from the top down. Returns vertices
+    (k * segments, 3) float32 and faces (2 (k-1) segments, 3) uint32, wound counter-clockwise seen from outside."""
+    ang = 2.0 * np.pi * np.arange(segments) / segments
+    rho, z = profile[:, :1], profile[:, 1:]
+    v = np.concatenate([np.repeat(rho, segments, 1)[..., None] * np.cos(ang)[None, :, None],
+                        np.repeat(rho, segments, 1)[..., None] * np.sin(ang)[None, :, None],
+                        np.repeat(z, segments, 1)[..., None]], axis=2).reshape(-1, 3)
+    i = np.arange(len(profile) - 1)[:, None]
+    j = np.arange(segments)[None, :]
+    a, b = i * segments + j, i * segments + (j + 1) % segments
+    c, d = a + segments, b + segments
+    f = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
+    return v.astype(np.float32), f.astype(np.uint32)
+
+
+def geom_mesh(kind: str, size) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) m and faces (F, 3) of a MuJoCo geom in its own frame (capsules and cylinders along z).
+    size: MuJoCo's geom_size (radius, half-length, ...) m."""
+    r = float(size[0])
+    if kind in ("capsule", "sphere", "ellipsoid"):
+        hl = float(size[1]) if kind == "capsule" else 0.0
+        phi = np.linspace(0.0, np.pi / 2, MESH_RINGS + 1)
+        top = np.stack([r * np.sin(phi), hl + r * np.cos(phi)], 1)                 # pole -> equator
+        bottom = np.stack([r * np.cos(phi), -hl - r * np.sin(phi)], 1)             # equator -> pole
+        v, f = _revolve(np.concatenate([top, bottom[1:] if hl == 0.0 else bottom]))
+        if kind == "ellipsoid":
+            v = v / max(r, 1e-12) * np.asarray(size, np.float32)
+        return v, f
+    if kind == "cylinder":
+        hl = float(size[1])
+        # rim vertices twice, so that the caps and the side are shaded apart
+        return _revolve(np.array([[0.0, hl], [r, hl], [r, hl], [r, -hl], [r, -hl], [0.0, -hl]]))
+    if kind == "box":
+        h = np.asarray(size, float)[:3]
+        v, f = [], []
+        for axis in range(3):
+            for sign in (1.0, -1.0):
+                u, w = [k for k in range(3) if k != axis]
+                base = len(v)
+                for du, dw in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                    p = np.zeros(3)
+                    p[axis], p[u], p[w] = sign * h[axis], du * h[u], dw * h[w]
+                    v.append(p)
+                quad = [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+                # (u, w, axis) is right-handed for axis 0 and 2 only (u, w = 1, 2 / 0, 1; axis 1 has 0, 2)
+                if (sign > 0) != (axis != 1):
+                    quad = [(a, c, b) for a, b, c in quad]
+                f += quad
+        return np.asarray(v, np.float32), np.asarray(f, np.uint32)
+    raise ValueError(f"no mesh for geom kind {kind!r}")
+
+
+def _quat_matrix(q) -> np.ndarray:
+    w, x, y, z = (float(c) for c in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def body_meshes(geoms: list[GeomSpec]) -> list[tuple[np.ndarray, np.ndarray, tuple, float | None]]:
+    """The geoms of one body merged into one mesh per colour and opacity, in the body's frame:
+    [(vertices (V, 3) float32 m, faces (F, 3) uint32, color, opacity)]. One mesh is one draw call: a
+    software-rendered browser (no GPU) pays for every one of them on every frame."""
+    groups: dict[tuple, list] = {}
+    for g in geoms:
+        v, f = geom_mesh(g.kind, g.size)
+        v = (v.astype(float) @ _quat_matrix(g.wxyz).T + np.asarray(g.pos, float)).astype(np.float32)
+        groups.setdefault((g.color, g.opacity), []).append((v, f))
+    out = []
+    for (color, opacity), parts in groups.items():
+        offs = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+        out.append((np.concatenate([v for v, _ in parts]),
+                    np.concatenate([f + np.uint32(o) for (_, f), o in zip(parts, offs)]), color, opacity))
+    return out
 
 
 def build_scene_model(session_id: int, config: dict) -> SceneModel:
@@ -234,6 +348,38 @@ def build_scene_model(session_id: int, config: dict) -> SceneModel:
     return sm
 
 
+#: the status line of a tab, in its language (the live page's words for the session states)
+STATE_WORDS = {
+    "en": {None: "waiting for the start", "created": "waiting for the start", "running": "running",
+           "paused": "paused", "stopped": "stopped", "estopped": "emergency-stopped",
+           "faulted": "stopped by a fault", "interrupted": "interrupted"},
+    "zh": {None: "等待开始", "created": "等待开始", "running": "进行中", "paused": "已暂停", "stopped": "已结束",
+           "estopped": "已紧急停止", "faulted": "因故障停止", "interrupted": "已中断"},
+}
+TEXT = {
+    "en": {"session": "**Session {id}**", "drag": "Drag the arrows at the hand to push it as the patient would.",
+           "no_path": "Open the 3D view from a live session page of the ExoRehab web app.",
+           "refused": "Session {id}: not found, or your sign-in has expired.",
+           "no_scene": "Session {id}: the 3D scene could not be built ({err})."},
+    "zh": {"session": "**第 {id} 号训练**", "drag": "拖动手部的箭头，像患者一样推动手臂。",
+           "no_path": "请从 ExoRehab 网页的实时训练页面打开三维视图。",
+           "refused": "第 {id} 号训练：未找到，或登录已过期。",
+           "no_scene": "第 {id} 号训练：无法生成三维场景（{err}）。"},
+}
+LIVE_STATES = (None, "created", "running", "paused")
+
+
+def status_text(session_id: int, state: str | None, lang: str = "en", simulated: bool = False) -> str:
+    """The markdown status of a tab: the session and its state; in simulation, while the session can still
+    move, how to play the patient."""
+    lang = lang if lang in LANGS else "en"
+    words = STATE_WORDS[lang]
+    lines = [f"{TEXT[lang]['session'].format(id=session_id)} · {words.get(state, state)}"]
+    if simulated and state in LIVE_STATES:
+        lines.append(TEXT[lang]["drag"])
+    return "  \n".join(lines)
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "node"
 
@@ -252,12 +398,18 @@ def spring_force(target_m, hand_m, stiffness: float = DRAG_STIFFNESS_N_PER_M,
 class ClientView:
     """The scene of one browser tab (one viser client) showing one session. Touched by the push thread only."""
 
-    def __init__(self, client, scene: SceneModel, user_id: int, simulated: bool) -> None:
+    def __init__(self, client, scene: SceneModel, user_id: int, simulated: bool, hz: float = PUSH_HZ,
+                 lang: str = "en") -> None:
         self.client = client
         self.scene = scene
         self.session_id = scene.session_id
         self.user_id = user_id
         self.simulated = simulated
+        self.lang = lang if lang in LANGS else "en"
+        #: pushed every n-th tick of the push thread (PUSH_HZ / n updates per second)
+        self.every = max(1, round(PUSH_HZ / max(PUSH_HZ_MIN, min(PUSH_HZ, float(hz)))))
+        #: the frame last pushed (a newer one is needed for the next push)
+        self.last_frame: dict | None = None
         self.frames: list = []
         self.trail: deque = deque(maxlen=max(2, int(TRAIL_S * PUSH_HZ)))
         self.ticks = 0
@@ -276,8 +428,9 @@ class ClientView:
             for b, (wxyz, pos) in enumerate(sm.poses(sm.q0), start=1):
                 self.frames.append(s.add_frame(sm.body_paths[b], show_axes=False, wxyz=tuple(wxyz),
                                                position=tuple(pos)))
-                for g in sm.geoms.get(b, []):
-                    self._add_geom(sm.body_paths[b], g)
+                for k, (v, f, color, opacity) in enumerate(body_meshes(sm.geoms.get(b, []))):
+                    s.add_mesh_simple(f"{sm.body_paths[b]}/mesh{k}", v, f, color=color, opacity=opacity,
+                                      cast_shadow=False, receive_shadow=False)
             if sm.path_points is not None and len(sm.path_points) >= 2:
                 p = sm.path_points
                 segs = np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
@@ -299,37 +452,12 @@ class ClientView:
         cam.position = (float(c[0] + 0.8), float(c[1] - 0.85), float(c[2] + 0.35))
         cam.look_at = tuple(float(x) for x in c)
 
-    def _add_geom(self, parent: str, g: GeomSpec) -> None:
-        s = self.client.scene
-        base = f"{parent}/{g.name}"
-        s.add_frame(base, show_axes=False, wxyz=g.wxyz, position=g.pos)
-        kw: dict = {"color": g.color, "cast_shadow": False, "receive_shadow": False}
-        if g.opacity is not None:
-            kw["opacity"] = g.opacity
-        r = g.size[0]
-        if g.kind == "capsule":
-            h = 2.0 * g.size[1]
-            s.add_cylinder(f"{base}/body", radius=r, height=h, radial_segments=16, **kw)
-            s.add_icosphere(f"{base}/cap0", radius=r, position=(0.0, 0.0, h / 2), subdivisions=2, **kw)
-            s.add_icosphere(f"{base}/cap1", radius=r, position=(0.0, 0.0, -h / 2), subdivisions=2, **kw)
-        elif g.kind == "cylinder":
-            s.add_cylinder(f"{base}/body", radius=r, height=2.0 * g.size[1], radial_segments=16, **kw)
-        elif g.kind == "box":
-            s.add_box(f"{base}/body", dimensions=tuple(2.0 * x for x in g.size), **kw)
-        elif g.kind == "sphere":
-            s.add_icosphere(f"{base}/body", radius=r, subdivisions=2, **kw)
-        elif g.kind == "ellipsoid":
-            s.add_icosphere(f"{base}/body", radius=1.0, scale=tuple(g.size), subdivisions=2, **kw)
-
     def _status_text(self, frame: dict | None) -> str:
-        st = frame.get("state") if frame else None
-        lines = [f"**Session {self.session_id}** · {st or 'waiting for the session to run'}"]
-        if self.simulated:
-            lines.append("Drag the arrows at the hand to push it as the patient would.")
-        return "  \n".join(lines)
+        return status_text(self.session_id, frame.get("state") if frame else None, self.lang, self.simulated)
 
     def update(self, frame: dict) -> None:
         """Push one stream frame to this tab (the caller batches it in client.atomic())."""
+        self.last_frame = frame
         sm = self.scene
         q = frame.get("q_rad") or []
         for h, (wxyz, pos) in zip(self.frames, sm.poses(q)):
@@ -363,6 +491,8 @@ class ClientView:
         if frame.get("state") != self.last_state:
             self.last_state = frame.get("state")
             self.status.content = self._status_text(frame)
+            if self.gizmo is not None:      # an ended session cannot be pushed: no handle to drag
+                self.gizmo.visible = self.last_state in LIVE_STATES
 
     def drag_force(self) -> np.ndarray:
         if not self.dragging or self.drag_target is None:
@@ -392,7 +522,8 @@ class SessionViewer:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.server = None
-        self.pushes = 0
+        self.pushes = 0          # tab updates sent
+        self.ticks = 0
 
     def start(self) -> SessionViewer:
         import viser
@@ -478,8 +609,10 @@ class SessionViewer:
 
     def _connect(self, client, path: str | None) -> None:
         parsed = parse_client_path(path)
+        opts = parse_client_options(path)
+        text = TEXT[opts["lang"]]
         if parsed is None:
-            client.gui.add_markdown("Open the 3D view from a live session page of the ExoRehab web app.")
+            client.gui.add_markdown(text["no_path"])
             return
         session_id, token = parsed
         try:
@@ -488,7 +621,7 @@ class SessionViewer:
             log.warning("3D view: could not check access to session %s: %s", session_id, exc)
             auth = None
         if auth is None:
-            client.gui.add_markdown(f"Session {session_id}: not found, or your sign-in has expired.")
+            client.gui.add_markdown(text["refused"].format(id=session_id))
             return
         user_id, config = auth
         scene = self.scenes.get(session_id)
@@ -497,10 +630,10 @@ class SessionViewer:
                 scene = build_scene_model(session_id, config)
             except Exception as exc:
                 log.exception("3D view: cannot build the scene of session %s", session_id)
-                client.gui.add_markdown(f"Session {session_id}: the 3D scene could not be built ({exc}).")
+                client.gui.add_markdown(text["no_scene"].format(id=session_id, err=exc))
                 return
             self.scenes[session_id] = scene
-        view = ClientView(client, scene, user_id, self.simulated)
+        view = ClientView(client, scene, user_id, self.simulated, hz=opts["hz"], lang=opts["lang"])
         if view.gizmo is not None:
             view.gizmo.on_update(lambda event, v=view: self._on_drag(v, event))
         self.views[client.client_id] = view
@@ -530,16 +663,20 @@ class SessionViewer:
         for v in list(self.views.values()):
             by_session.setdefault(v.session_id, []).append(v)
         now = time.monotonic()
+        self.ticks += 1
         for sid, views in by_session.items():
             frame = self._frame(sid)
             if frame is None:
                 continue
             for v in views:
-                with v.client.atomic():
-                    v.update(frame)
+                # nothing new (paused, ended, or the loop has not sent a newer frame): no message, so the
+                # browser has nothing to render; a slow tab gets every n-th tick only
+                if frame is not v.last_frame and self.ticks % v.every == 0:
+                    with v.client.atomic():
+                        v.update(frame)
+                    self.pushes += 1
                 if v.dragging and now - v.last_force_sent >= 0.05:
                     self._send_force(v, v.drag_force())
-            self.pushes += 1
         # forget scenes nobody watches
         for sid in [s for s in self.scenes if s not in by_session]:
             self.scenes.pop(sid, None)
@@ -623,8 +760,7 @@ async def lifespan(app):
     if port is None:
         yield
         return
-    host = os.environ.get(VIEWER_HOST_ENV) or getattr(settings, "host", "127.0.0.1")
-    viewer = SessionViewer(host=host, port=port, frame_source=_frame_source(app), authorize=_authorizer(app),
+    viewer = SessionViewer(host=viewer_host(settings), port=port, frame_source=_frame_source(app), authorize=_authorizer(app),
                            send_hand_force=_hand_force_sender(app),
                            simulated=getattr(settings, "plant", "sim") == "sim")
     try:

@@ -2,6 +2,8 @@
 it asked for, a wrong token shows nothing, and dragging the hand becomes the patient's hand force."""
 from __future__ import annotations
 
+import argparse
+import contextlib
 import json
 import math
 import threading
@@ -31,6 +33,135 @@ def test_viewer_port_is_off_unless_configured(monkeypatch):
     monkeypatch.setenv(v.VIEWER_PORT_ENV, "80000")
     with pytest.raises(ValueError, match="EXO_VIEWER_PORT"):
         v.viewer_port(None)
+
+
+def test_the_viewer_listens_where_exo_serve_listens(monkeypatch):
+    """`exo serve --host 0.0.0.0` opens the 3D view to the network too; EXO_VIEWER_HOST still overrides it."""
+    import uvicorn
+
+    from backend import cli_service
+    from backend.config import get_settings
+
+    for name in ("EXO_HOST", v.VIEWER_HOST_ENV, "EXO_VIEWER_PORT", "EXO_DATABASE_URL", "EXO_PLANT", "EXO_BRIDGE_ADDR"):
+        monkeypatch.setenv(name, "x")          # restored (to unset) after the test, whatever cmd_serve writes
+        monkeypatch.delenv(name)
+    seen = {}
+
+    def fake_run(*args, **kw):
+        get_settings.cache_clear()
+        seen["serve"], seen["viewer"] = kw["host"], v.viewer_host(get_settings())
+
+    monkeypatch.setattr(uvicorn, "run", fake_run)
+    args = argparse.Namespace(host="0.0.0.0", port=8123, database_url=None, plant=None, bridge=None, workers=1,
+                              log_level="info")
+    try:
+        with contextlib.redirect_stdout(None):
+            cli_service.cmd_serve(args)
+        assert seen == {"serve": "0.0.0.0", "viewer": "0.0.0.0"}
+        monkeypatch.setenv(v.VIEWER_HOST_ENV, "127.0.0.1")
+        assert v.viewer_host(get_settings()) == "127.0.0.1"
+    finally:
+        get_settings.cache_clear()
+    monkeypatch.delenv(v.VIEWER_HOST_ENV)
+    assert v.viewer_host(None) == "127.0.0.1"
+
+
+def test_a_tab_asks_for_its_rate_and_language_in_the_websocket_query():
+    assert v.parse_client_options("/s/12/eyJhbGciOi.J9?hz=15&lang=zh") == {"hz": 15.0, "lang": "zh"}
+    assert v.parse_client_options("/s/12/eyJhbGciOi.J9?hz=1000&lang=fr") == {"hz": v.PUSH_HZ, "lang": "en"}
+    assert v.parse_client_options("/s/12/eyJhbGciOi.J9?hz=0") == {"hz": v.PUSH_HZ_MIN, "lang": "en"}
+    assert v.parse_client_options("/s/12/eyJhbGciOi.J9?hz=nan&hz=x") == {"hz": v.PUSH_HZ, "lang": "en"}
+    assert v.parse_client_options(None) == {"hz": v.PUSH_HZ, "lang": "en"}
+
+
+def test_the_status_line_speaks_the_tabs_language_and_offers_the_drag_only_while_the_arm_can_move():
+    assert v.status_text(4, "running", "zh", simulated=True) == "**第 4 号训练** · 进行中  \n拖动手部的箭头，像患者一样推动手臂。"
+    assert v.status_text(4, "estopped", "en", simulated=True) == "**Session 4** · emergency-stopped"
+    assert "Drag" not in v.status_text(4, "running", "en", simulated=False)
+    assert "waiting for the start" in v.status_text(4, None, "en")
+
+
+class _FakeClient:
+    def __init__(self) -> None:
+        self.atomics = 0
+
+    @contextlib.contextmanager
+    def atomic(self):
+        self.atomics += 1
+        yield
+
+
+class _FakeView(v.ClientView):
+    """A ClientView without a browser: counts the frames pushed to it."""
+
+    def __init__(self, session_id: int, hz: float) -> None:        # no scene to build (no super().__init__)
+        self.client, self.session_id, self.dragging, self.last_frame = _FakeClient(), session_id, False, None
+        self.every = max(1, round(v.PUSH_HZ / hz))
+        self.pushed: list[dict] = []
+
+    def update(self, frame: dict) -> None:
+        self.last_frame = frame
+        self.pushed.append(frame)
+
+
+def test_a_scene_is_pushed_only_when_the_session_has_a_newer_frame_and_at_the_tabs_rate():
+    newest = {1: json.dumps({"t_s": 0.0, "state": "running", "q_rad": [0, 0, 0]})}
+    viewer = v.SessionViewer(host="127.0.0.1", port=0, frame_source=lambda sid: newest.get(sid),
+                             authorize=lambda sid, tok: None)
+    fast, slow = _FakeView(1, 30.0), _FakeView(1, 15.0)
+    viewer.views = {1: fast, 2: slow}
+    for _ in range(6):                                       # an ended (or paused) loop sends no new frame
+        viewer._push()
+    assert len(fast.pushed) == 1 and len(slow.pushed) == 1
+    for k in range(12):                                      # a running loop: a new frame every tick
+        newest[1] = json.dumps({"t_s": 0.02 * (k + 1), "state": "running", "q_rad": [0, 0, 0]})
+        viewer._push()
+    assert len(fast.pushed) == 13                            # every tick
+    assert 6 <= len(slow.pushed) <= 8                        # every other tick (15 of 30 per second)
+    assert fast.pushed[-1]["t_s"] == pytest.approx(0.24)
+
+
+@pytest.mark.parametrize("kind,size", [("capsule", (0.03, 0.12, 0.0)), ("cylinder", (0.02, 0.1, 0.0)),
+                                       ("sphere", (0.05, 0.0, 0.0)), ("box", (0.1, 0.2, 0.3)),
+                                       ("ellipsoid", (0.1, 0.2, 0.3))])
+def test_geom_meshes_lie_on_the_geoms_surface_and_face_outwards(kind, size):
+    verts, faces = v.geom_mesh(kind, size)
+    p = verts.astype(float)
+    r, hl = size[0], size[1]
+    if kind == "capsule":                                    # distance to the axis segment is the radius
+        d = np.hypot(np.hypot(p[:, 0], p[:, 1]), np.maximum(np.abs(p[:, 2]) - hl, 0.0))
+        assert np.allclose(d, r, atol=1e-6)
+        assert np.isclose(p[:, 2].max(), hl + r, atol=1e-6)
+    elif kind == "sphere":
+        assert np.allclose(np.linalg.norm(p, axis=1), r, atol=1e-6)
+    elif kind == "ellipsoid":
+        assert np.allclose(np.linalg.norm(p / np.asarray(size), axis=1), 1.0, atol=1e-5)
+    elif kind == "box":
+        assert np.allclose(np.abs(p), size, atol=1e-6)
+    a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
+    n = np.cross(b - a, c - a)
+    real = np.linalg.norm(n, axis=1) > 1e-12                 # (the poles of round shapes repeat a vertex)
+    centre = (a + b + c) / 3.0
+    inside = np.zeros_like(centre)                           # the nearest point of the shape's core
+    if kind in ("capsule", "cylinder"):
+        inside[:, 2] = np.clip(centre[:, 2], -hl, hl) if kind == "capsule" else 0.0
+        if kind == "cylinder":
+            side = np.abs(np.abs(centre[:, 2]) - hl) > 1e-6
+            inside[side, 2] = centre[side, 2]
+    assert np.all(np.einsum("ij,ij->i", n[real], centre[real] - inside[real]) > 0)
+
+
+def test_each_body_is_a_few_meshes_in_its_own_frame():
+    """motor5 has 15 capsules on 9 bodies: one mesh per body and colour (15 draw calls, not 45)."""
+    sm = v.build_scene_model(1, {"device": "motor5", "trajectory": {"kind": "line"}})
+    meshes = {b: v.body_meshes(gs) for b, gs in sm.geoms.items()}
+    assert sum(len(m) for m in meshes.values()) == len({(b, g.color, g.opacity) for b, gs in sm.geoms.items()
+                                                        for g in gs})
+    for b, gs in sm.geoms.items():                           # every geom's centre is inside its body's mesh box
+        verts = np.concatenate([m[0] for m in meshes[b]])
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        for g in gs:
+            assert np.all(np.asarray(g.pos) >= lo - 1e-6) and np.all(np.asarray(g.pos) <= hi + 1e-6)
 
 
 def test_dragging_pulls_with_a_bounded_spring():
