@@ -62,7 +62,7 @@ export function Plot(props: PlotProps) {
       },
       axes: [
         { label: props.xLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 40, ...(props.xIntegers ? { incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500] } : {}) },
-        { label: props.yLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 56 },
+        { label: props.yLabel, stroke: "#334155", grid: { stroke: "#e2e8f0" }, ticks: { stroke: "#cbd5e1" }, size: 56, space: 22 },
       ],
       series: [
         { label: props.xLabel ?? "x" },

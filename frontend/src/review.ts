@@ -105,6 +105,19 @@ export function eventClass(kind: string): EventClass {
   return "other";
 }
 
+/**
+ * Vertical markers for the review's plots: safety, tuning and state changes. Game events (a ball shown or
+ * touched every second or two) stay on the timeline and in the log: drawn on every plot they would hide the
+ * curves.
+ */
+export function plotMarkers(events: { t_s?: unknown; kind?: unknown }[]): { x: number; color: string; label: string }[] {
+  return events
+    .filter((e) => typeof e.t_s === "number" && Number.isFinite(e.t_s))
+    .map((e) => ({ e, c: eventClass(String(e.kind)) }))
+    .filter(({ c }) => c === "safety" || c === "params" || c === "state")
+    .map(({ e, c }) => ({ x: e.t_s as number, color: EVENT_COLORS[c], label: String(e.kind) }));
+}
+
 export const EVENT_COLORS: Record<EventClass, string> = {
   safety: "#c1121f",
   params: "#2563eb",

@@ -196,7 +196,9 @@ export function controlsFor(state: string | null | undefined): Controls {
 
 // ---- safety banner ----
 
-export type BannerLevel = "ok" | "warn" | "stop";
+/** ok: all clear; info: not a safety event (a pause the therapist asked for); warn: a guard acts or holds the
+ * arm in a safe pause; stop: the session was stopped by the supervisor or the emergency stop. */
+export type BannerLevel = "ok" | "info" | "warn" | "stop";
 
 export interface SafetyBanner {
   level: BannerLevel;
@@ -213,7 +215,11 @@ export function safetyBanner(s: SafetyStatus | null | undefined, sessionState?: 
   if (sessionState === "estopped" || s?.state === "estop") return { level: "stop", what: "estop", why: s?.cause ?? null };
   if (!s) return { level: "ok", what: "ok", why: null };
   if (STOP_STATES.includes(s.state)) return { level: "stop", what: classify(s.cause, s.state), why: s.cause };
-  if (s.state === "paused") return { level: "warn", what: classify(s.cause, "watchdog"), why: s.cause };
+  if (s.state === "paused") {
+    // the Pause button trips the supervisor's paused state too: that is the therapist's request, not a guard
+    if (/^paused by request$/.test((s.cause ?? "").trim())) return { level: "info", what: "paused_request", why: s.cause };
+    return { level: "warn", what: classify(s.cause, "watchdog"), why: s.cause };
+  }
   if (s.intervening && s.intervening.length) return { level: "warn", what: "limiting", why: s.intervening.join(", ") };
   if (sessionState === "faulted") return { level: "stop", what: "fault", why: s.cause };
   return { level: "ok", what: "ok", why: null };
@@ -273,4 +279,28 @@ export function isEstopKey(e: { key: string; code?: string }, typingInField: boo
 export function hud(g: GameState | null | undefined): { score: number; touched: number; missed: number; ballAge: number | null; mean: number | null; last: number | null } | null {
   if (!g || !g.enabled) return null;
   return { score: g.score, touched: g.score, missed: g.misses, ballAge: g.ball_age_s, mean: g.mean_time_to_target_s, last: g.last_time_to_target_s };
+}
+
+// ---- 3D view options ----
+
+/** A WebGL renderer string of a software rasteriser (no GPU): SwiftShader, llvmpipe, softpipe, "Software". */
+export function isSoftwareRenderer(renderer: string | null | undefined): boolean {
+  return /swiftshader|llvmpipe|softpipe|software/i.test(renderer ?? "");
+}
+
+/** Scene updates per second the live page asks of the 3D view without a GPU (30 with one). */
+export const VIEW3D_SOFTWARE_HZ = 15;
+/** Pixel ratio of the 3D canvas without a GPU (fewer pixels to rasterise and read back on every frame). */
+export const VIEW3D_SOFTWARE_DPR = 0.5;
+
+/**
+ * The query of the 3D view's websocket path (`hz`, `lang`: backend/viewer.py) and of its page (`fixedDpr`,
+ * viser's). Without a GPU the view asks for fewer updates at a lower resolution, so that it leaves the
+ * browser time for the controls and plots; with one, the pixel ratio is capped at 2.
+ */
+export function viewerOptions(o: { software: boolean; lang: string; devicePixelRatio: number }): { wsQuery: string; pageQuery: string } {
+  const ws = new URLSearchParams({ lang: o.lang === "zh" ? "zh" : "en" });
+  if (o.software) ws.set("hz", String(VIEW3D_SOFTWARE_HZ));
+  const dpr = o.software ? VIEW3D_SOFTWARE_DPR : o.devicePixelRatio > 2 ? 2 : null;
+  return { wsQuery: ws.toString(), pageQuery: dpr !== null ? `fixedDpr=${dpr}` : "" };
 }

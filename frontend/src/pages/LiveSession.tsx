@@ -9,11 +9,12 @@
 import { useCallback, useEffect, useMemo, useRef, useState } from "preact/hooks";
 import type uPlot from "uplot";
 import { ApiError, type SessionInfo } from "../api";
-import { api, token } from "../auth";
+import { api, currentUser, token } from "../auth";
 import { ErrorBanner, Link, Notice, Spinner, StateBadge } from "../components";
 import { checkGain, FG_AXES, FG_RANGE, fromSlider, gainsFor, hasFg, pidUnit, roundTo, SLIDER_STEPS, toSlider, validRangeText, type GainSpec } from "../gains";
 import { describeError, describeIssue, eventKindLabel, formatNumber, formatQuantity, formatRange, jointLabel, lang, trimNum, useT, type Key } from "../i18n";
-import { controlsFor, FINAL_STATES, frameRow, handForceFromKeys, HAND_KEYS, hud, isEstopKey, liveColumns, parseFrame, RingBuffer, safetyBanner, type Frame } from "../live/state";
+import { controlsFor, FINAL_STATES, frameRow, handForceFromKeys, HAND_KEYS, hud, isEstopKey, isSoftwareRenderer, liveColumns, parseFrame, RingBuffer, safetyBanner, viewerOptions, type Frame } from "../live/state";
+import { explainCause, guardLabel } from "../live/explain";
 import { SessionStream, type ConnState } from "../live/stream";
 import { Plot, PALETTE, type SeriesDef } from "../plot";
 import { queryParam } from "../router";
@@ -38,6 +39,7 @@ function commandUnit(kind: string | undefined): string {
 export function LiveSession({ params }: { params: Record<string, string> }) {
   const tt = useT();
   const l = useStore(lang);
+  const me = useStore(currentUser)?.id;
   const id = params.id;
   const [session, setSession] = useState<SessionInfo | null>(null);
   const [loadError, setLoadError] = useState<unknown>(null);
@@ -145,34 +147,54 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
   });
 
   // ---- actions
+  // A start in flight: an emergency stop pressed meanwhile is sent the moment the session runs.
+  const startPending = useRef(false);
+  const estopQueued = useRef(false);
+  const estopRef = useRef<() => void>(() => undefined);
+
   const act = useCallback(
     async (op: "start" | "pause" | "resume" | "stop") => {
       if (op === "stop" && !confirm(tt("confirm_stop"))) return;
       setBusy(op);
       setActionError(null);
+      if (op === "start") startPending.current = true;
       try {
         const s = await api.action(id, op);
         if (op === "start" || op === "resume") api.getSession(id).catch(() => null); // first heartbeat, at once
         setSession(s);
         setState(String(s.state));
+        stateRef.current = String(s.state);
+        if (op === "start" && !estopQueued.current) setEstopNote(null); // "nothing is moving" is no longer true
       } catch (e) {
         setActionError(e);
       } finally {
         setBusy(null);
+        if (op === "start") {
+          startPending.current = false;
+          if (estopQueued.current) {
+            estopQueued.current = false;
+            estopRef.current();
+          }
+        }
       }
     },
     [id],
   );
 
   const estop = useCallback(async () => {
-    if (FINAL_STATES.includes(stateRef.current) || stateRef.current === "created") {
-      if (stateRef.current === "created") setEstopNote(tt("estop_sent"));
+    if (FINAL_STATES.includes(stateRef.current)) return;
+    if (stateRef.current === "created") {
+      // nothing runs yet; a start already sent is stopped as soon as it answers
+      if (startPending.current) {
+        estopQueued.current = true;
+        setEstopNote(tt("estop_queued"));
+      } else setEstopNote(tt("estop_nothing_moving"));
       return;
     }
     setEstopNote(tt("estop_sent"));
     setActionError(null);
     // the stream is the shortest way to the loop; the REST call makes sure it arrives if the socket is down
-    stream.current?.send({ type: "estop" });
+    const sentOnStream = stream.current?.send({ type: "estop" }) != null;
     try {
       const s = await api.action(id, "estop");
       setSession(s);
@@ -181,10 +203,14 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
       if (typeof ms === "number") setEstopNote(`${tt("estop_sent")} (${formatNumber(ms, 1)} ms)`);
     } catch (e) {
       // already stopped through the stream: the REST call answers 409, which is what we wanted
-      if (!(e instanceof ApiError && e.status === 409)) setActionError(e);
+      if (!(e instanceof ApiError && e.status === 409)) {
+        setActionError(e);
+        if (!sentOnStream) setEstopNote(tt("estop_failed"));
+      }
       api.getSession(id).then((s) => (setSession(s), setState(String(s.state)))).catch(() => null);
     }
   }, [id]);
+  estopRef.current = estop;
 
   // Esc anywhere, Space unless typing: EMERGENCY STOP. Capture phase, so nothing on the page can swallow it.
   useEffect(() => {
@@ -214,7 +240,6 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
   const controller = (frame?.controller ?? session.controller) as string | null;
   const vp = (session.config as Record<string, any>)?.virtual_patient;
   const final = FINAL_STATES.includes(state);
-  const whatKey = `safety_what_${banner.what}` as Key;
 
   return (
     <section class="page live" aria-labelledby="live-title">
@@ -231,61 +256,45 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
         </Link>
       </div>
 
-      <div class="estop-bar">
-        <button type="button" class="estop" onClick={estop} disabled={final} aria-keyshortcuts="Escape Space" aria-describedby="estop-hint" data-testid="estop">
-          {tt("estop")}
-          <small id="estop-hint">{tt("estop_hint")}</small>
-        </button>
-        <div class="run-controls" role="group" aria-label={tt("controls")}>
-          <button type="button" class="btn btn-primary" disabled={!controls.start || !!busy} onClick={() => act("start")} data-testid="start">
-            ▶ {tt("start")}
+      <div class="live-sticky" data-testid="live-sticky">
+        <div class="estop-bar">
+          <button type="button" class="estop" onClick={estop} disabled={final} aria-keyshortcuts="Escape Space" aria-describedby="estop-hint" data-testid="estop">
+            {tt("estop")}
+            <small id="estop-hint">{tt("estop_hint")}</small>
           </button>
-          <button type="button" class="btn" disabled={!controls.pause || !!busy} onClick={() => act("pause")}>
-            ❚❚ {tt("pause")}
-          </button>
-          <button type="button" class="btn" disabled={!controls.resume || !!busy} onClick={() => act("resume")}>
-            ▶ {tt("resume")}
-          </button>
-          <button type="button" class="btn btn-warn" disabled={!controls.stop || !!busy} onClick={() => act("stop")}>
-            ■ {tt("stop")}
-          </button>
-          <div class="run-status" aria-live="polite">
-            <span class="stream-state">
-              <span class={"dot" + (conn === "open" ? " on" : conn === "lost" ? " lost" : "")} aria-hidden="true" />
-              {conn === "open" ? tt("stream_connected") : conn === "lost" ? tt("stream_lost") : conn === "connecting" ? tt("stream_connecting") : live ? tt("stream_closed") : ""}
-            </span>
-            <span>
-              {tt("elapsed")}: <strong class="mono" data-testid="elapsed">{frame ? formatNumber(frame.ref_t_s ?? frame.t_s, 1) : "0.0"} s</strong>
-            </span>
+          <div class="run-controls" role="group" aria-label={tt("controls")}>
+            <button type="button" class="btn btn-primary" disabled={!controls.start || !!busy} onClick={() => act("start")} data-testid="start">
+              ▶ {tt("start")}
+            </button>
+            <button type="button" class="btn" disabled={!controls.pause || !!busy} onClick={() => act("pause")} data-testid="pause">
+              ❚❚ {tt("pause")}
+            </button>
+            <button type="button" class="btn" disabled={!controls.resume || !!busy} onClick={() => act("resume")} data-testid="resume">
+              ▶ {tt("resume")}
+            </button>
+            <button type="button" class="btn btn-warn" disabled={!controls.stop || !!busy} onClick={() => act("stop")} data-testid="stop">
+              ■ {tt("stop")}
+            </button>
+            <div class="run-status" aria-live="polite">
+              <StateBadge state={state} />
+              <span class="stream-state">
+                <span class={"dot" + (conn === "open" ? " on" : conn === "lost" ? " lost" : "")} aria-hidden="true" />
+                {conn === "open" ? tt("stream_connected") : conn === "lost" ? tt("stream_lost") : conn === "connecting" ? tt("stream_connecting") : live ? tt("stream_closed") : ""}
+              </span>
+              <span>
+                {tt("elapsed")}: <strong class="mono" data-testid="elapsed">{frame ? formatNumber(frame.ref_t_s ?? frame.t_s, 1) : "0.0"} s</strong>
+              </span>
+            </div>
           </div>
         </div>
-      </div>
-      {estopNote && !final ? <Notice kind="warn">{estopNote}</Notice> : null}
-      <ErrorBanner error={actionError} />
-
-      <div class={`safety ${final && banner.level === "ok" ? "info" : banner.level}`} role={banner.level === "stop" ? "alert" : "status"} data-testid="safety-banner" data-level={banner.level}>
-        {banner.level === "ok" && !final ? (
-          tt("safety_ok")
-        ) : (
-          <>
-            {banner.level === "ok" ? tt(`state_${state}` as Key) + "." : tt(banner.level === "stop" ? "safety_fired" : "safety_acting", { what: tt(whatKey) })}
-            {banner.level !== "ok" && (lastSafety?.message || banner.why || endCause) ? <span class="why">{tt("safety_why", { why: lastSafety?.message || banner.why || endCause || "" })}</span> : null}
-            {banner.level === "warn" && state === "paused" ? <span class="why">{tt("safety_reset_hint")}</span> : null}
-            {final && estopNote && state === "estopped" ? <span class="why">{estopNote}</span> : null}
-            {final ? (
-              <span class="why">
-                <Link href={`/sessions/${session.id}/review`} data-testid="go-review">
-                  {tt("go_review")} →
-                </Link>
-              </span>
-            ) : null}
-          </>
-        )}
+        {estopNote && !final ? <Notice kind="warn">{estopNote}</Notice> : null}
+        <ErrorBanner error={actionError} />
+        <SafetyBanner me={me} banner={banner} state={state} final={final} lastSafety={lastSafety} endCause={endCause} estopNote={estopNote} sessionId={session.id} intervening={frame?.safety?.intervening ?? []} />
       </div>
 
       <div class="live-grid">
         <div class="live-main">
-          {queryParam("view3d") === "0" ? null : <View3D sessionId={session.id} />}
+          <View3D sessionId={session.id} />
           {buffer ? <LivePlots buffer={buffer} dof={dof} unit={commandUnit(actuatorKind)} jointNames={((session.config as Record<string, any>)?.facts?.joint_names as string[]) ?? []} /> : null}
         </div>
         <div class="side">
@@ -336,7 +345,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
               <ol class="live-events" data-testid="live-events">
                 {events.slice(0, 10).map((e) => (
                   <li class={e.kind.startsWith("safety") ? "ev-safety" : ""}>
-                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind" title={e.kind}>{eventKindLabel(e.kind)}</span> {e.message}
+                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind" title={e.kind}>{eventKindLabel(e.kind)}</span> {e.kind.startsWith("safety.") || e.kind.startsWith("state.") ? explainCause(e.message, l, me) : e.message}
                   </li>
                 ))}
               </ol>
@@ -348,29 +357,128 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
   );
 }
 
+// ---------------------------------------------------------------------------------------------- safety banner
+/**
+ * What fired and why, in plain words of the current language: the supervisor's cause first (what actually
+ * tripped), the session's end cause next, the last safety event last. A pause the therapist asked for is said
+ * as such, not as a safety event.
+ */
+function SafetyBanner(props: { me?: number | string; banner: ReturnType<typeof safetyBanner>; state: string; final: boolean; lastSafety: LiveEvent | null; endCause: string | null; estopNote: string | null; sessionId: number | string; intervening: string[] }) {
+  const tt = useT();
+  const { banner, state, final } = props;
+  const level = final && banner.level === "ok" ? "info" : banner.level;
+  let title: string;
+  let why = "";
+  if (banner.level === "ok" && !final) title = tt("safety_ok");
+  else if (banner.level === "ok") {
+    title = tt(`state_${state}` as Key) + ".";
+    why = explainCause(props.endCause, undefined, props.me);
+  } else if (banner.level === "info") {
+    title = tt("safety_paused_request") + ".";
+    why = explainCause(banner.why, undefined, props.me);
+  } else {
+    title = tt(banner.level === "stop" ? "safety_fired" : "safety_acting", { what: tt(`safety_what_${banner.what}` as Key) });
+    if (banner.what === "limiting") {
+      why = props.intervening.map((g) => guardLabel(g)).join("; ");
+      const ev = props.lastSafety && !props.lastSafety.kind.startsWith("safety.estop") ? explainCause(props.lastSafety.message, undefined, props.me) : "";
+      if (ev) why = why ? `${why}. ${ev}` : ev;
+    } else why = explainCause(banner.why || props.endCause || props.lastSafety?.message || "", undefined, props.me);
+  }
+  return (
+    <div class={`safety ${level}`} role={level === "stop" ? "alert" : "status"} data-testid="safety-banner" data-level={banner.level}>
+      <span class="what">{title}</span>
+      {why && level !== "ok" ? <span class="why">{tt("safety_why", { why })}</span> : null}
+      {(banner.level === "warn" || banner.level === "info") && state === "paused" ? <span class="why">{tt("safety_reset_hint")}</span> : null}
+      {final && props.estopNote && state === "estopped" ? <span class="why">{props.estopNote}</span> : null}
+      {final ? (
+        <span class="why">
+          <Link href={`/sessions/${props.sessionId}/review`} data-testid="go-review">
+            {tt("go_review")} →
+          </Link>
+        </span>
+      ) : null}
+    </div>
+  );
+}
+
 // ---------------------------------------------------------------------------------------------- 3D view
 function View3D({ sessionId }: { sessionId: number | string }) {
   const tt = useT();
-  const [src, setSrc] = useState<string | null>(null);
+  const l = useStore(lang);
+  const [info, setInfo] = useState<{ port: number; path: string } | null>(null);
   const [missing, setMissing] = useState<string | null>(null);
+  const [shown, setShown] = useState(() => view3dPreference());
+  const software = useMemo(() => softwareWebGL(), []);
   useEffect(() => {
     api
       .request<{ port: number; path: string }>("GET", "/viewer")
-      .then((info) => {
-        const host = window.location.hostname;
-        const tok = token() ?? "";
-        const wsProto = window.location.protocol === "https:" ? "wss:" : "ws:";
-        const path = info.path.replace("{session_id}", encodeURIComponent(String(sessionId))).replace("{token}", tok);
-        const ws = `${wsProto}//${host}:${info.port}${path}`;
-        setSrc(`${window.location.protocol}//${host}:${info.port}/?websocket=${encodeURIComponent(ws)}`);
-      })
+      .then(setInfo)
       .catch(() => setMissing("8081"));
   }, [sessionId]);
+  const toggle = () => {
+    setShown(!shown);
+    try {
+      localStorage.setItem(VIEW3D_KEY, shown ? "0" : "1");
+    } catch {
+      /* storage disabled: for this page only */
+    }
+  };
+  let src: string | null = null;
+  if (info) {
+    const host = window.location.hostname;
+    const wsProto = window.location.protocol === "https:" ? "wss:" : "ws:";
+    const path = info.path.replace("{session_id}", encodeURIComponent(String(sessionId))).replace("{token}", token() ?? "");
+    const opts = viewerOptions({ software, lang: l, devicePixelRatio: window.devicePixelRatio || 1 });
+    const ws = `${wsProto}//${host}:${info.port}${path}?${opts.wsQuery}`;
+    src = `${window.location.protocol}//${host}:${info.port}/?websocket=${encodeURIComponent(ws)}${opts.pageQuery ? "&" + opts.pageQuery : ""}`;
+  }
   return (
-    <div class="view3d" aria-label={tt("view3d")}>
-      {src ? <iframe src={src} title={tt("view3d")} data-testid="view3d" allow="fullscreen" /> : missing ? <p class="view3d-msg">{tt("view3d_unavailable", { port: missing })}</p> : null}
+    <div class={"view3d-wrap" + (shown ? "" : " collapsed")}>
+      <div class="view3d-bar">
+        <span class="small muted">{software && shown && src ? tt("view3d_software") : !shown ? tt("view3d_hidden") : ""}</span>
+        <button type="button" class="btn btn-small" onClick={toggle} aria-pressed={!shown} data-testid="view3d-toggle">
+          {shown ? tt("view3d_hide") : tt("view3d_show")}
+        </button>
+      </div>
+      {shown ? (
+        <div class="view3d" aria-label={tt("view3d")}>
+          {src ? <iframe src={src} title={tt("view3d")} data-testid="view3d" allow="fullscreen" /> : missing ? <p class="view3d-msg">{tt("view3d_unavailable", { port: missing })}</p> : null}
+        </div>
+      ) : null}
     </div>
   );
+}
+
+const VIEW3D_KEY = "exo.view3d";
+
+/** The therapist's choice (hidden / shown) of the 3D view, remembered in this browser; shown by default. */
+function view3dPreference(): boolean {
+  if (queryParam("view3d") === "0") return false;
+  try {
+    return localStorage.getItem(VIEW3D_KEY) !== "0";
+  } catch {
+    return true;
+  }
+}
+
+let softwareGL: boolean | null = null;
+
+/** Does this browser draw WebGL in software (no GPU: SwiftShader, llvmpipe)? Probed once, on a tiny canvas. */
+function softwareWebGL(): boolean {
+  if (softwareGL !== null) return softwareGL;
+  softwareGL = false;
+  try {
+    const c = document.createElement("canvas");
+    c.width = c.height = 1;
+    const gl = c.getContext("webgl") as WebGLRenderingContext | null;
+    if (!gl) return (softwareGL = true);
+    const ext = gl.getExtension("WEBGL_debug_renderer_info");
+    softwareGL = isSoftwareRenderer(String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER)));
+    gl.getExtension("WEBGL_lose_context")?.loseContext();
+  } catch {
+    /* no WebGL probe: assume a GPU, the viewer says what it finds */
+  }
+  return softwareGL;
 }
 
 // ---------------------------------------------------------------------------------------------- plots
@@ -527,7 +635,7 @@ function VectorGainControl({ spec, live, enabled, busy, error, onApply }: { spec
       const raw = draft[i] ?? String(live[i]);
       const r = checkGain(spec, raw);
       if ("error" in r) {
-        setLocal(`${tt("joint_n", { n: i + 1 })}: ${r.error === "number" ? tt("v_number") : validRangeText(spec)}`);
+        setLocal(tt("gain_not_applied", { live: live.map((v) => trimNum(v)).join(", "), why: `${tt("joint_n", { n: i + 1 })}: ${r.error === "number" ? tt("v_number") : validRangeText(spec)}` }));
         return;
       }
       next.push(r.value);
@@ -578,7 +686,8 @@ function GainControl({ spec, live, enabled, busy, error, onApply, primary }: { s
   function commit(raw: string) {
     const r = checkGain(spec, raw);
     if ("error" in r) {
-      setLocal(r.error === "number" ? tt("v_number") : `${tt("v_out_of_range", { range: "" }).replace(/\s*\.$/, "")} ${validRangeText(spec)}`);
+      const why = r.error === "number" ? tt("v_number") : tt("valid_range", { range: validRangeText(spec) });
+      setLocal(tt("gain_not_applied", { live: `${trimNum(roundTo(value, spec.step))}${spec.unit ? "\u2009" + spec.unit : ""}`, why }));
       return;
     }
     setLocal(null);
@@ -597,7 +706,7 @@ function GainControl({ spec, live, enabled, busy, error, onApply, primary }: { s
         min={0}
         max={SLIDER_STEPS}
         step={1}
-        value={toSlider(spec, Number(draft ?? value))}
+        value={toSlider(spec, draft !== null && "value" in checkGain(spec, draft) ? Number(draft) : value)}
         disabled={!enabled || busy}
         aria-label={`${spec.symbol} ${pick(spec.help)}`}
         aria-valuetext={`${shownValue} ${spec.unit}`}
@@ -643,7 +752,8 @@ function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; en
   function commit(i: number, raw: string) {
     const r = checkGain(spec(FG_AXES[i]), raw);
     if ("error" in r) {
-      setLocal(tt("v_out_of_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") }));
+      const why = r.error === "number" ? tt("v_number") : tt("v_out_of_range", { range: formatRange(FG_RANGE.validMin, FG_RANGE.validMax, "N") });
+      setLocal(tt("gain_not_applied", { live: `F_g ${FG_AXES[i]} = ${trimNum(live[i] ?? 0)}\u2009N`, why }));
       return;
     }
     setLocal(null);
@@ -663,7 +773,7 @@ function FgControl({ live, enabled, busy, error, onApply }: { live: number[]; en
         return (
           <div class="gain" data-gain={`F_g.${a}`}>
             <label for={id}>{a}</label>
-            <input type="range" min={0} max={SLIDER_STEPS} value={toSlider(g, Number(shown))} disabled={!enabled || busy} aria-label={`F_g ${a} (N)`} aria-valuetext={`${shown} N`} onInput={(e) => setDraft(draft.map((d, j) => (j === i ? trimNum(fromSlider(g, Number(e.currentTarget.value))) : d)))} onChange={(e) => commit(i, trimNum(fromSlider(g, Number(e.currentTarget.value))))} />
+            <input type="range" min={0} max={SLIDER_STEPS} value={toSlider(g, draft[i] !== null && "value" in checkGain(g, draft[i]!) ? Number(draft[i]) : live[i] ?? 0)} disabled={!enabled || busy} aria-label={`F_g ${a} (N)`} aria-valuetext={`${shown} N`} onInput={(e) => setDraft(draft.map((d, j) => (j === i ? trimNum(fromSlider(g, Number(e.currentTarget.value))) : d)))} onChange={(e) => commit(i, trimNum(fromSlider(g, Number(e.currentTarget.value))))} />
             <input id={id} class="num-entry" inputMode="decimal" value={shown} disabled={!enabled || busy} data-live-value={String(live[i] ?? "")} onInput={(e) => setDraft(draft.map((d, j) => (j === i ? e.currentTarget.value : d)))} onKeyDown={(e) => e.key === "Enter" && commit(i, e.currentTarget.value)} onBlur={(e) => draft[i] !== null && commit(i, e.currentTarget.value)} />
           </div>
         );

@@ -6,12 +6,13 @@
 import { useEffect, useMemo, useState } from "preact/hooks";
 import type uPlot from "uplot";
 import { ApiError, type SessionEvent, type SessionInfo } from "../api";
-import { api } from "../auth";
+import { api, currentUser } from "../auth";
+import { explainCause } from "../live/explain";
 import { ErrorBanner, Link, saveBlob, Spinner, StateBadge } from "../components";
 import { describeError, eventKindLabel, formatDateTime, formatDuration, formatNumber, jointLabel, lang, useT, type Key } from "../i18n";
 import { formatMetric, METRIC_VIEWS } from "../metricsView";
 import { Plot, PALETTE, type SeriesDef } from "../plot";
-import { ballPositions, decimationFor, dofOf, EVENT_COLORS, eventClass, pairSeries, pathView, type SamplesJson } from "../review";
+import { ballPositions, decimationFor, dofOf, EVENT_COLORS, eventClass, pairSeries, pathView, plotMarkers, type SamplesJson } from "../review";
 import { useStore } from "../store";
 import { paramsSummary, pick } from "./PlansTab";
 import { sessionDuration } from "./SessionsTab";
@@ -19,6 +20,7 @@ import { sessionDuration } from "./SessionsTab";
 export function SessionReview({ params }: { params: Record<string, string> }) {
   const tt = useT();
   const l = useStore(lang);
+  const me = useStore(currentUser)?.id;
   const id = params.id;
   const [session, setSession] = useState<SessionInfo | null>(null);
   const [events, setEvents] = useState<SessionEvent[]>([]);
@@ -61,7 +63,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
 
   const dof = samples ? dofOf(samples) : 0;
   const tEnd = samples?.data.t_s?.length ? (samples.data.t_s[samples.data.t_s.length - 1] ?? 0) : 0;
-  const markers = useMemo(() => events.filter((e) => typeof e.t_s === "number").map((e) => ({ x: e.t_s as number, color: EVENT_COLORS[eventClass(String(e.kind))], label: String(e.kind) })), [events]);
+  const markers = useMemo(() => plotMarkers(events), [events]);
   const balls = useMemo(() => ballPositions(events), [events]);
 
   async function download(kind: "csv" | "json" | "fhir" | "events") {
@@ -140,7 +142,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
       </div>
       <p class="patient-summary">
         {tt(`mode_${session.mode}` as Key)} · {tt(`device_${session.device}` as Key)} · {formatDateTime((session.started_at as string) ?? session.created_at)} · {tt("f_duration")}: {formatDuration(sessionDuration(session))}
-        {session.fault_reason ? ` · ${session.fault_reason}` : ""}
+        {session.fault_reason ? ` · ${explainCause(String(session.fault_reason), l, me)}` : ""}
       </p>
 
       <section class="card" aria-labelledby="dl-title">
@@ -205,7 +207,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
             <dl class="dl compact">
               <div class="dl-row">
                 <dt>{tt("f_params")}</dt>
-                <dd class="mono small">{paramsSummary(config.params ?? {}) || tt("not_set")}</dd>
+                <dd class="mono small">{paramsSummary(config.params ?? {}) || pick({ en: "the mode's defaults (seed values)", zh: "本模式默认值（文献参数）" })}</dd>
               </div>
               <div class="dl-row">
                 <dt>{tt("f_trajectory")}</dt>
@@ -247,7 +249,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
                   <td class="ev-kind" title={String(e.kind)}>
                     {eventKindLabel(String(e.kind))}
                   </td>
-                  <td>{String(e.message ?? "")}</td>
+                  <td>{String(e.kind).startsWith("safety.") || String(e.kind).startsWith("state.") ? explainCause(String(e.message ?? ""), l, me) : String(e.message ?? "")}</td>
                 </tr>
               ))}
             </tbody>
