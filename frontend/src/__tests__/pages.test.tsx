@@ -85,4 +85,22 @@ describe("pages show user data as text", () => {
     expect(root.querySelector('[data-field="birth_date"] .error')!.textContent).toBe("Birth date before 1900-01-01 is not plausible");
     expect(root.querySelector(".banner-error")!.textContent).toContain("Please correct the fields marked below");
   });
+
+  it("says the typed birth date unambiguously and warns, with the value, about an arm the exoskeleton cannot fit", async () => {
+    vi.stubGlobal("fetch", vi.fn(async (url: string) => (url.includes("openapi") ? json({}, 404) : json(patient))));
+    render(<PatientPage params={{}} path="/patients/new" />, root);
+    await until(() => root.querySelector(".record-form") !== null);
+    const set = (name: string, v: string) => {
+      const el = root.querySelector<HTMLInputElement>(`[data-field="${name}"] input`)!;
+      el.value = v;
+      el.dispatchEvent(new Event("input", { bubbles: true }));
+    };
+    set("birth_date", "1958-03-02");
+    set("upper_arm_length_mm", "280");
+    await until(() => root.querySelector('[data-testid="birth_date-reads"]') !== null);
+    expect(root.querySelector('[data-testid="birth_date-reads"]')!.textContent).toContain("2 Mar 1958");
+    expect(root.querySelector('[data-field="upper_arm_length_mm"] .warn')!.textContent).toContain("280\u2009mm is outside what the exoskeleton adjusts to (290–350\u2009mm)");
+    setLang("zh");
+    await until(() => root.querySelector('[data-testid="birth_date-reads"]')!.textContent!.includes("1958-03-02"));
+  });
 });

@@ -181,10 +181,15 @@ function RecordForm({ patient, onSaved, onCancel }: Props) {
                       {tt("valid_range", { range: formatRange(f.range?.min, f.range?.max, f.unit ?? "") })}
                       {f.exoRange && f.exoRange.min !== f.range?.min ? <> · {tt("exo_range", { range: formatRange(f.exoRange.min, f.exoRange.max, f.unit ?? "") })}</> : null}
                     </>
+                  ) : f.kind === "date" && /^\d{4}-\d{2}-\d{2}$/.test(values[f.name]) ? (
+                    // the date field shows the browser's own format (03/02/1958 or 02/03/1958): say the date unambiguously
+                    <span data-testid={`${f.name}-reads`}>{tt("date_reads", { date: formatDate(values[f.name]) })}{f.required ? "" : ` · ${tt("optional")}`}</span>
                   ) : f.required ? null : (
                     tt("optional")
                   );
-                const warning = outsideExoRange(f, values[f.name]) ? tt("exo_range", { range: formatRange(f.exoRange!.min, f.exoRange!.max, f.unit ?? "") }) : null;
+                const warning = outsideExoRange(f, values[f.name])
+                  ? `⚠ ${tt("exo_range_outside", { value: formatQuantity(Number(values[f.name].replace(",", ".")), f.unit ?? "", 0), range: formatRange(f.exoRange!.min, f.exoRange!.max, f.unit ?? "") })}`
+                  : null;
                 return (
                   <Field label={tt(f.label)} name={f.name} hint={hint} warning={warning} errors={errs} required={f.required}>
                     {({ id, describedBy, invalid }) => {
@@ -214,7 +219,7 @@ function RecordForm({ patient, onSaved, onCancel }: Props) {
                             </span>
                           </span>
                         );
-                      if (f.kind === "date") return <input {...common} type="date" max={new Date().toISOString().slice(0, 10)} value={values[f.name]} onInput={(e) => set(f.name, e.currentTarget.value)} />;
+                      if (f.kind === "date") return <input {...common} type="date" max={localToday()} value={values[f.name]} onInput={(e) => set(f.name, e.currentTarget.value)} />;
                       return <input {...common} type="text" maxLength={f.range?.maxLength} value={values[f.name]} onInput={(e) => set(f.name, e.currentTarget.value)} />;
                     }}
                   </Field>
@@ -248,4 +253,9 @@ function focusField(name: string) {
     const el = document.querySelector<HTMLElement>(`[data-field="${CSS.escape(name)}"] input, [data-field="${CSS.escape(name)}"] select, [data-field="${CSS.escape(name)}"] textarea`);
     el?.focus();
   });
+}
+
+/** Today in the browser's time zone as YYYY-MM-DD (toISOString would give the UTC day: yesterday, mornings in China). */
+function localToday(d: Date = new Date()): string {
+  return `${d.getFullYear()}-${String(d.getMonth() + 1).padStart(2, "0")}-${String(d.getDate()).padStart(2, "0")}`;
 }
