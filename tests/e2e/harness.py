@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -31,8 +32,10 @@ def free_port() -> int:
 
 
 def ensure_built() -> None:
-    """The web app as `make install` builds it (scripts/build-frontend.sh), if this tree has not built it yet."""
-    if (STATIC / "index.html").is_file():
+    """The web app as `make install` builds it (scripts/build-frontend.sh, a no-op when the sources have not
+    changed since the last build), so that the browser tests never run an old build of edited sources. Without
+    npm an existing build is used as it is."""
+    if shutil.which("npm") is None and (STATIC / "index.html").is_file():
         return
     subprocess.run(["bash", str(REPO / "scripts" / "build-frontend.sh")], check=True, timeout=900)
 
