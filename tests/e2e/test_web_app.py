@@ -130,6 +130,13 @@ def test_a_new_user_goes_from_sign_in_to_the_session_review(server, browser, tmp
     frame = page.frame_locator("iframe[data-testid=view3d]")
     assert f"/s/{session_id}/" in unquote(page.get_attribute("iframe[data-testid=view3d]", "src"))
     frame.locator(f"text=Session {session_id}").wait_for(timeout=LIVE_TIMEOUT_MS)
+    # headless Chromium draws WebGL in software: the page asks the 3D view for fewer updates, fewer pixels
+    src = unquote(page.get_attribute("iframe[data-testid=view3d]", "src"))
+    assert "hz=15" in src and "fixedDpr=0.5" in src and "lang=en" in src
+    # E-STOP before the start sends nothing and says so; the session can still start
+    page.click("[data-testid=estop]")
+    assert "Nothing is moving" in page.inner_text("[data-testid=live-sticky]")
+    assert page.locator(".run-status .badge.state-created").count() == 1
     shot(page, "05-live-before-start", full_page=False)
 
     page.click("[data-testid=start]")
@@ -149,6 +156,16 @@ def test_a_new_user_goes_from_sign_in_to_the_session_review(server, browser, tmp
     page.locator("[data-gain=K2] .error").wait_for()
     assert "0 < K₂ ≤ 10000" in page.inner_text("[data-gain=K2] .error")
 
+    # --- a pause the therapist asks for is said as such, not as a safety event; resume
+    page.click("[data-testid=pause]")
+    page.wait_for_selector(".run-status .badge.state-paused", timeout=LIVE_TIMEOUT_MS)
+    banner = page.locator("[data-testid=safety-banner]")
+    page.wait_for_function("document.querySelector('[data-testid=safety-banner]').dataset.level === 'info'",
+                           timeout=LIVE_TIMEOUT_MS)
+    assert "Pause button" in banner.inner_text() and "watchdog" not in banner.inner_text().lower()
+    page.click("[data-testid=resume]")
+    page.wait_for_selector(".run-status .badge.state-running", timeout=LIVE_TIMEOUT_MS)
+
     # --- the virtual patient reaches the balls; the HUD counts them
     wait_number(page, "[data-testid=hud-score]", lambda v: v >= 1)
     # --- the keyboard plays the patient: the hand force goes to the session
@@ -160,12 +177,29 @@ def test_a_new_user_goes_from_sign_in_to_the_session_review(server, browser, tmp
     assert page.evaluate("window.__exoPlots.draws") > 5
     shot(page, "06-live-running", full_page=False)
 
+    # --- scrolled to the bottom of the page, the E-STOP, the state and the safety banner stay on screen
+    page.evaluate("window.scrollTo(0, document.body.scrollHeight)")
+    page.wait_for_timeout(100)
+    for sel in ("[data-testid=estop]", "[data-testid=safety-banner]", ".run-status .badge"):
+        box = page.locator(sel).bounding_box()
+        assert box and box["y"] >= 40 and box["y"] + box["height"] <= 800, (sel, box)
+    assert page.evaluate("""(() => { const b = document.querySelector('[data-testid=estop]').getBoundingClientRect();
+        const el = document.elementFromPoint(b.left + b.width / 2, b.top + b.height / 2);
+        return !!el && !!el.closest('[data-testid=estop]'); })()""")            # not covered by anything
+    page.evaluate("window.scrollTo(0, 0)")
+
     # --- EMERGENCY STOP from the keyboard
     page.locator("body").press("Escape")
     page.wait_for_selector(".badge.state-estopped", timeout=LIVE_TIMEOUT_MS)
     assert page.get_attribute("[data-testid=safety-banner]", "data-level") == "stop"
     assert "emergency stop" in page.inner_text("[data-testid=safety-banner]").lower()
+    assert "pressed (by you)" in page.inner_text("[data-testid=safety-banner]")      # who, in plain words
     shot(page, "07-live-estopped", full_page=False)
+    # the 3D view can be put away (it costs a computer without a GPU much of its drawing time) and back
+    page.click("[data-testid=view3d-toggle]")
+    assert page.locator("iframe[data-testid=view3d]").count() == 0
+    page.click("[data-testid=view3d-toggle]")
+    page.wait_for_selector("iframe[data-testid=view3d]")
     page.set_viewport_size({"width": 1920, "height": 1080})
     shot(page, "07b-live-estopped-1920", full_page=False)
     page.set_viewport_size({"width": 1280, "height": 800})

@@ -1,0 +1,78 @@
+import { afterEach, beforeEach, describe, expect, it, vi } from "vitest";
+import { render } from "preact";
+import { LiveSession } from "../pages/LiveSession";
+import { setLang } from "../i18n";
+
+const session = (state: string) => ({ id: 5, patient_id: 1, device: "motor3", mode: "active", controller: null, state, config: { params: {} } });
+
+function json(body: unknown, status = 200) {
+  return new Response(JSON.stringify(body), { status, headers: { "content-type": "application/json" } });
+}
+
+async function until(cond: () => boolean, ms = 2000) {
+  const t0 = Date.now();
+  while (!cond()) {
+    if (Date.now() - t0 > ms) throw new Error("timed out: " + document.body.textContent?.slice(0, 300));
+    await new Promise((r) => setTimeout(r, 10));
+  }
+}
+
+class SilentSocket {
+  readyState = 0;
+  onopen: (() => void) | null = null;
+  onmessage: ((e: MessageEvent) => void) | null = null;
+  onclose: ((e: CloseEvent) => void) | null = null;
+  onerror: (() => void) | null = null;
+  send() {}
+  close() {}
+}
+
+let root: HTMLElement;
+beforeEach(() => {
+  setLang("en");
+  root = document.createElement("div");
+  document.body.appendChild(root);
+  vi.stubGlobal("WebSocket", SilentSocket);
+});
+afterEach(() => {
+  render(null, root);
+  root.remove();
+  vi.unstubAllGlobals();
+});
+
+describe("EMERGENCY STOP on the live page", () => {
+  it("pressed before the start it sends nothing and says nothing is moving", async () => {
+    const posts: string[] = [];
+    vi.stubGlobal("fetch", vi.fn(async (url: string, init?: RequestInit) => {
+      if (init?.method === "POST") posts.push(url);
+      return url.endsWith("/viewer") ? json({ detail: "no viewer" }, 404) : json(session("created"));
+    }));
+    render(<LiveSession params={{ id: "5" }} />, root);
+    await until(() => root.querySelector("[data-testid=estop]") !== null);
+    window.dispatchEvent(new KeyboardEvent("keydown", { key: "Escape", bubbles: true }));
+    await until(() => root.textContent!.includes("Nothing is moving"));
+    expect(posts).toEqual([]);
+  });
+
+  it("pressed while the start is on its way, it is sent the moment the session runs", async () => {
+    const posts: string[] = [];
+    let answerStart: (r: Response) => void = () => undefined;
+    vi.stubGlobal("fetch", vi.fn((url: string, init?: RequestInit) => {
+      if (init?.method === "POST") posts.push(url.replace(/^.*\/sessions\//, ""));
+      if (url.endsWith("/viewer")) return Promise.resolve(json({ detail: "no viewer" }, 404));
+      if (url.endsWith("/start")) return new Promise<Response>((r) => (answerStart = r));
+      if (url.endsWith("/estop")) return Promise.resolve(json(session("estopped")));
+      return Promise.resolve(json(session(posts.includes("5/start") ? "running" : "created")));
+    }));
+    render(<LiveSession params={{ id: "5" }} />, root);
+    await until(() => !!root.querySelector<HTMLButtonElement>("[data-testid=start]") && !root.querySelector<HTMLButtonElement>("[data-testid=start]")!.disabled);
+    root.querySelector<HTMLButtonElement>("[data-testid=start]")!.click();
+    await until(() => posts.includes("5/start"));
+    window.dispatchEvent(new KeyboardEvent("keydown", { key: "Escape", bubbles: true }));
+    await until(() => root.textContent!.includes("it will be stopped the moment it runs"));
+    expect(posts).toEqual(["5/start"]);
+    answerStart(json(session("running")));
+    await until(() => posts.includes("5/estop"));
+    await until(() => root.querySelector(".run-status .badge.state-estopped") !== null);
+  });
+});
