@@ -38,8 +38,12 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
    signs of life; `heartbeat_timeout_s` (default 5 s) without one trips ``paused``.
 7. E-stop: `estop(t_s, cause)` trips ``estop``, latched until an explicit `reset()`.
 
-Every trip latches the safe command (valves vented; motors braked by a pure damping torque that
-can only take energy out) until `reset()`. Each intervention returns one event dict
+Every trip latches the safe command until `reset()`: motors are braked by a pure damping torque that
+can only take energy out; PAM valves are NOT vented at once (a PAM only pulls and gravity returns the
+joint, so venting drops the arm: the pam3 elbow falls at about 9.8 rad/s), they follow `PamLowering`,
+a staged, speed-governed ramp-down that keeps every joint under `SAFE_LOWERING_SPEED_RAD_S` and vents
+each joint once it rests at its lower stop (the same class is the device emulator's firmware safe state).
+With non-finite q/qdot the lowering holds the last finite command and ramps it down open-loop, slowly. Each intervention returns one event dict
 ``{"t_s", "kind", "cause", "values"}``; continuous guards (saturation, margin cuts, speed cuts)
 report their onset per joint (at most once a second per joint), not every step, so the event log stays
 readable.
@@ -62,7 +66,8 @@ import numpy as np
 
 from controllers._jit import jit
 
-__all__ = ["EVENT_KINDS", "SAFE_STATES", "SafetyLimits", "SafetySupervisor"]
+__all__ = ["EVENT_KINDS", "SAFE_LOWERING_SPEED_RAD_S", "SAFE_STATES", "PamLowering", "SafetyLimits",
+           "SafetySupervisor"]
 
 # Latched states of the supervisor; "ok" is the only one in which the controller's command passes.
 SAFE_STATES = ("estop", "fault", "stopped", "paused")
@@ -277,6 +282,148 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
     return code
 
 
+# ------------------------------------------------------------------------------------ controlled lowering
+# A PAM only pulls and gravity returns its joint: venting a tripped PAM device at once drops the arm (the
+# pam3 elbow falls at about 9.8 rad/s when vented straight to 0 V). Its safe command is therefore a staged,
+# speed-governed valve ramp-down (`PamLowering`), the same code in the supervisor and in the device
+# emulator's firmware safe state (`backend.bridge.emulator`). docs/bridge-protocol.md section 5.
+SAFE_LOWERING_SPEED_RAD_S = 0.35    # bound on every joint's speed while the safe state lowers the arm
+PAM_RAMP_V_PER_S = 0.5              # fastest valve-voltage ramp-down of a lowering joint, V/s
+PAM_GOVERNOR_SPEED_RAD_S = 0.15     # a joint's ramp slows as its lowering speed nears this, stops at it
+PAM_VENT_V_PER_S = 5.0              # a joint resting at its lower stop vents this fast
+PAM_BLIND_RAMP_V_PER_S = 0.1        # no finite q/qdot to govern with: open-loop ramp-down, V/s
+BOTTOM_BAND_RAD = 0.02              # "at its lower stop": within this of q_min (pull +1)
+BOTTOM_SPEED_RAD_S = 0.05           # ... and slower than this
+PAM_PRESSURE_MAX_MPA = 0.6          # VPPM valves: 0-10 V -> 0-0.6 MPa (DESIGN section 2)
+
+
+class PamLowering:
+    """Safe command of a valve-actuated (PAM) device: a staged, speed-governed valve ramp-down.
+
+    Pure numpy, no clock: `enter(obs, last_applied)` once when the safe state begins, then
+    `command(obs, dt)` -> (dof,) V every period (obs: anything with q, qdot (dof,) rad, rad/s and,
+    optionally, actuator (dof,) MPa muscle pressures; dt in s).
+
+    - Start: the voltage that holds the present pressure when obs reports finite pressures in
+      [0, pressure_max_mpa] (a valve still filling would keep lifting, one still venting would drop),
+      else the last applied command (non-finite entries of it: u_min).
+    - Stages: every joint but the last (the shoulder) lowers first while the last (the elbow) holds
+      its pressure, then the last lowers.
+    - A lowering joint's voltage ramps down at `ramp_v_per_s * clip(1 - v / governor_speed_rad_s, 0, 1)`,
+      v its lowering speed (so the ramp stops while the joint sinks at the governor speed and the
+      rising pressure lag brakes it); a joint resting at its lower stop vents at `vent_v_per_s`.
+    - `command_blind(dt)`: when q/qdot are not finite there is no speed to govern with. Venting at
+      once drops the arm, holding forever leaves the patient's arm up with no way down; the safest
+      of the three is to hold the last finite command and ramp it down open-loop at
+      `blind_ramp_v_per_s` (a fifth of the governed rate), staged the same way (see the tests for the
+      speeds it gives on pam3).
+    Output is always finite and within [u_min, u_max]. Pull direction +1 means the PAM lifts the
+    joint toward q_max (gravity returns it toward q_min); from `desc.extra["pull_direction"]`.
+    """
+
+    def __init__(self, desc, *, ramp_v_per_s: float = PAM_RAMP_V_PER_S,
+                 governor_speed_rad_s: float = PAM_GOVERNOR_SPEED_RAD_S,
+                 vent_v_per_s: float = PAM_VENT_V_PER_S, blind_ramp_v_per_s: float = PAM_BLIND_RAMP_V_PER_S,
+                 pressure_max_mpa: float | None = None) -> None:
+        dof = int(desc.dof)
+        self.dof = dof
+        self.u_min = np.asarray(desc.u_min, float).reshape(dof).copy()
+        self.u_max = np.asarray(desc.u_max, float).reshape(dof).copy()
+        self.q_min = np.asarray(desc.q_min, float).reshape(dof).copy()
+        self.q_max = np.asarray(desc.q_max, float).reshape(dof).copy()
+        extra = getattr(desc, "extra", None) or {}
+        pull = extra.get("pull_direction")
+        self.pull = np.sign(np.asarray(np.ones(dof) if pull is None else pull, float).reshape(dof))
+        self.pull[self.pull == 0] = 1.0
+        self.p_max = float(pressure_max_mpa or extra.get("pressure_max_mpa", PAM_PRESSURE_MAX_MPA))
+        for name, v in (("ramp_v_per_s", ramp_v_per_s), ("governor_speed_rad_s", governor_speed_rad_s),
+                        ("vent_v_per_s", vent_v_per_s), ("blind_ramp_v_per_s", blind_ramp_v_per_s),
+                        ("pressure_max_mpa", self.p_max)):
+            _check_range(name, v, 1e-6, 1e3)
+        self.ramp = float(ramp_v_per_s)
+        self.vent = float(vent_v_per_s)
+        self.blind = float(blind_ramp_v_per_s)
+        self.v_gov = float(governor_speed_rad_s)
+        self.stage = np.zeros(dof, int)
+        if dof > 1:
+            self.stage[-1] = 1
+        self.u = self.u_min.copy()
+        self._u_min_l, self._u_max_l = self.u_min.tolist(), self.u_max.tolist()
+        self._q_min_l, self._q_max_l = self.q_min.tolist(), self.q_max.tolist()
+        self._pull_l, self._stage_l = self.pull.tolist(), self.stage.tolist()
+
+    def enter(self, obs, last_applied) -> None:
+        """Begin lowering from the present pressure (or the last applied command, (dof,) V)."""
+        dof = self.dof
+        p = getattr(obs, "actuator", None)
+        try:
+            p = None if p is None else np.asarray(p, float).reshape(dof)
+        except (TypeError, ValueError):
+            p = None
+        if p is not None and np.all(np.isfinite(p)) and np.all(p >= -1e-9) and np.all(p <= 1.05 * self.p_max):
+            start = self.u_min + p / self.p_max * (self.u_max - self.u_min)
+        else:
+            try:
+                start = np.asarray(last_applied, float).reshape(dof)
+            except (TypeError, ValueError):
+                start = self.u_min.copy()
+            start = np.where(np.isfinite(start), start, self.u_min)
+        self.u = np.clip(start, self.u_min, self.u_max)
+
+    def _current_stage(self, lowering: list) -> int:
+        current = None
+        for j in range(self.dof):
+            if lowering[j]:
+                st = self._stage_l[j]
+                current = st if current is None or st < current else current
+        return 0 if current is None else current
+
+    def command(self, obs, dt: float) -> np.ndarray:
+        """(dof,) V for one period of dt s; falls back to `command_blind` if q or qdot is not finite."""
+        dt = float(dt) if math.isfinite(dt) and dt > 0 else 0.0
+        # Plain floats: three joints at 1 kHz, numpy's per-call overhead would dominate.
+        qdot = np.asarray(obs.qdot, float).ravel().tolist()
+        pos = np.asarray(obs.q, float).ravel().tolist()
+        dof = self.dof
+        if len(qdot) != dof or len(pos) != dof or not all(map(math.isfinite, qdot + pos)):
+            return self.command_blind(dt)
+        u = self.u.tolist()
+        u_lo, q_lo, q_hi = self._u_min_l, self._q_min_l, self._q_max_l
+        bottom = [False] * dof
+        lowering = [False] * dof
+        for j in range(dof):
+            at = pos[j] <= q_lo[j] + BOTTOM_BAND_RAD if self._pull_l[j] > 0 else pos[j] >= q_hi[j] - BOTTOM_BAND_RAD
+            bottom[j] = at and abs(qdot[j]) < BOTTOM_SPEED_RAD_S
+            lowering[j] = u[j] > u_lo[j] + 1e-9 and not bottom[j]
+        current = self._current_stage(lowering)
+        for j in range(dof):
+            if bottom[j]:
+                rate = self.vent
+            elif self._stage_l[j] == current:
+                v_down = -self._pull_l[j] * qdot[j]                  # >0: lowering under gravity
+                rate = self.ramp * min(1.0, max(0.0, 1.0 - v_down / self.v_gov))
+            else:
+                rate = 0.0
+            u[j] = min(self._u_max_l[j], max(u_lo[j], u[j] - rate * dt))
+        self.u = np.array(u)
+        return self.u.copy()
+
+    def command_blind(self, dt: float) -> np.ndarray:
+        """(dof,) V with no usable q/qdot: hold the last finite command, ramp it down open-loop (staged)."""
+        dt = float(dt) if math.isfinite(dt) and dt > 0 else 0.0
+        u = self.u.tolist()
+        lowering = [u[j] > self._u_min_l[j] + 1e-9 for j in range(self.dof)]
+        current = self._current_stage(lowering)
+        for j in range(self.dof):
+            if self._stage_l[j] == current:
+                u[j] = max(self._u_min_l[j], u[j] - self.blind * dt)
+        self.u = np.array(u)
+        return self.u.copy()
+
+    def finished(self) -> bool:
+        return bool(np.all(self.u <= self.u_min + 1e-9))
+
+
 _F8 = np.dtype(np.float64)
 
 
@@ -341,6 +488,13 @@ class SafetySupervisor:
         self.margin = np.minimum(limits.soft_margin_rad, (self.q_max - self.q_min) / 3.0)
         # Safe command: vented valves (u_min, clipped into the range) or zero torque (plus braking).
         self._safe_base = np.clip(np.zeros(dof), self.u_min, self.u_max) if not self.is_pam else self.u_min.copy()
+        # PAMs: the safe command is the controlled lowering, stepped once per observation (the runtime asks
+        # `safe_command(obs)` and then filters it in the same period; both get the same step).
+        self._lowering = PamLowering(desc) if self.is_pam else None
+        self._lowering_on = False
+        self._lower_key: tuple | None = None
+        period = getattr(desc, "control_period_s", None)
+        self._period_s = float(period) if isinstance(period, (int, float)) and 0 < period < 1 else 0.001
 
         self.state = "ok"
         self.cause: str | None = None
@@ -418,13 +572,33 @@ class SafetySupervisor:
         return self.state != "ok"
 
     def safe_command(self, obs=None) -> np.ndarray:
-        """(dof,) the safe command: valves vented (u_min); motors a damping brake -b qdot (or zero)."""
+        """(dof,) the safe command. PAMs: the controlled lowering (`PamLowering`: hold, then a staged,
+        speed-governed ramp-down, vented only at the lower stops), started from the present pressure or
+        the last applied command and advanced one control period per new observation (asking twice for
+        the same obs gives the same command); without an obs, the vented valves (u_min).
+        Motors: a damping brake -b qdot (or zero torque)."""
+        if self._lowering is not None:
+            return self._pam_safe(obs) if obs is not None else self._safe_base.copy()
         u = self._safe_base.copy()
         if not self.is_pam and obs is not None and self.limits.brake_damping_nms_per_rad > 0:
             qdot = np.asarray(obs.qdot, dtype=float)
             if qdot.shape == (self.dof,) and np.all(np.isfinite(qdot)):
                 u = np.clip(-self.limits.brake_damping_nms_per_rad * qdot, self.u_min, self.u_max)
         return u
+
+    def _pam_safe(self, obs) -> np.ndarray:
+        low = self._lowering
+        key = (id(obs), getattr(obs, "t_s", None))
+        if self._lowering_on and key == self._lower_key:
+            return low.u.copy()
+        if not self._lowering_on:
+            low.enter(obs, self._last)
+            self._lowering_on = True
+        self._lower_key = key
+        try:
+            return low.command(obs, self._period_s)
+        except (TypeError, ValueError, AttributeError):      # malformed obs: no speed to govern with
+            return low.command_blind(self._period_s)
 
     def status(self) -> dict:
         """JSON-ready summary for the stream: state, cause, guards acting this step, last deviation."""
@@ -452,13 +626,13 @@ class SafetySupervisor:
             has_x0 = x0 is not None
             x0a = _vec(x0, 3) if has_x0 else self._zero3
         except (TypeError, ValueError, AttributeError) as exc:
-            return self._nonfinite(t_s, [f"malformed input ({exc})"], None, events)
+            return self._nonfinite(t_s, [f"malformed input ({exc})"], None, events, obs)
         S = self._scal
         k = self._kern
         code = _guard_kernel(cmd, q, qdot, x, x0a, has_x0, self._P, self._C, self._last, k, S, self._u)
         if code & _BAD_MASK:
             bad = [name for bit, name in _BAD_BITS if code & bit]
-            return self._nonfinite(t_s, bad, cmd, events)
+            return self._nonfinite(t_s, bad, cmd, events, obs)
 
         lim = self.limits
         # 6. watchdog (checked first among the trips so a silent client pauses even while all is calm)
@@ -538,17 +712,22 @@ class SafetySupervisor:
             self.intervening = tuple(intervening)
         else:
             self.intervening = ()
+        if self._lowering_on and (id(obs), getattr(obs, "t_s", None)) != self._lower_key:
+            self._lowering_on = False     # the controller's command passes again: a later trip lowers anew
         self._last[:] = u
         return u.copy(), events
 
-    def _nonfinite(self, t_s: float, bad: list[str], cmd, events: list) -> tuple[np.ndarray, list[dict]]:
+    def _nonfinite(self, t_s: float, bad: list[str], cmd, events: list, obs=None) -> tuple[np.ndarray, list[dict]]:
         if self.state not in ("estop", "fault"):
             values = {"fields": bad}
             if cmd is not None:
                 values["command"] = cmd
             events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
         self.intervening = ("nonfinite",)
-        applied = self._safe_base.copy()   # qdot itself may be the bad value: no braking term
+        if self._lowering is not None:     # lowering, open-loop while q/qdot are not finite (PamLowering)
+            applied = self._pam_safe(obs)
+        else:
+            applied = self._safe_base.copy()   # qdot itself may be the bad value: no braking term
         self._last[:] = applied
         return applied, events
 

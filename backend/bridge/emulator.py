@@ -14,7 +14,8 @@ State changes are events (dicts) given to `emit`; the command line prints them a
 (`armed`, `disarmed`, `watchdog`, `safe_state`, `at_rest`, `estop`, `fault`, ...).
 
 Safe state (entered on DISARM, watchdog, ESTOP or a fault; left only by an explicit ARM):
-- PAM devices (valve voltage): `PamLowering`. The valve voltages start from the voltage that holds
+- PAM devices (valve voltage): `PamLowering` (from `controllers.safety`, the same lowering the
+  server's safety supervisor commands when it trips). The valve voltages start from the voltage that holds
   the present pressure; the shoulder joints lower first while the elbow holds its pressure, then the
   elbow; a lowering joint's voltage ramps down at no more than `PAM_RAMP_V_PER_S`, slowed by its
   lowering speed and stopped at `PAM_GOVERNOR_SPEED_RAD_S`; a joint resting at its lower stop vents.
@@ -44,16 +45,21 @@ from typing import Any
 import numpy as np
 
 from backend.bridge import protocol as P
+from controllers.safety import (  # noqa: F401 - re-exported: the documented safe-state numbers
+    BOTTOM_BAND_RAD,
+    PAM_GOVERNOR_SPEED_RAD_S,
+    PAM_PRESSURE_MAX_MPA,
+    PAM_RAMP_V_PER_S,
+    PAM_VENT_V_PER_S,
+    SAFE_LOWERING_SPEED_RAD_S,
+    PamLowering,
+)
 from sim.plant import Plant, PlantError
 
 # Documented safe-state numbers (docs/bridge-protocol.md, "Safe state").
 WATCHDOG_S = 0.050                  # no valid COMMAND for this long -> safe state
-SAFE_LOWERING_SPEED_RAD_S = 0.35    # bound on every joint's speed while the safe state lowers the arm
-PAM_RAMP_V_PER_S = 0.5             # fastest valve-voltage ramp-down of a lowering joint, V/s
-PAM_GOVERNOR_SPEED_RAD_S = 0.15     # a joint's ramp slows as its lowering speed nears this, stops at it
-PAM_VENT_V_PER_S = 5.0              # a joint resting at its lower stop vents this fast
-BOTTOM_BAND_RAD = 0.02              # "at its lower stop": within this of q_min (pull +1)
-PAM_PRESSURE_MAX_MPA = 0.6          # VPPM valves: 0-10 V -> 0-0.6 MPa (DESIGN section 2)
+# The PAM safe state (SAFE_LOWERING_SPEED_RAD_S, PAM_*, `PamLowering`) is the safety supervisor's own
+# controlled lowering, imported from `controllers.safety`: one implementation for the server and the device.
 MOTOR_TARGET_SPEED_RAD_S = 0.15     # damping is sized so that gravity alone sinks a joint at most this fast
 REST_SPEED_RAD_S = 0.01             # "at rest": every |qdot| below this ...
 REST_HOLD_S = 0.100                 # ... for this long (and the PAM ramp finished)
@@ -64,79 +70,6 @@ Emit = Callable[[dict], None]
 
 def _ignore(_event: dict) -> None:
     pass
-
-
-class PamLowering:
-    """Safe state of a PAM device: a staged, speed-governed valve ramp-down (module docstring).
-
-    `command(obs, dt)` -> (dof,) V. Stages: every joint but the last (the shoulder) lowers first while
-    the last (the elbow) holds its pressure, then the last lowers. A joint's ramp rate is
-    `ramp_v_per_s * clip(1 - v / governor_speed_rad_s, 0, 1)` with v its lowering speed; a joint
-    resting at its lower stop vents at `vent_v_per_s`. Pull direction +1 means the PAM lifts the
-    joint toward q_max (gravity returns it toward q_min); from `desc.extra["pull_direction"]`.
-    """
-
-    def __init__(self, desc, *, ramp_v_per_s: float = PAM_RAMP_V_PER_S,
-                 governor_speed_rad_s: float = PAM_GOVERNOR_SPEED_RAD_S,
-                 vent_v_per_s: float = PAM_VENT_V_PER_S, pressure_max_mpa: float | None = None) -> None:
-        dof = desc.dof
-        self.u_min = np.asarray(desc.u_min, float).copy()
-        self.u_max = np.asarray(desc.u_max, float).copy()
-        self.q_min = np.asarray(desc.q_min, float).copy()
-        self.q_max = np.asarray(desc.q_max, float).copy()
-        extra = desc.extra or {}
-        self.pull = np.sign(np.asarray(extra.get("pull_direction", np.ones(dof)), float).reshape(dof))
-        self.pull[self.pull == 0] = 1.0
-        self.p_max = float(pressure_max_mpa or extra.get("pressure_max_mpa", PAM_PRESSURE_MAX_MPA))
-        self.ramp = float(ramp_v_per_s)
-        self.vent = float(vent_v_per_s)
-        self.v_gov = float(governor_speed_rad_s)
-        self.stage = np.zeros(dof, int)
-        if dof > 1:
-            self.stage[-1] = 1
-        self.u = self.u_min.copy()
-        self._u_min_l, self._u_max_l = self.u_min.tolist(), self.u_max.tolist()
-        self._q_min_l, self._q_max_l = self.q_min.tolist(), self.q_max.tolist()
-        self._pull_l, self._stage_l = self.pull.tolist(), self.stage.tolist()
-
-    def enter(self, obs, last_applied: np.ndarray) -> None:
-        # Start from the voltage that holds the present pressure (not the last command: a valve
-        # still filling would keep lifting, one still venting would drop).
-        p = np.asarray(obs.actuator, float)
-        self.u = np.clip(self.u_min + p / self.p_max * (self.u_max - self.u_min), self.u_min, self.u_max)
-
-    def command(self, obs, dt: float) -> np.ndarray:
-        # Plain floats: three joints, 1 kHz, numpy's per-call overhead would dominate.
-        qdot = obs.qdot.tolist()
-        pos = obs.q.tolist()
-        u = self.u.tolist()
-        dof = len(u)
-        u_lo, q_lo, q_hi = self._u_min_l, self._q_min_l, self._q_max_l
-        bottom = [False] * dof
-        current = None
-        for j in range(dof):
-            if self._pull_l[j] > 0:
-                at = pos[j] <= q_lo[j] + BOTTOM_BAND_RAD
-            else:
-                at = pos[j] >= q_hi[j] - BOTTOM_BAND_RAD
-            bottom[j] = at and abs(qdot[j]) < 0.05
-            if u[j] > u_lo[j] + 1e-9 and not bottom[j]:
-                st = self._stage_l[j]
-                current = st if current is None or st < current else current
-        for j in range(dof):
-            if bottom[j]:
-                rate = self.vent
-            elif self._stage_l[j] == (current if current is not None else 0):
-                v_down = -self._pull_l[j] * qdot[j]                  # >0: lowering under gravity
-                rate = self.ramp * min(1.0, max(0.0, 1.0 - v_down / self.v_gov))
-            else:
-                rate = 0.0
-            u[j] = min(self._u_max_l[j], max(u_lo[j], u[j] - rate * dt))
-        self.u = np.array(u)
-        return self.u.copy()
-
-    def finished(self) -> bool:
-        return bool(np.all(self.u <= self.u_min + 1e-9))
 
 
 class MotorDamping:
