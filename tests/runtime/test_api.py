@@ -141,7 +141,10 @@ def test_estop_reaches_the_plant_within_20_ms_and_latches(live_client, therapist
     wait_for(lambda: not app.state.session_manager.is_live(sid), what="the session to end")
     ev = events(c, h, sid, "safety.estop")
     assert [e["kind"] for e in ev] == ["safety.estop", "safety.estop_applied"]
-    assert ev[1]["data"]["applied"] == [0.0, 0.0, 0.0]
+    # a PAM device is not vented at once (that drops the arm): the controlled lowering starts from the
+    # voltage holding the present pressure (tests/runtime/test_safe_lowering.py has the lowering itself)
+    applied = ev[1]["data"]["applied"]
+    assert len(applied) == 3 and all(0.0 <= v <= 10.0 for v in applied), applied
     row = c.get(f"{API}/sessions/{sid}", headers=h).json()
     assert row["state"] == "estopped" and "e-stop" in row["fault_reason"]
     for op in ("start", "pause", "stop", "estop"):

@@ -70,12 +70,21 @@ def test_pause_holds_the_safe_command_and_the_reference_clock():
     run(loop, 500)
     loop.apply({"op": "pause", "who": 3})
     ref_t = loop.ref_t_s
-    run(loop, 200)
-    assert loop.state == "paused" and loop.ref_t_s == ref_t and np.all(loop.last_applied == 0.0)
+    at_pause = loop.last_applied.copy()
+    applied = []
+    for _ in range(200):
+        loop.step()
+        applied.append(loop.last_applied.copy())
+    # paused: the PAM arm is not vented at once (that drops it) but lowered under control, from the voltage
+    # holding its pressure: finite, in range, never raised (tests/runtime/test_safe_lowering.py: the speeds)
+    applied = np.array(applied)
+    assert loop.state == "paused" and loop.ref_t_s == ref_t
+    assert np.all(np.isfinite(applied)) and np.all(applied >= 0.0) and np.all(applied <= 10.0)
+    assert np.all(np.diff(applied, axis=0) <= 1e-12) and applied[0].max() > 0.5, (at_pause, applied[0])
     loop.apply({"op": "resume", "who": 3})
     run(loop, 100)
     assert loop.state == "running" and loop.ref_t_s == pytest.approx(ref_t + 0.1)
-    # the resume ramps in from the vented valves: the first command after resume is small
+    # the resume ramps in from the safe command: the first command after resume changes little
     assert kinds(loop)[-2:] == ["state.paused", "state.running"]
     loop.flush()
     rows = np.concatenate([r for _, r in loop.take_chunks()])
@@ -117,11 +126,14 @@ def test_estop_applies_the_safe_command_on_the_next_step_and_latches():
     assert np.any(loop.last_applied > 0)
     loop.apply({"op": "estop", "who": 1})
     loop.step()
-    assert loop.state == "estopped" and np.all(loop.last_applied == 0.0)
+    first = loop.last_applied.copy()
+    assert loop.state == "estopped" and np.all(first >= 0.0) and np.all(first <= 10.0)
     ev = kinds(loop)
     assert "safety.estop" in ev and "state.estopped" in ev
-    run(loop, 1000)
-    assert loop.done and np.all(loop.last_applied == 0.0)
+    while not loop.done:
+        loop.step()
+        assert np.all(loop.last_applied <= first + 1e-9)      # the controlled lowering: never lifts
+    assert first.max() > 0.5                                   # and does not vent at once (drops the arm)
     with pytest.raises(CommandError):
         loop.apply({"op": "resume"})
 
