@@ -348,6 +348,7 @@ class SessionLoop:
             self.estop_pending_t_mono = cmd.get("t_mono")
             self._finish("estopped", cmd.get("cause") or "e-stop requested", who,
                          {"requested_t_mono": cmd.get("t_mono")})
+            self._tell_device(cmd.get("cause") or "e-stop requested")
             return {"state": self.state}
         if op == "pause":
             if st != "running":
@@ -539,15 +540,31 @@ class SessionLoop:
                 self._finish("stopped", self.supervisor.cause or "stopped by the supervisor", data={"by": "safety"})
             elif sup == "fault":
                 self._finish("faulted", self.supervisor.cause or "fault", data={"by": "safety"})
+                self._tell_device(self.supervisor.cause or "fault")
             elif sup == "estop":
                 self._finish("estopped", self.supervisor.cause or "e-stop")
+                self._tell_device(self.supervisor.cause or "e-stop")
         elif self.state == "paused" and sup == "fault":
             self._finish("faulted", self.supervisor.cause or "fault", data={"by": "safety"})
+            self._tell_device(self.supervisor.cause or "fault")
 
+    def _tell_device(self, cause: str) -> None:
+        """A plant that is a device link (`BridgePlant.estop`) is told to latch its own e-stop: the device
+        then lowers the arm by itself (the same `PamLowering`) even if this server dies next. Best effort:
+        a link that fails here is already failing, and the supervisor's safe command still goes out."""
+        estop = getattr(self.plant, "estop", None)
+        if not callable(estop):
+            return
+        try:
+            estop(f"server: {cause}"[:120])
+        except Exception as exc:  # noqa: BLE001 - never let the warning path break the safe path
+            self._event("safety.device_estop_failed", f"could not tell the device: {type(exc).__name__}: {exc}", {})
     def _plant_failed(self, exc: Exception) -> None:
         msg = f"plant error: {type(exc).__name__}: {exc}"
         self.supervisor.trip(self.t_s, "fault", "plant_error", msg)
-        self._event("safety.plant_error", msg, {})
+        counters = getattr(exc, "counters", None)      # BridgeLinkError: the link's counters at the failure
+        self._event("safety.plant_error", msg, {"counters": dict(counters)} if isinstance(counters, dict) else {})
+        self._tell_device(msg)
         if self.state not in FINAL_STATES:
             self._finish("faulted", msg)
         self.settle_left = 0          # a broken plant cannot be stepped any more

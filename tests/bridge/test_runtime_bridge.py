@@ -58,6 +58,8 @@ def test_emulator_killed_mid_session_faults_it_with_an_event_and_keeps_its_data(
     evs = c.get(f"{API}/sessions/{sid}/events", headers=h).json()["items"]
     fault = [e for e in evs if e["kind"] == "safety.plant_error"]
     assert fault and "BridgeLinkError" in fault[0]["message"] and "received" in fault[0]["message"]
+    counters = fault[0]["data"]["counters"]                   # the link's counts at the failure, as data
+    assert counters["states_received"] >= 1500 and "states_lost" in counters, counters
     samples = c.get(f"{API}/sessions/{sid}/samples", params={"format": "json"}, headers=h).json()
     n = samples["n"]
     assert n >= 1500 and n == s["steps_run"], (n, s["steps_run"])          # every step is on record
@@ -76,3 +78,19 @@ def test_a_session_without_its_device_is_refused_naming_it_not_a_server_error(
     assert r.status_code == 422, r.text
     detail = r.json()["detail"][0]
     assert detail["loc"][-1] == "device" and f"no device answered HELLO at {address}" in detail["msg"]
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+def test_an_estop_is_also_sent_to_the_device_so_it_lowers_by_itself(
+        device, client, therapist_headers, make_patient, db_kind):
+    emu, _ = device
+    c, h = client, therapist_headers
+    r = c.post(f"{API}/sessions", json={**PASSIVE_BODY, "patient_id": make_patient(h)["id"]}, headers=h)
+    assert r.status_code == 201, r.text
+    sid = r.json()["id"]
+    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
+    emu.wait_for("armed", timeout_s=20.0)
+    assert c.post(f"{API}/sessions/{sid}/estop", headers=h).json()["state"] == "estopped"
+    ev = emu.wait_for("estop", timeout_s=5.0)                 # the device latched its own e-stop
+    assert "e-stop" in ev["reason"], ev
+    emu.wait_for("safe_state", timeout_s=5.0)
