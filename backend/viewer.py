@@ -449,7 +449,7 @@ class ClientView:
         c = sm.center
         # position first: viser moves look_at along with it; then look at the arm
         cam.up_direction = (0.0, 0.0, 1.0)
-        cam.position = (float(c[0] + 0.8), float(c[1] - 0.85), float(c[2] + 0.35))
+        cam.position = (float(c[0] + 0.6), float(c[1] - 0.66), float(c[2] + 0.26))   # the arm fills the view
         cam.look_at = tuple(float(x) for x in c)
 
     def _status_text(self, frame: dict | None) -> str:
@@ -533,7 +533,7 @@ class SessionViewer:
         self.server.scene.set_up_direction("+z")
         # shadows double the cost of every frame, and a software-rendered browser (no GPU) feels it most
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
-        self.server.scene.add_grid("/floor", width=3.0, height=3.0, cell_size=0.1, plane="xy",
+        self.server.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1, plane="xy",
                                    position=(0.3, 0.0, 0.0))
         self.server.gui.configure_theme(show_logo=False, show_share_button=False, control_width="small")
 

@@ -132,7 +132,7 @@ def test_a_new_user_goes_from_sign_in_to_the_session_review(server, browser, tmp
     frame.locator(f"text=Session {session_id}").wait_for(timeout=LIVE_TIMEOUT_MS)
     # headless Chromium draws WebGL in software: the page asks the 3D view for fewer updates, fewer pixels
     src = unquote(page.get_attribute("iframe[data-testid=view3d]", "src"))
-    assert "hz=15" in src and "fixedDpr=0.5" in src and "lang=en" in src
+    assert "hz=15" in src and "fixedDpr=0.4" in src and "lang=en" in src
     # E-STOP before the start sends nothing and says so; the session can still start
     page.click("[data-testid=estop]")
     assert "Nothing is moving" in page.inner_text("[data-testid=live-sticky]")

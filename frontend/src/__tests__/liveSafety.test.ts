@@ -60,7 +60,7 @@ describe("3D view options", () => {
   });
 
   it("without a GPU the view asks for fewer updates at a lower resolution; with one, nothing but the language", () => {
-    expect(viewerOptions({ software: true, lang: "zh", devicePixelRatio: 1 })).toEqual({ wsQuery: "lang=zh&hz=15", pageQuery: "fixedDpr=0.5" });
+    expect(viewerOptions({ software: true, lang: "zh", devicePixelRatio: 1 })).toEqual({ wsQuery: "lang=zh&hz=15", pageQuery: "fixedDpr=0.4" });
     expect(viewerOptions({ software: false, lang: "en", devicePixelRatio: 1 })).toEqual({ wsQuery: "lang=en", pageQuery: "" });
     expect(viewerOptions({ software: false, lang: "en", devicePixelRatio: 3 }).pageQuery).toBe("fixedDpr=2");
   });

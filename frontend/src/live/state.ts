@@ -291,7 +291,7 @@ export function isSoftwareRenderer(renderer: string | null | undefined): boolean
 /** Scene updates per second the live page asks of the 3D view without a GPU (30 with one). */
 export const VIEW3D_SOFTWARE_HZ = 15;
 /** Pixel ratio of the 3D canvas without a GPU (fewer pixels to rasterise and read back on every frame). */
-export const VIEW3D_SOFTWARE_DPR = 0.5;
+export const VIEW3D_SOFTWARE_DPR = 0.4;
 
 /**
  * The query of the 3D view's websocket path (`hz`, `lang`: backend/viewer.py) and of its page (`fixedDpr`,
