@@ -10,10 +10,12 @@ Debian's headless Chromium (software WebGL: no GPU here):
 - live plots: an active session with the virtual patient runs while its live page is open; over PLOT_S the
   page's animation frames (requestAnimationFrame callbacks) per second, the plot redraws per second (new
   stream data drawn) and the stream frames received per second. Measured without the 3D view (`?view3d=0`,
-  the plots' own cost) and with it (viser's software-rendered WebGL in its own renderer process, as the
-  browser tests run it). Target: 30 fps or more.
-Figures measured while other work shares the 2 cores are noisy: medians, one run. Results in
-benchmarks/results/web_app.{json,md}.
+  the plots' own cost) and with it (viser's software-rendered WebGL, as the browser tests run it; the page
+  detects the software renderer and asks the view for 15 updates/s at pixel ratio 0.5), REPEATS times each,
+  alternating, medians reported. Beside them: the 3D view's own frames per second and the CPU of Chromium's
+  GPU process (where SwiftShader draws), in cores. Target: 30 fps or more.
+Figures measured while other work shares the 2 cores are noisy: medians, one run, with the machine's load
+average. Results in benchmarks/results/web_app.{json,md}.
 """
 from __future__ import annotations
 
@@ -35,6 +37,7 @@ from pathlib import Path
 NAME = "web_app"
 LOADS = 7
 PLOT_S = 6.0
+REPEATS = 3
 LOAD_TARGET_S = 1.0
 FPS_TARGET = 30.0
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,6 +46,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync"]
+FRAME_COUNTER = """window.__frames = 0; (function tick() { window.__frames++; requestAnimationFrame(tick); })();"""
 TABLE_STAMP = """new MutationObserver((_, obs) => { if (document.querySelector('table.patients tbody tr')) {
     window.__tableAt = performance.now(); obs.disconnect(); } }).observe(document, {childList: true, subtree: true});"""
 
@@ -166,39 +170,83 @@ def dashboard_load(browser, srv: _Server) -> dict:
             "cold_table_max_s": max(r["table"] for r in cold)}
 
 
+def _chromium_cpu_ticks() -> dict:
+    """CPU clock ticks so far of Chromium's processes by kind (gpu, renderer, other), from /proc."""
+    out: dict = {}
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().decode(errors="replace")
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if "chromium" not in cmd:
+            continue
+        kind = "gpu" if "type=gpu" in cmd else "renderer" if "type=renderer" in cmd else "other"
+        out[kind] = out.get(kind, 0) + int(fields[11]) + int(fields[12])       # utime + stime
+    return out
+
+
 def live_plots(browser, srv: _Server, with_3d: bool) -> dict:
     s = srv.api("POST", "/sessions", json={"patient_id": 1, "device": "motor3", "mode": "active",
                                            "trajectory": {"kind": "line"}, "virtual_patient": {"profile": "moderate"},
                                            "safety": {"deviation_max_m": 0.5}})
     sid = s["id"]
     ctx = browser.new_context(viewport={"width": 1280, "height": 800})
+    ctx.add_init_script(FRAME_COUNTER)              # in every frame: the page's and the 3D view's
     _sign_in(ctx, srv.url, srv.username, srv.password)
     page = ctx.new_page()
     try:
         page.goto(f"{srv.url}/sessions/{sid}/live" + ("" if with_3d else "?view3d=0"))
         page.wait_for_selector("[data-testid=start]:not([disabled])")
+        options = None
+        if with_3d:
+            page.wait_for_selector("iframe[data-testid=view3d]")
+            from urllib.parse import unquote
+
+            src = unquote(page.get_attribute("iframe[data-testid=view3d]", "src") or "")
+            options = {k: m.group(1) for k in ("hz", "fixedDpr") if (m := re.search(rf"[?&]{k}=([0-9.]+)", src))}
         page.click("[data-testid=start]")
         page.wait_for_function("window.__exoStream && window.__exoStream.received > 50", timeout=120_000)
         page.wait_for_timeout(1000)
         probe = "() => ({t: performance.now(), raf: window.__exoPlots.raf, draws: window.__exoPlots.draws, rx: window.__exoStream.received})"
-        a = page.evaluate(probe)
+
+        def view_frames() -> int:
+            return sum(int(f.evaluate("window.__frames || 0")) for f in page.frames if f != page.main_frame)
+        a, va, ca = page.evaluate(probe), view_frames(), _chromium_cpu_ticks()
         page.wait_for_timeout(int(PLOT_S * 1000))
-        b = page.evaluate(probe)
+        b, vb, cb = page.evaluate(probe), view_frames(), _chromium_cpu_ticks()
         dt = (b["t"] - a["t"]) / 1000.0
+        hz = os.sysconf("SC_CLK_TCK")
         state = srv.api("GET", f"/sessions/{sid}")["state"]
         return {"with_3d": with_3d, "window_s": round(dt, 2), "raf_fps": (b["raf"] - a["raf"]) / dt,
                 "plot_redraws_per_s": (b["draws"] - a["draws"]) / dt, "stream_frames_per_s": (b["rx"] - a["rx"]) / dt,
-                "session_state_after": state}
+                "view3d_fps": (vb - va) / dt if with_3d else None, "view3d_options": options,
+                "gpu_process_cores": (cb.get("gpu", 0) - ca.get("gpu", 0)) / hz / dt,
+                "renderer_cores": (cb.get("renderer", 0) - ca.get("renderer", 0)) / hz / dt,
+                "session_state_after": state, "load_avg_1m": os.getloadavg()[0]}
     finally:
         with contextlib.suppress(Exception):      # it may have stopped itself (409)
             srv.api("POST", f"/sessions/{sid}/stop")
         ctx.close()
 
 
+def _median_run(runs: list[dict]) -> dict:
+    """The medians of the numeric figures of repeated runs, and the runs themselves."""
+    out = dict(runs[0])
+    for k, v in runs[0].items():
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[k] = statistics.median(r[k] for r in runs)
+    out["runs"] = [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()} for r in runs]
+    return out
+
+
 def run() -> dict:
     t0 = time.monotonic()
-    if not (STATIC / "index.html").is_file():
-        subprocess.run(["bash", str(ROOT / "scripts" / "build-frontend.sh")], check=True)
+    subprocess.run(["bash", str(ROOT / "scripts" / "build-frontend.sh")], check=True)   # no-op when up to date
     from playwright.sync_api import sync_playwright
 
     bundle = bundle_sizes()
@@ -209,8 +257,11 @@ def run() -> dict:
                 browser = p.chromium.launch(executable_path=CHROMIUM,
                                             args=CHROMIUM_ARGS + [f"--isolate-origins=http://127.0.0.1:{srv.viewer_port}"])
                 load = dashboard_load(browser, srv)
-                plots_alone = live_plots(browser, srv, with_3d=False)
-                plots_3d = live_plots(browser, srv, with_3d=True)
+                alone, with3d = [], []
+                for _ in range(REPEATS):                 # alternating, so that a burst of load hits both
+                    alone.append(live_plots(browser, srv, with_3d=False))
+                    with3d.append(live_plots(browser, srv, with_3d=True))
+                plots_alone, plots_3d = _median_run(alone), _median_run(with3d)
                 browser.close()
         finally:
             srv.stop()
@@ -234,6 +285,15 @@ def run() -> dict:
     return result
 
 
+def _each(run: dict, key: str) -> str:
+    return ", ".join(f"{r[key]:.0f}" for r in run["runs"])
+
+
+def _opts(run: dict) -> str:
+    o = run.get("view3d_options") or {}
+    return ", ".join(f"{k}={v}" for k, v in o.items()) or "defaults"
+
+
 def _table(r: dict) -> str:
     b, ld, pa, p3 = r["bundle"], r["dashboard_load"], r["live_plots"], r["live_plots_with_3d"]
     kb = lambda n: f"{n / 1024:.1f} kB"
@@ -244,10 +304,13 @@ def _table(r: dict) -> str:
         f"| first page (index.html + entry script + styles) | {kb(b['first_raw'])} raw, {kb(b['first_gzip'])} gzip | < 60 kB gzip (goal) |",
         f"| dashboard load, cold cache (median of {ld['loads']}; max) | {ld['cold_table_s'] * 1000:.0f} ms ({ld['cold_table_max_s'] * 1000:.0f} ms) | < {LOAD_TARGET_S * 1000:.0f} ms |",
         f"| dashboard load, warm cache (median) | {ld['warm_table_s'] * 1000:.0f} ms | - |",
-        f"| live page animation frames, plots alone | {pa['raf_fps']:.1f} fps | >= {FPS_TARGET:g} fps |",
+        f"| live page animation frames, plots alone (median of {len(pa['runs'])}) | {pa['raf_fps']:.1f} fps ({_each(pa, 'raf_fps')}) | >= {FPS_TARGET:g} fps |",
         f"| plot redraws / stream frames received, plots alone | {pa['plot_redraws_per_s']:.1f} / {pa['stream_frames_per_s']:.1f} per s | - |",
-        f"| live page animation frames, with the 3D view (software WebGL) | {p3['raf_fps']:.1f} fps | (goal) >= {FPS_TARGET:g} fps |",
+        f"| live page animation frames, with the 3D view (software WebGL; view asked for {_opts(p3)}) (median of {len(p3['runs'])}) | {p3['raf_fps']:.1f} fps ({_each(p3, 'raf_fps')}) | (goal) >= {FPS_TARGET:g} fps |",
         f"| plot redraws / stream frames received, with the 3D view | {p3['plot_redraws_per_s']:.1f} / {p3['stream_frames_per_s']:.1f} per s | - |",
+        f"| 3D view frames / Chromium GPU process CPU, with the 3D view | {p3['view3d_fps']:.1f} fps / {p3['gpu_process_cores']:.2f} cores | - |",
+        f"| Chromium GPU process CPU, plots alone | {pa['gpu_process_cores']:.2f} cores | - |",
+        f"| machine load average (1 min) during the plot runs | {statistics.median([r['load_avg_1m'] for r in pa['runs'] + p3['runs']]):.1f} (2 cores) | - |",
         f"| peak RSS of the benchmark process | {r['peak_rss_mb']:.0f} MB | - |",
         "", "Largest files: " + ", ".join(f"{n} {kb(raw)} ({kb(gz)} gzip)" for n, raw, gz in b["largest"]),
     ]
