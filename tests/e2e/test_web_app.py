@@ -188,8 +188,12 @@ def test_a_new_user_goes_from_sign_in_to_the_session_review(server, browser, tmp
         return !!el && !!el.closest('[data-testid=estop]'); })()""")            # not covered by anything
     page.evaluate("window.scrollTo(0, 0)")
 
-    # --- EMERGENCY STOP from the keyboard
-    page.locator("body").press("Escape")
+    # --- EMERGENCY STOP from the keyboard, right after a click in the 3D view (another origin: it would keep
+    # the keyboard, and Esc with it, if the page did not take the focus back)
+    box = page.locator("iframe[data-testid=view3d]").bounding_box()
+    page.mouse.click(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.8)
+    page.wait_for_function("document.activeElement && document.activeElement.tagName !== 'IFRAME'", timeout=5000)
+    page.keyboard.press("Escape")
     page.wait_for_selector(".badge.state-estopped", timeout=LIVE_TIMEOUT_MS)
     assert page.get_attribute("[data-testid=safety-banner]", "data-level") == "stop"
     assert "emergency stop" in page.inner_text("[data-testid=safety-banner]").lower()

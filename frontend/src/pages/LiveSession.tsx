@@ -230,6 +230,27 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
     return () => window.removeEventListener("keydown", onKey, true);
   }, [estop]);
 
+  // A click in the 3D view (a page of another origin, in its iframe) takes the keyboard away from this page,
+  // and with it Esc / Space: take it back at once. The view keeps the mouse (drags and camera moves need no
+  // keyboard focus).
+  useEffect(() => {
+    let t: ReturnType<typeof setTimeout> | null = null;
+    const onBlur = () => {
+      t = setTimeout(() => {
+        const a = document.activeElement as HTMLElement | null;
+        if (a && a.tagName === "IFRAME" && a.dataset.testid === "view3d") {
+          window.focus();
+          document.getElementById("main")?.focus({ preventScroll: true });
+        }
+      }, 0);
+    };
+    window.addEventListener("blur", onBlur);
+    return () => {
+      window.removeEventListener("blur", onBlur);
+      if (t) clearTimeout(t);
+    };
+  }, []);
+
   if (loadError) return <section class="page"><ErrorBanner error={loadError} /></section>;
   if (!session) return <Spinner />;
 
