@@ -8,7 +8,7 @@ import { formatMetric, KEY_METRICS, metricLabel } from "../metricsView";
 import { progressPoints } from "../progress";
 import { navigate, queryParam } from "../router";
 import { useStore } from "../store";
-import { controllersFor, DEVICES, MODES } from "./PlansTab";
+import { controllersFor, DEVICES, MODES, pick } from "./PlansTab";
 
 /** Virtual patient profiles of sim/patient.py (the server names the valid ones in its 422 if this drifts). */
 export const VP_PROFILES: { value: string; label: { en: string; zh: string } }[] = [
@@ -95,7 +95,7 @@ export function SessionsTab({ patient }: { patient: Patient }) {
                     <td class="mono">#{s.id}</td>
                     <td>{formatDateTime((s.started_at as string) ?? s.created_at)}</td>
                     <td>{tt(`mode_${s.mode}` as Key)}</td>
-                    <td>{s.device}</td>
+                    <td>{tt(`device_${s.device}` as Key)}</td>
                     <td>
                       <StateBadge state={String(s.state)} />
                     </td>
@@ -144,8 +144,12 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
     }
   }, [plan?.id]);
 
+  const strengthValue = Number(strength.replace(",", "."));
+  const strengthIssue = !vp || strength.trim() === "" ? null : !Number.isFinite(strengthValue) ? tt("v_number") : strengthValue < 0 || strengthValue > 5 ? tt("v_out_of_range", { range: formatRange(0, 5, "") }) : null;
+
   async function submit(e: Event) {
     e.preventDefault();
+    if (strengthIssue) return;              // said next to the field; nothing silently replaced by a default
     setBusy(true);
     setError(null);
     try {
@@ -176,10 +180,10 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
         <Field label={tt("plan")} name="plan_id" errors={serverIssues(error, "plan_id")}>
           {({ id, describedBy }) => (
             <select id={id} aria-describedby={describedBy} value={planId} onChange={(e) => setPlanId(e.currentTarget.value)}>
-              <option value="">{tt("not_set")}</option>
+              <option value="">{pick({ en: "No plan: choose the device and mode here", zh: "不用方案：在此选择设备和模式" })}</option>
               {plans.map((p) => (
                 <option value={String(p.id)}>
-                  {tt("plan")} {p.id}: {tt(`mode_${p.mode}` as Key)} · {p.device}
+                  {tt("plan")} {p.id}: {tt(`mode_${p.mode}` as Key)} · {tt(`device_${p.device}` as Key)}
                 </option>
               ))}
             </select>
@@ -214,7 +218,7 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
           )}
         </Field>
         {vp ? (
-          <Field label={tt("vp_strength")} name="virtual_patient.strength" errors={serverIssues(error, "virtual_patient.strength")} hint={formatRange(0, 5, "")}>
+          <Field label={tt("vp_strength")} name="virtual_patient.strength" errors={[...(strengthIssue ? [strengthIssue] : []), ...serverIssues(error, "virtual_patient.strength")]} hint={`${pick({ en: "times the profile's effort (1 = as the profile describes)", zh: "相对该类型用力的倍数（1 = 按类型描述）" })} · ${tt("valid_range", { range: formatRange(0, 5, "") })}`}>
             {({ id, describedBy, invalid }) => <input id={id} aria-describedby={describedBy} aria-invalid={invalid || undefined} inputMode="decimal" value={strength} onInput={(e) => setStrength(e.currentTarget.value)} />}
           </Field>
         ) : null}
