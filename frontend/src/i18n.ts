@@ -234,7 +234,7 @@ const en = {
   safety_fired: "Safety stop: {what}",
   safety_acting: "Safety: {what}",
   safety_why: "Why: {why}",
-  safety_reset_hint: "The safe state holds until the session is resumed or stopped.",
+  safety_reset_hint: "The safe state lasts until the session is resumed or stopped.",
   fault: "Fault",
   elapsed: "Elapsed",
   t_s: "Time (s)",

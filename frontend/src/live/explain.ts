@@ -9,6 +9,13 @@
 import { formatNumber, jointLabel, lang, type Lang } from "../i18n";
 
 const RAD2DEG = 180 / Math.PI;
+
+/** What every safe state of the supervisor does (controllers/safety.py: motors get a pure damping torque, valves
+ * are vented): the robot brakes, it does not hold the arm up, so the arm can sink under its own weight. */
+const SAFE = {
+  en: "The robot only brakes now, it does not hold the arm up: support the patient's arm.",
+  zh: "机器人现在只做制动，不托举手臂：请扶住患者的手臂。",
+};
 type Words = { en: string; zh: string };
 
 const GUARDS: Record<string, Words> = {
@@ -37,12 +44,12 @@ const RULES: Rule[] = [
   // e-stop, from the stream or REST ("e-stop by user 3 (stream)"), or the default cause
   [/^e-stop by user (\d+)(?: \((stream)\))?$/i, (m, l, me) => {
     const who = me !== undefined && String(me) === m[1] ? (l === "zh" ? "您" : "you") : l === "zh" ? `用户 ${m[1]}` : `user ${m[1]}`;
-    return l === "zh" ? `${who}按下了紧急停止。机器人已制动并保持安全状态。` : `The EMERGENCY STOP was pressed (by ${who}). The robot is braked and holds its safe state.`;
+    return l === "zh" ? `${who}按下了紧急停止。${SAFE.zh}` : `The EMERGENCY STOP was pressed (by ${who}). ${SAFE.en}`;
   }],
-  [/^e-stop( requested)?$/i, (_m, l) => (l === "zh" ? "已请求紧急停止。机器人已制动并保持安全状态。" : "The EMERGENCY STOP was requested. The robot is braked and holds its safe state.")],
+  [/^e-stop( requested)?$/i, (_m, l) => (l === "zh" ? `已请求紧急停止。${SAFE.zh}` : `The EMERGENCY STOP was requested. ${SAFE.en}`)],
   [/^safe command applied after the e-stop$/i, (_m, l) => (l === "zh" ? "紧急停止后已施加安全指令。" : "The safe command is applied after the emergency stop.")],
   // watchdog
-  [/^no heartbeat for ([\d.]+) s \(timeout ([\d.]+) s\)$/, (m, l) => (l === "zh" ? `控制界面已 ${n1(m[1])} 秒没有响应（上限 ${n1(m[2])} 秒），机器人已暂停并托住手臂。检查网络或此屏幕后点击“继续”。` : `No contact with the controlling screen for ${n1(m[1])} s (limit ${n1(m[2])} s), so the robot paused and holds the arm. Check the network or this screen, then Resume.`)],
+  [/^no heartbeat for ([\d.]+) s \(timeout ([\d.]+) s\)$/, (m, l) => (l === "zh" ? `控制界面已 ${n1(m[1])} 秒没有响应（上限 ${n1(m[2])} 秒），训练已暂停。${SAFE.zh}检查网络或此屏幕后点击“继续”。` : `No contact with the controlling screen for ${n1(m[1])} s (limit ${n1(m[2])} s), so the session paused. ${SAFE.en} Check the network or this screen, then Resume.`)],
   // path deviation
   [/^end point (\d+) mm from the path \(limit (\d+) mm\)$/, (m, l) => (l === "zh" ? `手部偏离参考路径 ${m[1]} mm（上限 ${m[2]} mm），训练已停止。请重新评估患者后再开始新的训练。` : `The hand left the path by ${m[1]} mm (limit ${m[2]} mm), so the training stopped. Reassess the patient before a new session.`)],
   [/^end point (\d+) mm from the path: the deviation stop arms once it has reached the path$/, (m, l) => (l === "zh" ? `手部距路径 ${m[1]} mm；到达路径后偏离保护才会生效。` : `The hand is ${m[1]} mm from the path; the deviation stop works once the hand has reached the path.`)],
@@ -54,9 +61,9 @@ const RULES: Rule[] = [
   [/^(\w+) at (-?[\d.]+) rad\/s above (-?[\d.]+) rad\/s: command cut$/, (m, l) => (l === "zh" ? `${joint(m[1], l)}速度 ${deg(m[2])}°/s（软上限 ${deg(m[3])}°/s）：加速指令被削减。` : `${cap(joint(m[1], l))} at ${deg(m[2])}°/s (soft limit ${deg(m[3])}°/s): the command that would speed it up is cut.`)],
   [/^(\w+) at (-?[\d.]+) deg within ([\d.]+) deg of its (upper|lower) limit: command cut$/, (m, l) => (l === "zh" ? `${joint(m[1], l)}在 ${n1(m[2])}°，距${m[4] === "upper" ? "上" : "下"}限不足 ${n1(m[3])}°：朝极限方向的指令被削减。` : `${cap(joint(m[1], l))} at ${n1(m[2])}°, within ${n1(m[3])}° of its ${m[4]} limit: the command toward the limit is cut.`)],
   [/^(\w+) command (-?[\d.e+-]+) outside \[(-?[\d.e+-]+), (-?[\d.e+-]+)\]$/, (m, l) => (l === "zh" ? `${joint(m[1], l)}指令 ${m[2]} 超出执行器范围 [${m[3]}, ${m[4]}]，已限幅。` : `${cap(joint(m[1], l))}: command ${m[2]} outside the actuator's range [${m[3]}, ${m[4]}], clipped.`)],
-  [/^(non-finite .*|malformed input.*)$/, (m, l) => (l === "zh" ? `控制回路出现无效数值（${m[1]}），机器人已停止并保持安全状态。` : `Invalid numbers in the control loop (${m[1]}), so the robot stopped and holds its safe state.`)],
+  [/^(non-finite .*|malformed input.*)$/, (m, l) => (l === "zh" ? `控制回路出现无效数值（${m[1]}），训练已停止。${SAFE.zh}` : `Invalid numbers in the control loop (${m[1]}), so the session stopped. ${SAFE.en}`)],
   // the session's own transitions
-  [/^paused by request$/, (_m, l) => (l === "zh" ? "已按请求暂停（“暂停”按钮）。机器人托住手臂。" : "Paused on request (the Pause button). The robot holds the arm.")],
+  [/^paused by request$/, (_m, l) => (l === "zh" ? `已按请求暂停（“暂停”按钮）。${SAFE.zh}` : `Paused on request (the Pause button). ${SAFE.en}`)],
   [/^stopped by request$/, (_m, l) => (l === "zh" ? "已按请求结束（“结束”按钮）。" : "Stopped on request (the Stop button).")],
   [/^planned duration ([\d.]+) s reached$/, (m, l) => (l === "zh" ? `已达到计划时长 ${m[1]} 秒。` : `The planned duration of ${m[1]} s was reached.`)],
   [/^(session process terminated|server connection lost|server shutting down)$/, (m, l) => (l === "zh" ? `服务器端中断了训练（${m[1]}），机器人已停止。` : `The server ended the session (${m[1]}); the robot stopped.`)],
