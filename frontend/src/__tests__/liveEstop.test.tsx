@@ -75,4 +75,33 @@ describe("EMERGENCY STOP on the live page", () => {
     await until(() => posts.includes("5/estop"));
     await until(() => root.querySelector(".run-status .badge.state-estopped") !== null);
   });
+
+  it("keeps the elapsed time and the HUD current while events keep arriving", async () => {
+    const sockets: SilentSocket[] = [];
+    class OpenSocket extends SilentSocket {
+      constructor() {
+        super();
+        sockets.push(this);
+        setTimeout(() => ((this.readyState = 1), this.onopen?.()), 0);
+      }
+    }
+    vi.stubGlobal("WebSocket", OpenSocket);
+    vi.stubGlobal("fetch", vi.fn(async (url: string) => (url.endsWith("/viewer") ? json({ detail: "no viewer" }, 404) : json(session("running")))));
+    render(<LiveSession params={{ id: "5" }} />, root);
+    await until(() => sockets.length > 0 && sockets[0].readyState === 1);
+    const ws = sockets[0];
+    const send = (m: unknown) => ws.onmessage?.({ data: JSON.stringify(m) } as MessageEvent);
+    let t = 0;
+    const timer = setInterval(() => {          // a busy session: a frame and an event every 40 ms (no joints: no plots)
+      t += 0.04;
+      send({ type: "frame", t_s: t, ref_t_s: t, state: "running", mode: "active", q_rad: [], params: {}, game: { enabled: true, score: Math.floor(t), misses: 0, ball_age_s: 0.1, mean_time_to_target_s: 1, last_time_to_target_s: 1 } });
+      send({ type: "event", t_s: t, kind: "game.spawn", message: "ball" });
+    }, 40);
+    try {
+      await until(() => Number(/[0-9.]+/.exec(root.querySelector("[data-testid=elapsed]")?.textContent ?? "")?.[0]) >= 0.6, 3000);
+      await until(() => Number(root.querySelector("[data-testid=hud-score]")?.textContent) >= 1, 3000);
+    } finally {
+      clearInterval(timer);
+    }
+  });
 });

@@ -138,13 +138,16 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
     return () => clearInterval(t);
   }, [live, id]);
 
-  // ---- the HUD and banners refresh a few times a second, not per frame
+  // ---- the HUD and banners refresh a few times a second, not per frame. One interval for the page's life: an
+  // interval re-made on every render never fired while events kept the page re-rendering (the elapsed time
+  // and the HUD froze in busy sessions).
   useEffect(() => {
     const t = setInterval(() => {
-      if (latest.current && latest.current !== frame) setFrame(latest.current);
+      const f = latest.current;
+      if (f) setFrame((old) => (old === f ? old : f));
     }, UI_REFRESH_MS);
     return () => clearInterval(t);
-  });
+  }, []);
 
   // ---- actions
   // A start in flight: an emergency stop pressed meanwhile is sent the moment the session runs.
