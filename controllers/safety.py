@@ -38,8 +38,9 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
    signs of life; `heartbeat_timeout_s` (default 5 s) without one trips ``paused``.
 7. E-stop: `estop(t_s, cause)` trips ``estop``, latched until an explicit `reset()`.
 
-Every trip latches the safe command until `reset()`: motors are braked by a pure damping torque that
-can only take energy out; PAM valves are NOT vented at once (a PAM only pulls and gravity returns the
+Every trip latches the safe command until `reset()`: motors hold the arm where the safe state began (a
+joint-space PD to the latched pose with the resting torque as feed-forward, saturated; a pure brake let
+gravity drop the motor5 hand 0.67 m in 0.6 s), or, after a non-finite fault, a pure damping brake; PAM valves are NOT vented at once (a PAM only pulls and gravity returns the
 joint, so venting drops the arm: the pam3 elbow falls at about 9.8 rad/s), they follow `PamLowering`,
 a staged, speed-governed ramp-down that keeps every joint under `SAFE_LOWERING_SPEED_RAD_S` and vents
 each joint once it rests at its lower stop (the same class is the device emulator's firmware safe state).
@@ -66,7 +67,9 @@ import numpy as np
 
 from controllers._jit import jit
 
-__all__ = ["EVENT_KINDS", "SAFE_LOWERING_SPEED_RAD_S", "SAFE_STATES", "PamLowering", "SafetyLimits",
+__all__ = ["EVENT_KINDS", "MOTOR_HOLD_DAMPING_S", "MOTOR_HOLD_FF_FRACTION",
+           "MOTOR_HOLD_FF_MAX_SPEED_RAD_S", "MOTOR_HOLD_SAG_RAD", "MOTOR_HOLD_TORQUE_FRACTION",
+           "SAFE_LOWERING_SPEED_RAD_S", "SAFE_STATES", "PamLowering", "SafetyLimits",
            "SafetySupervisor"]
 
 # Latched states of the supervisor; "ok" is the only one in which the controller's command passes.
@@ -282,6 +285,27 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
     return code
 
 
+# ------------------------------------------------------------------------------------------- motor hold
+# A motor device's safe state holds the arm where it was when the safe state began: a pure brake
+# (-b qdot) lets gravity drop it (motor5: the hand fell 0.67 m in 0.6 s at up to 2.2 m/s). The hold is a
+# joint-space PD to the latched pose, tau = kp (q_hold - q) - kd qdot, saturated to the torque limits:
+# kp reaches MOTOR_HOLD_TORQUE_FRACTION of the joint's torque limit at MOTOR_HOLD_SAG_RAD of sag (so the
+# full limit at about 17 deg); kd = MOTOR_HOLD_DAMPING_S * kp (0.05 s: about critically damped for the
+# motor5 shoulder, ~0.2 kg m^2 reflected, 2 sqrt(kp I) = 10 N m s/rad; over-damped for the lighter distal
+# joints, discrete-stable at 1 kHz for inertias above ~0.004 kg m^2). With a torque limit of zero the hold
+# has no stiffness and is the plain brake. After a non-finite fault (any input) the numbers are suspect and
+# a hold could chase a bad reading: zero torque (the drive's own dynamic braking) while they are non-finite,
+# then the brake -b qdot, latched until reset().
+MOTOR_HOLD_TORQUE_FRACTION = 0.6
+MOTOR_HOLD_SAG_RAD = math.radians(10.0)
+MOTOR_HOLD_DAMPING_S = 0.05
+# Without gravity compensation a PD hold sags (motor5: ~0.1 rad at the shoulder, 4.7 cm at the hand), so
+# the hold starts from the torque that held the arm: the last applied command, when every joint was below
+# MOTOR_HOLD_FF_MAX_SPEED_RAD_S (at rest, that torque balanced the loads), bounded to
+# MOTOR_HOLD_FF_FRACTION of the torque limit; a trip while moving (overspeed, a runaway command) gets none.
+MOTOR_HOLD_FF_MAX_SPEED_RAD_S = 0.2
+MOTOR_HOLD_FF_FRACTION = 0.5
+
 # ------------------------------------------------------------------------------------ controlled lowering
 # A PAM only pulls and gravity returns its joint: venting a tripped PAM device at once drops the arm (the
 # pam3 elbow falls at about 9.8 rad/s when vented straight to 0 V). Its safe command is therefore a staged,
@@ -491,6 +515,16 @@ class SafetySupervisor:
         # PAMs: the safe command is the controlled lowering, stepped once per observation (the runtime asks
         # `safe_command(obs)` and then filters it in the same period; both get the same step).
         self._lowering = PamLowering(desc) if self.is_pam else None
+        # Motors: the safe command holds the pose of the trip (joint-space PD, `_motor_hold`); gains per
+        # joint from the torque limit (MOTOR_HOLD_* constants), the damping never below the brake's.
+        u_abs = np.minimum(np.abs(self.u_min), np.abs(self.u_max))
+        self._hold_kp = MOTOR_HOLD_TORQUE_FRACTION * u_abs / MOTOR_HOLD_SAG_RAD
+        self._hold_kd = np.maximum(MOTOR_HOLD_DAMPING_S * self._hold_kp, limits.brake_damping_nms_per_rad)
+        self._hold_q = np.zeros(dof)
+        self._hold_ff = np.zeros(dof)
+        self._hold_ff_max = MOTOR_HOLD_FF_FRACTION * u_abs
+        self._hold_u = np.zeros(dof)
+        self._brake_only = False     # set by a non-finite fault: sensors suspect, brake only until reset()
         self._lowering_on = False
         self._lower_key: tuple | None = None
         period = getattr(desc, "control_period_s", None)
@@ -556,6 +590,7 @@ class SafetySupervisor:
     def reset(self, t_s: float, who: str | None = None) -> list[dict]:
         """Clear a latched trip (explicit operator action). Also restarts the heartbeat clock."""
         self.last_heartbeat_t_s = float(t_s)
+        self._brake_only = False
         self._dev_warned = False
         self._dev_armed = False
         self._dev_unarmed_noted = False
@@ -576,15 +611,49 @@ class SafetySupervisor:
         speed-governed ramp-down, vented only at the lower stops), started from the present pressure or
         the last applied command and advanced one control period per new observation (asking twice for
         the same obs gives the same command); without an obs, the vented valves (u_min).
-        Motors: a damping brake -b qdot (or zero torque)."""
+        Motors: hold the pose where the safe state began (`_motor_hold`); after a non-finite fault the
+        damping brake -b qdot (zero torque while qdot is not finite), until reset()."""
         if self._lowering is not None:
             return self._pam_safe(obs) if obs is not None else self._safe_base.copy()
         u = self._safe_base.copy()
-        if not self.is_pam and obs is not None and self.limits.brake_damping_nms_per_rad > 0:
+        if self.is_pam or obs is None:
+            return u
+        try:
+            q = np.asarray(obs.q, dtype=float)
             qdot = np.asarray(obs.qdot, dtype=float)
-            if qdot.shape == (self.dof,) and np.all(np.isfinite(qdot)):
-                u = np.clip(-self.limits.brake_damping_nms_per_rad * qdot, self.u_min, self.u_max)
-        return u
+        except (TypeError, ValueError, AttributeError):
+            return u
+        if qdot.shape != (self.dof,) or not np.all(np.isfinite(qdot)):
+            return u                                   # no speed to damp with: zero torque (the drive brakes)
+        b = self.limits.brake_damping_nms_per_rad
+        if self._brake_only or q.shape != (self.dof,) or not np.all(np.isfinite(q)):
+            return np.clip(-b * qdot, self.u_min, self.u_max)
+        return self._motor_hold(obs, q, qdot)
+
+    def _motor_hold(self, obs, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """Motors' safe command: hold the joints where the safe state began (`MOTOR_HOLD_*`).
+
+        q, qdot (dof,) rad, rad/s, finite. q_hold (dof,) rad is latched at the first call of a safe
+        episode (the episode ends when the controller's command passes the filter again), as it is (a joint
+        beyond its range is held there, not dragged back). tau = kp (q_hold - q) - kd qdot, kd at least the brake damping, saturated to
+        [u_min, u_max] N m. Asking twice for the same obs gives the same command.
+        """
+        key = (id(obs), getattr(obs, "t_s", None))
+        if self._lowering_on and key == self._lower_key:
+            return self._hold_u.copy()
+        if not self._lowering_on:
+            self._hold_q = q.copy()
+            # bumpless: an arm at rest was in equilibrium under the last applied torque (gravity, patient),
+            # so that torque, bounded, is the hold's feed-forward; a moving arm gets none (it may be a runaway)
+            if np.max(np.abs(qdot)) < MOTOR_HOLD_FF_MAX_SPEED_RAD_S and np.all(np.isfinite(self._last)):
+                self._hold_ff = np.clip(self._last, -self._hold_ff_max, self._hold_ff_max)
+            else:
+                self._hold_ff = np.zeros(self.dof)
+            self._lowering_on = True
+        self._lower_key = key
+        e = self._hold_q - q
+        self._hold_u = np.clip(self._hold_ff + self._hold_kp * e - self._hold_kd * qdot, self.u_min, self.u_max)
+        return self._hold_u.copy()
 
     def _pam_safe(self, obs) -> np.ndarray:
         low = self._lowering
@@ -724,6 +793,7 @@ class SafetySupervisor:
                 values["command"] = cmd
             events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
         self.intervening = ("nonfinite",)
+        self._brake_only = True
         if self._lowering is not None:     # lowering, open-loop while q/qdot are not finite (PamLowering)
             applied = self._pam_safe(obs)
         else:

@@ -192,7 +192,7 @@ def test_deviation_stop_in_active_mode_from_a_hand_force():
     stop = [e for e in ev if e["kind"] == "safety.deviation_stop"]
     assert stop and stop[0]["data"]["deviation_m"] > 0.05
     assert [e["kind"] for e in ev if e["kind"].startswith("hand_force")][0] == "hand_force.start"
-    # after the stop the motors only brake: tau = clip(-b qdot), b = 2 N m s/rad, in every logged row
+    # after the stop the motors hold the pose of the stop (controllers.safety motor hold), within the limits
     run(loop, 100)
     loop.flush()
     rows = np.concatenate([r for _, r in loop.take_chunks()])
@@ -201,7 +201,9 @@ def test_deviation_stop_in_active_mode_from_a_hand_force():
     qd = rows[after][:, [c.index(f"qdot_{j}") for j in range(5)]]
     ua = rows[after][:, [c.index(f"u_applied_{j}") for j in range(5)]]
     assert after.sum() >= 100
-    assert np.allclose(ua, np.clip(-2.0 * qd, loop.desc.u_min, loop.desc.u_max))
+    q = rows[after][:, [c.index(f"q_{j}") for j in range(5)]]
+    assert np.all(np.isfinite(ua)) and np.all(ua >= loop.desc.u_min) and np.all(ua <= loop.desc.u_max)
+    assert np.abs(q - q[0]).max() < 0.15 and np.abs(qd[-1]).max() < 0.5 * np.abs(qd[0]).max()
 
 
 def test_real_modes_run_and_switch_bumplessly():

@@ -212,9 +212,10 @@ def test_deviation_warns_then_stops_and_latches():
     assert ev == []                                     # warned once
     u, ev = sup.filter(0.003, obs(MID_MOTOR, x=x0 + [0, 0.06, 0]), [1, 1, 1], x0)
     assert kinds(ev) == ["deviation_stop"] and sup.state == "stopped"
-    assert ev[0]["values"]["deviation_m"] == pytest.approx(0.06) and np.allclose(u, 0)
-    u, ev = sup.filter(0.004, obs(MID_MOTOR, x=x0), [1, 1, 1], x0)   # back on the path: still stopped
-    assert sup.state == "stopped" and np.allclose(u, 0) and ev == []
+    # the motor hold: at rest at the latched pose it keeps the torque that held the arm there
+    assert ev[0]["values"]["deviation_m"] == pytest.approx(0.06) and np.allclose(u, 1)
+    u, ev = sup.filter(0.004, obs(MID_MOTOR, x=x0), [5, 5, 5], x0)   # back on the path: still stopped
+    assert sup.state == "stopped" and np.allclose(u, 1) and ev == []
 
 
 def test_deviation_stop_arms_once_the_path_is_reached():
