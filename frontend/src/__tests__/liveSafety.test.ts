@@ -19,7 +19,7 @@ describe("the safety banner says what fired and why, in plain words", () => {
     const b = safetyBanner({ ...ok, state: "paused", cause }, "paused");
     expect(b.level).toBe("warn");
     expect(b.what).toBe("watchdog");
-    expect(explainCause(cause, "en")).toBe("No contact with the controlling screen for 5.0 s (limit 5.0 s), so the session paused. The robot only brakes now, it does not hold the arm up: support the patient's arm. Check the network or this screen, then Resume.");
+    expect(explainCause(cause, "en")).toBe("No contact with the controlling screen for 5.0 s (limit 5.0 s), so the session paused. The robot holds the arm where it stopped (a pneumatic arm is lowered slowly to rest): stay with the patient and support the arm if needed. Check the network or this screen, then Resume.");
     expect(explainCause(cause, "zh")).toContain("5.0 秒");
   });
 

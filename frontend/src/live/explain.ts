@@ -10,11 +10,11 @@ import { formatNumber, jointLabel, lang, type Lang } from "../i18n";
 
 const RAD2DEG = 180 / Math.PI;
 
-/** What every safe state of the supervisor does (controllers/safety.py: motors get a pure damping torque, valves
- * are vented): the robot brakes, it does not hold the arm up, so the arm can sink under its own weight. */
+/** What every safe state of the supervisor does (controllers/safety.py): a motor device holds the arm at the
+ * pose where it tripped; a PAM device lowers it slowly to its rest position (its muscles cannot hold a pose). */
 const SAFE = {
-  en: "The robot only brakes now, it does not hold the arm up: support the patient's arm.",
-  zh: "机器人现在只做制动，不托举手臂：请扶住患者的手臂。",
+  en: "The robot holds the arm where it stopped (a pneumatic arm is lowered slowly to rest): stay with the patient and support the arm if needed.",
+  zh: "机器人在停止处保持手臂（气动型会缓慢放低至静止位置）：请守在患者身旁，必要时扶住手臂。",
 };
 type Words = { en: string; zh: string };
 
