@@ -34,7 +34,6 @@ imported only lazily, to read the gravity and inertia of a plant's own model.
 from __future__ import annotations
 
 import json
-import os
 import select
 import socket
 import sys
@@ -576,28 +575,14 @@ class Emulator:
 
 
 def raise_priority(rt_priority: int | None = None, nice: int | None = None) -> str:
-    """Run the device loop ahead of ordinary processes, as a device's real-time loop would: SCHED_FIFO
-    at `rt_priority` if given and allowed, else `nice` if given and allowed; and 1 us of timer slack
-    (Linux' default 50 us would blur every sleep). Returns "fifo:<p>", "nice:<n>" or "normal"."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-            ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(1000), 0, 0, 0)  # PR_SET_TIMERSLACK
-        except (OSError, AttributeError):
-            pass
-    if rt_priority is not None and hasattr(os, "sched_setscheduler"):
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
-            return f"fifo:{int(rt_priority)}"
-        except (OSError, ValueError):
-            pass
-    if nice is not None:
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, int(nice))
-            return f"nice:{os.getpriority(os.PRIO_PROCESS, 0)}"
-        except (OSError, ValueError):
-            pass
-    return "normal"
+    """Run the device loop ahead of ordinary processes, as a device's real-time loop would: 1 us of timer
+    slack (Linux' default 50 us would blur every sleep), then SCHED_FIFO at `rt_priority` if given and
+    allowed, else `nice` if given and allowed - the session loop's own policy
+    (`backend.runtime.pacing.raise_priority`). Returns "fifo:<p>", "nice:<n>" or "normal"."""
+    from backend.runtime.pacing import lower_timer_slack, raise_priority as _raise
+
+    lower_timer_slack()
+    return _raise(rt_priority, nice)
 
 
 def json_line_emitter(stream=None) -> Emit:

@@ -14,6 +14,7 @@ Standard library and numpy only.
 from __future__ import annotations
 
 import ctypes
+import os
 import sys
 import time
 
@@ -33,6 +34,30 @@ def lower_timer_slack(ns: int = 1000) -> bool:
         return libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
+
+
+def raise_priority(rt_priority: int | None = None, nice: int | None = None) -> str:
+    """Give this process (a session loop, or the device emulator's loop) the CPU ahead of ordinary processes,
+    before its threads start (they inherit it).
+
+    First choice: SCHED_FIFO at `rt_priority` (a real-time class: the loop runs the moment its deadline comes,
+    whatever else the machine does; the kernel's real-time throttling still leaves 5 % of every second to
+    everything else, and `demote_priority` drops back when a loop overloads). Else a negative `nice`. Both
+    need CAP_SYS_NICE (root, or `LimitRTPRIO=`/`Nice=` in a service unit); without it the loop runs at
+    normal priority. Returns what is in force: "fifo:<prio>", "nice:<n>" or "normal"."""
+    if rt_priority is not None and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
+            return f"fifo:{int(rt_priority)}"
+        except (OSError, ValueError):
+            pass
+    if nice is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, int(nice))
+            return f"nice:{os.getpriority(os.PRIO_PROCESS, 0)}"
+        except (OSError, ValueError):
+            pass
+    return "normal"
 
 
 class LatenessStats:

@@ -30,7 +30,7 @@ import traceback
 from collections import deque
 
 from backend.runtime.loop import FINAL_STATES, CommandError, SessionLoop, SpecError
-from backend.runtime.pacing import Pacer, lower_timer_slack
+from backend.runtime.pacing import Pacer, lower_timer_slack, raise_priority
 
 UPLINK_MAX_RELIABLE = 10000
 OVERLOAD_FRACTION = 0.6
@@ -155,29 +155,6 @@ def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: di
         if loop is not None:
             loop.close()
         uplink.close()
-
-
-def raise_priority(rt_priority: int | None, nice: int | None) -> str:
-    """Give the session process the CPU ahead of ordinary processes, before its threads start (they inherit it).
-
-    First choice: SCHED_FIFO at `rt_priority` (a real-time class: the loop runs the moment its deadline comes,
-    whatever else the machine does; the kernel's real-time throttling still leaves 5 % of every second to
-    everything else, and `demote_priority` drops back when a loop overloads). Else a negative `nice`. Both
-    need CAP_SYS_NICE (root, or `LimitRTPRIO=`/`Nice=` in a service unit); without it the loop runs at
-    normal priority. Returns what is in force: "fifo:<prio>", "nice:<n>" or "normal"."""
-    if rt_priority is not None and hasattr(os, "sched_setscheduler"):
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
-            return f"fifo:{int(rt_priority)}"
-        except (OSError, ValueError):
-            pass
-    if nice is not None:
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, int(nice))
-            return f"nice:{os.getpriority(os.PRIO_PROCESS, 0)}"
-        except (OSError, ValueError):
-            pass
-    return "normal"
 
 
 def demote_priority(nice: int | None) -> str:
