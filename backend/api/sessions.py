@@ -229,15 +229,17 @@ def _get_session(db, user: User, session_id: int) -> TrainingSession:
 
 def _public(row: TrainingSession, mgr: SessionManager | None, result: dict | None = None) -> SessionPublic:
     live = mgr.live_info(row.id) if mgr is not None else None
-    state = row.state
+    state, fault_reason = row.state, row.fault_reason
     if live is not None and mgr.is_live(row.id) and live.get("state") not in (None, "starting"):
         state = live["state"]        # the loop's state is fresher than the row it writes asynchronously
+        if state in SESSION_FINAL_STATES and state != "stopped" and fault_reason is None:
+            fault_reason = live.get("cause")      # ... and so is the reason it ended
     if result and result.get("state"):
         state = result["state"]
     return SessionPublic(id=row.id, patient_id=row.patient_id, therapist_id=row.therapist_id, device=row.device,
                          mode=row.mode, controller=row.controller, state=state, config=row.config or {},
                          created_at=row.created_at, started_at=row.started_at, ended_at=row.ended_at,
-                         steps_run=row.steps_run, fault_reason=row.fault_reason, metrics=row.metrics,
+                         steps_run=row.steps_run, fault_reason=fault_reason, metrics=row.metrics,
                          live=live, result=result)
 
 

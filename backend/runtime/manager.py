@@ -112,6 +112,7 @@ class LiveSession:
     cmd_conn: Any
     up_conn: Any
     state: str = "starting"
+    cause: str | None = None             # why the loop ended, as its state message said (before the row has it)
     columns: list[str] = field(default_factory=list)
     pid: int | None = None
     last_frame: str | None = None
@@ -337,7 +338,7 @@ class SessionManager:
         live = self.live.get(session_id)
         if live is None:
             return self.finished.get(session_id)
-        return {"state": live.state, "pid": live.pid, "stats": _public_stats(live.stats),
+        return {"state": live.state, "cause": live.cause, "pid": live.pid, "stats": _public_stats(live.stats),
                 "watchers": len(live.subscribers)}
 
     # ------------------------------------------------------------------ messages from the process
@@ -380,6 +381,7 @@ class SessionManager:
                 fut.set_result((msg[2], msg[3]))
         elif kind == "state":
             live.state = msg[1]["state"]
+            live.cause = msg[1].get("cause")
             self._broadcast(live, {"type": "state", **msg[1]})
         elif kind == "stats":
             live.stats = msg[1]

@@ -54,7 +54,14 @@ def test_emulator_killed_mid_session_faults_it_with_an_event_and_keeps_its_data(
         return j if j["state"] == "faulted" else None
 
     s = wait_for(faulted, 20.0, what="the session to fault")
-    assert "no STATE" in s["fault_reason"] and "lost" in s["fault_reason"], s["fault_reason"]
+    # the reason is there as soon as the state says faulted, even before the session's row has it
+    assert s["fault_reason"] and "no STATE" in s["fault_reason"] and "lost" in s["fault_reason"], s
+    def ended():          # the session process has exited: its last samples and the row are written
+        j = c.get(f"{API}/sessions/{sid}", headers=h).json()
+        return j if (j["live"] or {}).get("final") is not None else None
+
+    s = wait_for(ended, 20.0, what="the session process to exit")
+    assert s["state"] == "faulted" and "no STATE" in s["fault_reason"], s
     evs = c.get(f"{API}/sessions/{sid}/events", headers=h).json()["items"]
     fault = [e for e in evs if e["kind"] == "safety.plant_error"]
     assert fault and "BridgeLinkError" in fault[0]["message"] and "received" in fault[0]["message"]
