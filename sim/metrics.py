@@ -464,6 +464,37 @@ def _segment_smoothness(t: np.ndarray, vel: np.ndarray, fs: float) -> dict:
     return out
 
 
+def _stretches(starts: Sequence[int], n: int) -> list[tuple[int, int]]:
+    """[(lo, hi)) row ranges of the running stretches that begin at `starts` in n kept rows."""
+    bounds = [int(b) for b in starts if 0 <= b < n] or [0]
+    return [(lo, hi) for lo, hi in zip(bounds, bounds[1:] + [n]) if hi > lo]
+
+
+def _hand_kinematics(x: np.ndarray, dt: float, fs: float, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Low-passed hand position and velocity of one running stretch (N, 3), resampled every `step` rows."""
+    if len(x) < 2:
+        return x[::step].copy(), np.zeros_like(x[::step])
+    x_f = lowpass(x, fs, SMOOTH_CUTOFF_HZ)
+    vel = lowpass(np.gradient(x_f, dt, axis=0), fs, SMOOTH_CUTOFF_HZ)
+    return x_f[::step], vel[::step]
+
+
+def _stretch_smoothness(parts: Sequence[tuple[np.ndarray, np.ndarray]], fs: float) -> dict:
+    """Session smoothness over running stretches [(t, vel)]: SPARC and LDLJ of each stretch weighted by its
+    duration, speed peaks summed. One stretch gives exactly `_segment_smoothness` of it."""
+    if len(parts) == 1:
+        return _segment_smoothness(parts[0][0], parts[0][1], fs)
+    results = [(len(t), _segment_smoothness(t, v, fs)) for t, v in parts]
+    out: dict[str, Any] = {"sparc": None, "ldlj": None, "speed_peaks": None}
+    for key in ("sparc", "ldlj"):
+        vals = [(w, r[key]) for w, r in results if r[key] is not None]
+        if vals:
+            out[key] = float(sum(w * v for w, v in vals) / sum(w for w, _ in vals))
+    peaks = [r["speed_peaks"] for _, r in results if r["speed_peaks"] is not None]
+    out["speed_peaks"] = int(sum(peaks)) if peaks else None
+    return out
+
+
 def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping[str, Any]] | None = None,
                             dt: float = 0.001, joint_names: Sequence[str] | None = None,
                             actuator_kind: str | None = None) -> dict:
@@ -473,7 +504,9 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
     `unavailable`); events: list of event dicts; dt: sample period, s; actuator_kind: the plant's
     (`"motor_torque"` lets the `actuator` column, the applied motor torque, stand in for tau_robot).
     When samples carry a `state` column (the session runtime's: 0 = running), only running rows count:
-    paused and stopping rows hold the device in its safe state, not training.
+    paused and stopping rows hold the device in its safe state, not training. Hand kinematics are taken
+    within each running stretch (a pause ends one), so movement during a pause never shows as a jump;
+    session SPARC and LDLJ are then the duration-weighted means over the stretches, speed peaks their sum.
     Returns a flat dict whose keys are in `METRICS` plus `metrics_version`, `n_samples`, `joint_names`,
     `balls` (per-ball detail), `safety_events` (kinds and times) and `unavailable` ({metric: reason}).
     """
@@ -493,11 +526,14 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
         sig["tau_robot"] = _signal(samples, "actuator")
     n_total = max((len(a) for a in sig.values() if a is not None and a.ndim >= 1), default=0)
     state = samples.get("state") if isinstance(samples, Mapping) else None
+    starts: list[int] = [0]          # where each running stretch begins in the kept rows (a pause ends one)
     if state is not None and len(state) == n_total and not np.all(np.asarray(state, dtype=float) == 0):
         keep: Any = np.asarray(state, dtype=float) == 0
         idx = np.flatnonzero(keep)
         if idx.size and idx[-1] - idx[0] + 1 == idx.size:   # one stretch (no pause): a view, not a copy
             keep = slice(int(idx[0]), int(idx[-1]) + 1)
+        elif idx.size:
+            starts = [0] + (np.flatnonzero(np.diff(idx) > 1) + 1).tolist()
         sig = {k: (a[keep] if a is not None and a.ndim >= 1 and len(a) == n_total else a)
                for k, a in sig.items()}
     m["n_samples_on_record"] = int(n_total)
@@ -570,29 +606,33 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
     if not have_x:
         missing(hand_metrics, "no finite hand position (x_ee) on record (at least 5 samples)")
     else:
-        x_f = lowpass(x, fs, SMOOTH_CUTOFF_HZ)
-        vel = np.gradient(x_f, dt, axis=0)
-        vel = lowpass(vel, fs, SMOOTH_CUTOFF_HZ)
         step = max(1, round(fs / SMOOTH_RATE_HZ))
         fs_slow = fs / step
-        t_slow, vel_slow, x_slow = t[::step], vel[::step], x_f[::step]
+        # each running stretch is filtered and differentiated on its own: across a pause the hand may have
+        # moved (a PAM arm lowers in its safe state), and joining the stretches would read that as a jump
+        stretches = _stretches(starts, n)
+        parts = [_hand_kinematics(x[lo:hi], dt, fs, step) for lo, hi in stretches]
+        t_slow = np.concatenate([t[lo:hi:step] for lo, hi in stretches])
+        x_slow = np.concatenate([p[0] for p in parts])
+        vel_slow = np.concatenate([p[1] for p in parts])
         speed_slow = np.linalg.norm(vel_slow, axis=1)
-        m["hand_path_length_m"] = path_length(x_slow)
+        m["hand_path_length_m"] = float(sum(path_length(p[0]) for p in parts))
         m["peak_speed_m_s"] = float(np.max(speed_slow))
         m["mean_speed_m_s"] = float(np.mean(speed_slow))
         if have_x0:
-            ref_len = path_length(lowpass(x0, fs, SMOOTH_CUTOFF_HZ)[::step])
+            ref_len = sum(path_length(lowpass(x0[lo:hi], fs, SMOOTH_CUTOFF_HZ)[::step]) for lo, hi in stretches)
             if ref_len > 1e-3:
                 m["path_length_ratio"] = m["hand_path_length_m"] / ref_len
             else:
                 missing(("path_length_ratio",), "X0 did not move along the reference path (< 1 mm)")
         else:
-            ratio = path_length_ratio(x_slow)
-            if ratio is None:
+            straight = float(np.linalg.norm(x_slow[-1] - x_slow[0]))
+            if straight < 1e-9:
                 missing(("path_length_ratio",), "the hand ended where it started (no straight distance)")
             else:
-                m["path_length_ratio"] = ratio
-        seg = _segment_smoothness(t_slow, vel_slow, fs_slow)
+                m["path_length_ratio"] = m["hand_path_length_m"] / straight
+        seg = _stretch_smoothness([(t_slow_part, p[1]) for t_slow_part, p in
+                                   zip([t[lo:hi:step] for lo, hi in stretches], parts)], fs_slow)
         for k, v in seg.items():
             if v is None:
                 missing((k,), "the hand did not move (peak speed below 5 mm/s)")

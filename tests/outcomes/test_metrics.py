@@ -206,3 +206,31 @@ def test_joint_rmse_only_where_a_reference_exists():
     assert m["rmse_deg"] == pytest.approx([2.0]) and m["joint_reference_coverage"] == 0.75
     m = M.compute_session_metrics({"q": q, "q_ref": np.full((n, 1), np.nan)}, [], 0.001)
     assert m["rmse_deg"] is None and "active" in m["unavailable"]["rmse_deg"]
+
+
+def test_a_pause_in_which_the_arm_lowers_is_not_read_as_a_jump_of_the_hand():
+    """Two minimum-jerk reaches with a session pause between them, during which the (PAM) arm sinks 5 cm in
+    its safe state. Only running rows count, and each running stretch is differentiated on its own: the
+    peak speed is the reach's, the path length is the two reaches', not the sag or a jump across it."""
+    _, pos, speed = min_jerk(1.0, 0.2)
+    rest = np.zeros(300)
+    reach1 = np.concatenate([rest, pos, np.full(300, 0.2)])
+    sag = np.linspace(0.0, -0.05, 1000)                  # paused: the arm lowers 5 cm in 1 s
+    reach2 = np.concatenate([0.2 + rest, 0.2 + pos, np.full(300, 0.4)])
+    n1, n2 = len(reach1), len(reach2)
+    x = np.zeros((n1 + len(sag) + n2, 3))
+    x[:n1, 0] = reach1
+    x[n1:n1 + len(sag), 0] = 0.2
+    x[n1:n1 + len(sag), 2] = sag
+    x[n1 + len(sag):, 0] = reach2
+    x[n1 + len(sag):, 2] = -0.05
+    state = np.zeros(len(x))
+    state[n1:n1 + len(sag)] = 1
+    t = np.arange(len(x)) / FS
+    m = M.compute_session_metrics({"t_s": t, "x_ee": x, "state": state}, [], 1 / FS)
+    assert m["n_samples"] == n1 + n2
+    assert m["peak_speed_m_s"] == pytest.approx(speed.max(), rel=0.03)      # 0.375 m/s, no spike at the seam
+    assert m["hand_path_length_m"] == pytest.approx(0.4, abs=0.005)
+    assert m["speed_peaks"] == 2
+    one = M.compute_session_metrics({"t_s": t[:n1], "x_ee": x[:n1]}, [], 1 / FS)
+    assert m["sparc"] == pytest.approx(one["sparc"], abs=0.02) and m["ldlj"] == pytest.approx(one["ldlj"], abs=0.05)
