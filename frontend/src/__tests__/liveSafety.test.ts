@@ -76,3 +76,24 @@ describe("review plot markers", () => {
     expect(m.map((x) => x.label)).toEqual(["params.changed", "safety.speed_limit", "state.estopped"]);
   });
 });
+
+describe("game, session and tuning events read in the UI language", () => {
+  // the messages exactly as backend/game.py and backend/runtime/loop.py write them
+  const cases: [string, RegExp, RegExp][] = [
+    ["ball 3 at 0.125 m along the path", /^Ball 3 appeared 13 cm along the path\.$/, /第 3 个球出现在路径 13 cm 处/],
+    ["ball 3 touched after 2.41 s", /^Ball 3 touched after 2\.4 s\.$/, /用时 2\.4 秒被触到/],
+    ["ball 4 missed after 20.0 s", /not reached within 20\.0 s/, /20\.0 秒内未触到/],
+    ["game complete: 7 of 8 balls", /7 of 8 balls touched/, /8 个球中触到 7 个/],
+    ["mode active -> resistance", /Mode changed: .+ → .+\./, /训练模式：主动训练 → 抗阻训练/],
+    ["changed K1, K2", /^Changed K1, K2\.$/, /已调整参数：K1, K2/],
+    ["hand force applied", /simulated patient started/, /模拟患者开始施力/],
+    ["resumed", /^Resumed\.$/, /训练已继续/],
+  ];
+  for (const [msg, en, zh] of cases) {
+    it(msg, () => {
+      expect(explainCause(msg, "en")).toMatch(en);
+      expect(explainCause(msg, "zh")).toMatch(zh);
+      expect(explainCause(msg, "zh")).not.toMatch(/[a-z]{4,}/);     // no English words left in Chinese
+    });
+  }
+});

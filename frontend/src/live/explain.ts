@@ -6,7 +6,7 @@
  *
  * Pure: imports only i18n's formatting (no DOM, no fetch).
  */
-import { formatNumber, jointLabel, lang, type Lang } from "../i18n";
+import { formatNumber, hasKey, jointLabel, lang, t, type Lang } from "../i18n";
 
 const RAD2DEG = 180 / Math.PI;
 
@@ -66,8 +66,27 @@ const RULES: Rule[] = [
   [/^paused by request$/, (_m, l) => (l === "zh" ? `已按请求暂停（“暂停”按钮）。${SAFE.zh}` : `Paused on request (the Pause button). ${SAFE.en}`)],
   [/^stopped by request$/, (_m, l) => (l === "zh" ? "已按请求结束（“结束”按钮）。" : "Stopped on request (the Stop button).")],
   [/^planned duration ([\d.]+) s reached$/, (m, l) => (l === "zh" ? `已达到计划时长 ${m[1]} 秒。` : `The planned duration of ${m[1]} s was reached.`)],
+  [/^session created$/, (_m, l) => (l === "zh" ? "训练已创建。" : "Session created.")],
+  [/^session started$/, (_m, l) => (l === "zh" ? "训练已开始。" : "Session started.")],
+  [/^resumed$/, (_m, l) => (l === "zh" ? "训练已继续。" : "Resumed.")],
+  // the game (backend/game.py)
+  [/^ball (\d+) at (-?[\d.]+) m along the path$/, (m, l) => (l === "zh" ? `第 ${m[1]} 个球出现在路径 ${formatNumber(Number(m[2]) * 100, 0)} cm 处。` : `Ball ${m[1]} appeared ${formatNumber(Number(m[2]) * 100, 0)} cm along the path.`)],
+  [/^ball (\d+) touched after ([\d.]+) s$/, (m, l) => (l === "zh" ? `第 ${m[1]} 个球用时 ${n1(m[2])} 秒被触到。` : `Ball ${m[1]} touched after ${n1(m[2])} s.`)],
+  [/^ball (\d+) missed after ([\d.]+) s$/, (m, l) => (l === "zh" ? `第 ${m[1]} 个球 ${n1(m[2])} 秒内未触到，换下一个。` : `Ball ${m[1]} missed (not reached within ${n1(m[2])} s).`)],
+  [/^game complete: (\d+) of (\d+) balls$/, (m, l) => (l === "zh" ? `游戏结束：${m[2]} 个球中触到 ${m[1]} 个。` : `Game complete: ${m[1]} of ${m[2]} balls touched.`)],
+  // tuning and the virtual patient (backend/runtime/loop.py)
+  [/^mode (\w+) -> (\w+)$/, (m, l) => (l === "zh" ? `训练模式：${modeWord(m[1], l)} → ${modeWord(m[2], l)}。` : `Mode changed: ${modeWord(m[1], l)} → ${modeWord(m[2], l)}.`)],
+  [/^changed (.+)$/, (m, l) => (l === "zh" ? `已调整参数：${m[1]}。` : `Changed ${m[1]}.`)],
+  [/^hand force applied$/, (_m, l) => (l === "zh" ? "模拟患者开始施力。" : "The simulated patient started pushing.")],
+  [/^hand force released$/, (_m, l) => (l === "zh" ? "模拟患者停止施力。" : "The simulated patient stopped pushing.")],
+  [/^hand force expired \(no update\)$/, (_m, l) => (l === "zh" ? "模拟患者的施力已超时（未再更新）。" : "The simulated patient's push timed out (no update).")],
   [/^(session process terminated|server connection lost|server shutting down)$/, (m, l) => (l === "zh" ? `服务器端中断了训练（${m[1]}），机器人已停止。` : `The server ended the session (${m[1]}); the robot stopped.`)],
 ];
+
+function modeWord(mode: string, l: Lang): string {
+  const key = `mode_${mode}`;
+  return hasKey(key) ? t(key, undefined, l) : mode;
+}
 
 function cap(s: string): string {
   return s ? s.charAt(0).toUpperCase() + s.slice(1) : s;

@@ -369,7 +369,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
               <ol class="live-events" data-testid="live-events">
                 {events.slice(0, 10).map((e) => (
                   <li class={e.kind.startsWith("safety") ? "ev-safety" : ""}>
-                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind" title={e.kind}>{eventKindLabel(e.kind)}</span> {e.kind.startsWith("safety.") || e.kind.startsWith("state.") ? explainCause(e.message, l, me) : e.message}
+                    <span class="mono small">{e.t_s !== null ? `${formatNumber(e.t_s, 1)} s` : ""}</span> <span class="ev-kind" title={e.kind}>{eventKindLabel(e.kind)}</span> {explainCause(e.message, l, me)}
                   </li>
                 ))}
               </ol>

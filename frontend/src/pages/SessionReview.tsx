@@ -249,7 +249,7 @@ export function SessionReview({ params }: { params: Record<string, string> }) {
                   <td class="ev-kind" title={String(e.kind)}>
                     {eventKindLabel(String(e.kind))}
                   </td>
-                  <td>{String(e.kind).startsWith("safety.") || String(e.kind).startsWith("state.") ? explainCause(String(e.message ?? ""), l, me) : String(e.message ?? "")}</td>
+                  <td>{explainCause(String(e.message ?? ""), l, me)}</td>
                 </tr>
               ))}
             </tbody>
