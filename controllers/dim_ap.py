@@ -156,6 +156,7 @@ class DimApState:
     _r: np.ndarray | None = None
     _r_of: object = None
     _vec: np.ndarray | None = None
+    _tel: dict | None = None
 
 
 def init_state(params: DimApParams, dof: int | None = None, q_ref0: np.ndarray | None = None,
@@ -243,5 +244,8 @@ def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarra
     qq = q if isinstance(q, np.ndarray) and q.dtype == np.float64 else np.asarray(q, float)
     _kernel(state._r, state.w, state.ur, state._vec, params.gamma, params.eps, state.started, qr, qq)
     state.started = True
-    tel = {"error": state.e, "u_model": state.u_model, "u": state.u, "w": state.w, "ur": state.ur}
+    tel = state._tel
+    if tel is None or tel["w"] is not state.w or tel["ur"] is not state.ur:   # one dict naming the buffers
+        tel = state._tel = {"error": state.e, "u_model": state.u_model, "u": state.u, "w": state.w,
+                            "ur": state.ur}
     return state, state.u, tel

@@ -257,6 +257,16 @@ class Mode:
             self._ptel = None
             self._qref_buf = np.zeros(n)
             self._qdref_buf = np.zeros(n)
+            if self.controller == "pid":
+                from controllers import pid as law
+            else:
+                from controllers import dim_ap as law
+            self._law = law
+            self._ptel_src = None
+            self._ref_p = None
+            self._ref_into = None
+            self._dt_cached_p = -1.0
+            self._dec_p = 0.0
             return
         self._fp, self._ap, self._sp, extra = law
         # one block of per-joint rows and one of 3-vectors, shared by the three laws' states so that the whole
@@ -328,43 +338,34 @@ class Mode:
             return self._step_active(obs, ref, dt)
         u, tel = self._step_passive(obs, ref, dt)
         # bumpless hand-over: hold the previous command while the new law settles (its derivative filter),
-        # then an offset that decays with bumpless_s
-        hold = self._pending_u is not None
+        # then an offset that decays with bumpless_s (one compiled call, see _passive_out)
+        pending = self._pending_u
+        hold = pending is not None
         if hold:
-            np.subtract(self._pending_u, u, out=self._offset)
-            self._offset_on = True
             self._pending_steps -= 1
             if self._pending_steps <= 0:
                 self._pending_u = None
-        tb = self._params["bumpless_s"]
-        if tb > 0 and self._offset_on:
-            if not hold:
-                self._offset *= math.exp(-dt / tb)
-            if np.abs(self._offset).max() < 1e-9:
-                self._offset[:] = 0.0
-                self._offset_on = False
-            np.add(u, self._offset, out=self._command)
-            np.clip(self._command, self.u_min, self.u_max, out=self._command)
         else:
-            if self._offset_on:
-                self._offset[:] = 0.0
-                self._offset_on = False
-            np.clip(u, self.u_min, self.u_max, out=self._command)
-        tel["command"] = self._command
-        tel["bumpless_offset"] = self._offset
+            pending = self._offset           # not read
+        tb = self._params["bumpless_s"]
+        if dt != self._dt_cached_p:
+            self._dec_p = math.exp(-dt / tb) if tb > 0 else 0.0
+            self._dt_cached_p = dt
+        self._offset_on = _passive_out(u, self._offset, pending, hold, tb > 0, self._offset_on, self._dec_p,
+                                       self.u_min, self.u_max, self._command)
         return self._command.copy(), tel
 
     def _step_passive(self, obs, ref, dt):
         qr = self._qref_buf
-        if hasattr(ref, "ref_into"):
-            ref.ref_into(obs.t_s, qr, self._qdref_buf)
+        if ref is not self._ref_p:
+            self._ref_p = ref
+            self._ref_into = getattr(ref, "ref_into", None)
+        if self._ref_into is not None:
+            self._ref_into(obs.t_s, qr, self._qdref_buf)
         else:
             qr[:] = ref.q_ref(obs.t_s)
         q = obs.q if obs.q.dtype == np.float64 else np.asarray(obs.q, float)
-        if self.controller == "pid":
-            from controllers import pid as law
-        else:
-            from controllers import dim_ap as law
+        law = self._law
         if self._pst is None:
             if self.controller == "pid":
                 self._pst = law.init_state(self._pp, self.dof, u0=getattr(self, "_u0_for_init", None))
@@ -373,11 +374,15 @@ class Mode:
             self._ptel = None
         self._pst, u, tel = law.step(self._pp, self._pst, qr, q, dt)
         ptel = self._ptel
-        if ptel is None or any(ptel.get(f"{self.controller}_{k}") is not v for k, v in tel.items()):
-            # the laws return their state's buffers: name them once, refresh only if they change
+        if ptel is None or tel is not self._ptel_src:
+            # the laws return their state's buffers (and the same telemetry dict while the state lives): name
+            # them once, refresh only if they change
             ptel = {f"{self.controller}_{k}": v for k, v in tel.items()}
             ptel["q_ref"] = qr
+            ptel["command"] = self._command
+            ptel["bumpless_offset"] = self._offset
             self._ptel = ptel
+            self._ptel_src = tel
         return u, ptel
 
     def _step_active(self, obs, ref, dt):
@@ -520,6 +525,50 @@ def _active_kernel(P, W, G, spar, V, M, cnt, nrm, q, tau_h, qdot, J, dt):  # pra
         elif c < W[_ULO, i]:
             c = W[_ULO, i]
         W[_CMD, i] = c
+
+
+@jit
+def _passive_out(u, offset, pending, hold, tb_pos, offset_on, dec, umin, umax, cmd):  # pragma: no cover - compiled
+    """Passive command with the bumpless offset: while `hold`, offset = pending - u (the previous command is
+    held); otherwise the offset decays by `dec` per step and is dropped below 1e-9. Without a time constant
+    (tb_pos False) no offset. cmd = clip(u + offset, umin, umax). Returns whether an offset remains."""
+    n = u.shape[0]
+    if hold:
+        for i in range(n):
+            offset[i] = pending[i] - u[i]
+        offset_on = True
+    if tb_pos and offset_on:
+        big = False
+        for i in range(n):
+            if not hold:
+                offset[i] *= dec
+            a = abs(offset[i])
+            if not (a < 1e-9):          # NaN counts as large, as np.abs(...).max() < 1e-9 is False
+                big = True
+        if not big:
+            for i in range(n):
+                offset[i] = 0.0
+            offset_on = False
+        for i in range(n):
+            v = u[i] + offset[i]
+            if v > umax[i]:
+                v = umax[i]
+            elif v < umin[i]:
+                v = umin[i]
+            cmd[i] = v
+    else:
+        if offset_on:
+            for i in range(n):
+                offset[i] = 0.0
+            offset_on = False
+        for i in range(n):
+            v = u[i]
+            if v > umax[i]:
+                v = umax[i]
+            elif v < umin[i]:
+                v = umin[i]
+            cmd[i] = v
+    return offset_on
 
 
 def make_mode(mode: str, controller: str | None, device_desc: Any, params: dict | None = None, *,

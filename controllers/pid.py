@@ -111,6 +111,7 @@ class PidState:
     _par: np.ndarray | None = None
     _par_of: object = None
     _buf: np.ndarray | None = None
+    _tel: dict | None = None
 
 
 def _par_table(params: PidParams, dof: int) -> np.ndarray:
@@ -217,8 +218,11 @@ def step(params: PidParams, state: PidState, q_ref: np.ndarray, q: np.ndarray, d
                                np.zeros_like(state.integral), np.zeros_like(state.integral),
                                np.zeros_like(state.integral)])
         (state.integral, state.y_prev, state.d_filt, state.u, state.u_unsat, state.p, state.e) = state._buf
+        state._tel = None
     _kernel(state._par, _UNITS[params.error_unit], params.d_filter_s, dt, state.started, qr, qq, state._buf)
     state.started = True
-    tel = {"error": state.e, "p": state.p, "i": state.integral, "d": state.d_filt, "u_unsat": state.u_unsat,
-           "u": state.u}
+    tel = state._tel
+    if tel is None:         # the buffers live as long as the state: one dict naming them
+        tel = state._tel = {"error": state.e, "p": state.p, "i": state.integral, "d": state.d_filt,
+                            "u_unsat": state.u_unsat, "u": state.u}
     return state, state.u, tel

@@ -38,6 +38,8 @@ import numpy as np
 from sim.pam import njit
 from sim.plant import Observation, PlantDescription, PlantError
 
+_obs = Observation.make
+
 __all__ = ["MujocoPlant"]
 
 _NOISE_BLOCK = 4096
@@ -223,9 +225,8 @@ class MujocoPlant:
         return self.read()
 
     def read(self) -> Observation:
-        return Observation(t_s=float(self.data.time), q=self._qpos.copy(), qdot=self._qvel.copy(),
-                           actuator=self._act.state(), tau_h=self._tau_h.copy(), x_ee=self._site.copy(),
-                           status=0 if self._broken is None else 1)
+        return _obs(float(self.data.time), self._qpos.copy(), self._qvel.copy(), self._act.state(),
+                    self._tau_h.copy(), self._site.copy(), 0 if self._broken is None else 1)
 
     def write(self, command: np.ndarray) -> np.ndarray:
         """Saturate `command` ((dof,) V or N m) to [u_min, u_max]; non-finite entries become the safe value."""

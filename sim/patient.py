@@ -186,6 +186,8 @@ class VirtualPatient:
         self._along = self._cartesian and p.intent == "along" and hasattr(ref, "P")
         self._P = np.ascontiguousarray(ref.P, float) if self._along else np.zeros((2, 3))
         self._S = np.ascontiguousarray(ref.S, float) if self._along else np.zeros(2)
+        self._ref_into = getattr(ref, "ref_into", None)
+        self._qd_scratch = np.zeros(n)
         if ref is None or p.strength <= 0 or p.force_n <= 0:
             self._mode = 0
         elif self._along:
@@ -258,7 +260,10 @@ class VirtualPatient:
             d = np.asarray(self.reference.x_ref(t), float) - x_ee
             self._g[2] = d / max(float(np.linalg.norm(d)), 0.02)
         elif mode == 3:      # joint-space reference
-            v[6] = self.reference.q_ref(t)
+            if self._ref_into is not None:
+                self._ref_into(t, v[6], self._qd_scratch)     # no allocation
+            else:
+                v[6] = self.reference.q_ref(t)
         _patient_kernel(self._pp, v, self._g, sc, self._P, self._S, q, qdot, x_ee, jac, self._noise, tau, t)
         if self._f_ext_on:
             tau += jac.T @ self._f_ext

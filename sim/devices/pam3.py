@@ -129,10 +129,53 @@ def seed_fk_eq8(q: np.ndarray, L0: float, L1: float, L2: float, L3: float) -> np
     return np.array([x, y, z])
 
 
+try:  # compiled when numba is there (the active modes evaluate the kinematics every control step)
+    from numba import njit as _njit
+
+    def _jit(f):
+        return _njit(cache=True, nogil=True)(f)
+except ImportError:  # pragma: no cover
+    def _jit(f):
+        return f
+
+
+@_jit
+def _fk_jac_kernel(c, q, x_out, J_out, want_jac):  # pragma: no cover - compiled
+    """c = (L0, L1, L2, L3, base x, y, z); writes the hand (3,) m and, if want_jac, its Jacobian (3, 3)."""
+    L0 = c[0]
+    L1 = c[1]
+    L2 = c[2]
+    L3 = c[3]
+    s1 = math.sin(q[0])
+    c1 = math.cos(q[0])
+    s2 = math.sin(q[1])
+    c2 = math.cos(q[1])
+    s23 = math.sin(q[1] + q[2])
+    c23 = math.cos(q[1] + q[2])
+    reach = L2 * c2 + L3 * c23
+    x_out[0] = c[4] + L1 + L2 * s2 + L3 * s23
+    x_out[1] = c[5] + L0 * c1 + s1 * reach
+    x_out[2] = c[6] + L0 * s1 - c1 * reach
+    if want_jac:
+        dreach2 = -L2 * s2 - L3 * s23
+        dreach3 = -L3 * s23
+        J_out[0, 0] = 0.0
+        J_out[0, 1] = reach
+        J_out[0, 2] = L3 * c23
+        J_out[1, 0] = -L0 * s1 + c1 * reach
+        J_out[1, 1] = s1 * dreach2
+        J_out[1, 2] = s1 * dreach3
+        J_out[2, 0] = L0 * c1 + s1 * reach
+        J_out[2, 1] = -c1 * dreach2
+        J_out[2, 2] = -c1 * dreach3
+
+
 class Pam3Kinematics:
     """Hand position of pam3 in the world frame (seed 000 eq. 8 rotated to z up) and its Jacobian.
 
-    `fk(q: (3,) rad) -> (3,) m`, `jacobian(q) -> (3, 3) m/rad`. Pure numpy/math.
+    `fk(q: (3,) rad) -> (3,) m`, `jacobian(q) -> (3, 3) m/rad` return fresh arrays; `fk_jac_into(q, x, J)`
+    writes both into caller-owned arrays and allocates nothing (the 1 kHz path of the active modes; one
+    compiled call when numba is there). Pure numpy/math.
     """
 
     dof = 3
@@ -140,30 +183,35 @@ class Pam3Kinematics:
     def __init__(self, sizing: Sizing | None = None, dims: Pam3Dimensions | None = None):
         self.dims = dims if dims is not None else dimensions(sizing or Sizing())
         self.base = BASE_POS_M.copy()
+        d = self.dims
+        self._c = np.array([d.L0, d.L1, d.L2, d.L3, *self.base], dtype=float)
+        self._J = np.zeros((3, 3))
+        self.fk_jac_into(np.zeros(3), np.zeros(3), self._J)   # compile (or load the cache) now, not in the loop
+
+    def fk_jac_into(self, q: np.ndarray, x_out: np.ndarray, J_out: np.ndarray) -> None:
+        """Write the hand (3,) m and the Jacobian (3, 3) m/rad; q a float64 (3,) array. Allocates nothing."""
+        _fk_jac_kernel(self._c, q, x_out, J_out, True)
+
+    def fk_into(self, q: np.ndarray, x_out: np.ndarray) -> None:
+        _fk_jac_kernel(self._c, q, x_out, self._J, False)
+
+    @staticmethod
+    def _as_q(q) -> np.ndarray:
+        qa = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1))
+        if qa.shape != (3,):
+            raise ValueError(f"q must have shape (3,), got {qa.shape}")
+        return qa
 
     def fk(self, q: np.ndarray) -> np.ndarray:
-        d = self.dims
-        s1, c1 = math.sin(q[0]), math.cos(q[0])
-        s2, c2 = math.sin(q[1]), math.cos(q[1])
-        s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
-        reach = d.L2 * c2 + d.L3 * c23
-        return np.array([self.base[0] + d.L1 + d.L2 * s2 + d.L3 * s23,
-                         self.base[1] + d.L0 * c1 + s1 * reach,
-                         self.base[2] + d.L0 * s1 - c1 * reach])
+        x = np.empty(3)
+        self.fk_into(self._as_q(q), x)
+        return x
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        d = self.dims
-        s1, c1 = math.sin(q[0]), math.cos(q[0])
-        s2, c2 = math.sin(q[1]), math.cos(q[1])
-        s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
-        reach = d.L2 * c2 + d.L3 * c23
-        dreach2 = -d.L2 * s2 - d.L3 * s23
-        dreach3 = -d.L3 * s23
-        return np.array([
-            [0.0, d.L2 * c2 + d.L3 * c23, d.L3 * c23],
-            [-d.L0 * s1 + c1 * reach, s1 * dreach2, s1 * dreach3],
-            [d.L0 * c1 + s1 * reach, -c1 * dreach2, -c1 * dreach3],
-        ])
+        x = np.empty(3)
+        J = np.empty((3, 3))
+        self.fk_jac_into(self._as_q(q), x, J)
+        return J
 
 
 def pam_actuation(dt: float = 0.001, *, force_scale: float = 1.0, hysteresis_scale: float = 1.0,
