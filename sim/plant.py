@@ -59,7 +59,7 @@ class Observation:
 
     @classmethod
     def make(cls, t_s: float, q: np.ndarray, qdot: np.ndarray, actuator: np.ndarray, tau_h: np.ndarray,
-             x_ee: np.ndarray, status: int = 0) -> "Observation":
+             x_ee: np.ndarray, status: int = 0) -> Observation:
         """The same object as the constructor gives, built without the frozen dataclass's per-field
         `object.__setattr__` (about 0.8 us less per reading on the 1 kHz path). No checks: the caller passes
         arrays it owns, of the right shapes."""
