@@ -5,18 +5,28 @@ behind the protocol); this process runs the server side, a `BridgePlant` in the 
 (read -> a proportional law toward a slow sine -> write -> step) for `DURATION_S` seconds. Measured:
 - control period: time between consecutive returns of `step()` (the device clocks the loop), its
   error |period - 1 ms| at p50/p99/max;
-- command-to-state round trip: COMMAND sent -> arrival of the first STATE whose `last_command_seq`
-  covers it (`BridgePlant.rtt_s`), p50/p99/max. The device applies a COMMAND at its next period, so
-  this is one period minus the server's reaction time plus the link latency;
-- its two parts on this host (device and server share CLOCK_MONOTONIC, so the STATE header's
-  timestamp can be compared): the STATE's one-way latency (device send -> `step()` returns) and the
-  server's reaction (`step()` returns -> COMMAND sent); round trip + latency + reaction = one period;
+- command-to-state round trip (`BridgePlant.rtt_s`, docs/bridge-protocol.md section 6): COMMAND n sent ->
+  arrival of the first STATE that acknowledges seq n (`last_command_seq`), less the time the device held that
+  acknowledgement between applying the command and sampling the STATE (the STATE's `command_age_us`). The
+  device applies a COMMAND the moment it receives it but can only report it in the STATE it samples next, on
+  its own 1 ms clock; taking that hold out (the NTP way: (t4 - t1) - (t3 - t2), each difference on one clock)
+  leaves what the round trip is: the COMMAND's transit, the device's receive path and the STATE's way back;
+- the time to the acknowledging STATE itself (`ack_s`: the same, hold included): about one period minus the
+  server's reaction, by construction, whatever the link; reported, not a target;
+- the loop latency (`loop_s`): the STATE a command answers sent -> that command applied, on the device's
+  clock (STATE header timestamps less the hold): under one period means the command computed from STATE k
+  acts before STATE k+1 is sampled, i.e. the loop closes within one period; `acks_late` counts commands
+  that were not acknowledged by the next STATE (they missed their period, or that STATE was lost);
+- the STATE's one-way latency on this host (device and server share CLOCK_MONOTONIC, so the STATE header's
+  timestamp can be compared: device send -> `step()` returns) and the server's reaction (`step()` returns ->
+  COMMAND sent);
 - the link counters (late, lost, skipped STATEs, drops) and the emulator's overruns;
 - peak RSS of both processes.
 Both loops run as deployed: the emulator as a device's firmware loop (`--rt-priority 20`, SCHED_FIFO)
 and the server loop as a session process (SCHED_FIFO 10, as `backend.runtime` asks for; this thread
 only, restored afterwards); without CAP_SYS_NICE both run at normal priority, as the table says.
-Targets (issue 6): p99 round trip < 1 ms, p99 period error < 0.5 ms. On a shared 2-core machine the
+Targets (issue 6): p99 round trip < 1 ms, p99 period error < 0.5 ms; and p99 loop latency < one period.
+On a shared 2-core machine the
 figures carry the other processes' load: the table prints the load average beside them.
 Results: benchmarks/results/bridge_loop.{json,md}.
 """
@@ -137,6 +147,8 @@ def run() -> dict:
         wall = time.perf_counter() - t0
         counters = plant.counters()
         rtt = np.fromiter(plant.rtt_s, float)
+        ack = np.fromiter(plant.ack_s, float)
+        loop_lat = np.fromiter(plant.loop_s, float)
         emu_rss = _vm_hwm_mb(proc.pid)
         plant.close()
     finally:
@@ -154,6 +166,8 @@ def run() -> dict:
     p_err = _pct(err, [50, 99])
     p_per = _pct(periods, [50, 99])
     p_rtt = _pct(rtt, [50, 99])
+    p_ack = _pct(ack, [50, 99])
+    p_loop = _pct(loop_lat, [50, 99])
     p_lat = _pct(latency[1:k], [50, 99])
     p_rea = _pct(reaction[1:k], [50, 99])
     load = os.getloadavg()
@@ -165,6 +179,11 @@ def run() -> dict:
         "period_error_p50_ms": p_err[0] * 1e3, "period_error_p99_ms": p_err[1] * 1e3,
         "rtt_p50_ms": p_rtt[0] * 1e3, "rtt_p99_ms": p_rtt[1] * 1e3,
         "rtt_max_ms": float(rtt.max() * 1e3) if len(rtt) else float("nan"), "rtt_samples": len(rtt),
+        "ack_p50_ms": p_ack[0] * 1e3, "ack_p99_ms": p_ack[1] * 1e3,
+        "ack_max_ms": float(ack.max() * 1e3) if len(ack) else float("nan"),
+        "loop_latency_p50_ms": p_loop[0] * 1e3, "loop_latency_p99_ms": p_loop[1] * 1e3,
+        "loop_latency_max_ms": float(loop_lat.max() * 1e3) if len(loop_lat) else float("nan"),
+        "loop_latency_samples": len(loop_lat), "acks_late": counters["acks_late"],
         "state_latency_p50_ms": p_lat[0] * 1e3, "state_latency_p99_ms": p_lat[1] * 1e3,
         "reaction_p50_ms": p_rea[0] * 1e3, "reaction_p99_ms": p_rea[1] * 1e3,
         "states_late": counters["states_late"], "states_lost": counters["states_lost"],
@@ -179,7 +198,9 @@ def run() -> dict:
                         "no STATE lost on loopback": counters["states_lost"] == 0,
                         "nothing dropped by the decoder": counters["dropped"] == 0}
     result["goals"] = {"p99 command-to-state round trip < 1 ms": p_rtt[1] < RTT_TARGET_S,
-                       "p99 control period error < 0.5 ms": p_err[1] < PERIOD_ERR_TARGET_S}
+                       "p99 control period error < 0.5 ms": p_err[1] < PERIOD_ERR_TARGET_S,
+                       "p99 loop latency (STATE sent -> its command applied) < 1 period":
+                           p_loop[1] < desc.control_period_s}
     result["all_checks_pass"] = all(result["checks"].values())
     result["bench_wall_s"] = time.perf_counter() - t_bench
     table = _table(result)
@@ -197,8 +218,15 @@ def _table(r: dict) -> str:
          f"{f(r['period_p50_ms'])} / {f(r['period_p99_ms'])} / {f(r['period_max_ms'])}", "1.000"),
         ("period error p50 / p99 (ms)", f"{f(r['period_error_p50_ms'])} / {f(r['period_error_p99_ms'])}",
          "p99 < 0.5"),
-        ("command-to-state round trip p50 / p99 / max (ms)",
+        ("command-to-state round trip p50 / p99 / max (ms): COMMAND sent -> acknowledging STATE received, "
+         "less the device's hold until its sampling instant",
          f"{f(r['rtt_p50_ms'])} / {f(r['rtt_p99_ms'])} / {f(r['rtt_max_ms'])}", "p99 < 1"),
+        ("loop latency p50 / p99 / max (ms): STATE sent -> the command computed from it applied "
+         "(device clock)", f"{f(r['loop_latency_p50_ms'])} / {f(r['loop_latency_p99_ms'])} / "
+         f"{f(r['loop_latency_max_ms'])}", "p99 < 1 (one period)"),
+        ("commands not acknowledged by the next STATE", f"{r['acks_late']} of {r['loop_latency_samples']}", ""),
+        ("time to the acknowledging STATE p50 / p99 / max (ms), hold included (about a period by construction)",
+         f"{f(r['ack_p50_ms'])} / {f(r['ack_p99_ms'])} / {f(r['ack_max_ms'])}", ""),
         ("STATE one-way latency p50 / p99 (ms)",
          f"{f(r['state_latency_p50_ms'])} / {f(r['state_latency_p99_ms'])}", ""),
         ("server reaction STATE -> COMMAND p50 / p99 (ms)",

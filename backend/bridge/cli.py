@@ -33,6 +33,9 @@ def register(subparsers) -> None:
                    help="run the device loop in the real-time class SCHED_FIFO at priority N (1-99; needs "
                         "CAP_SYS_NICE), as a device's firmware loop would")
     p.add_argument("--nice", type=int, default=None, help="niceness if the real-time class is not granted")
+    p.add_argument("--no-reset", action="store_true",
+                   help="behave as hardware: RESET unsupported (FAULT UNSUPPORTED), not flagged simulated; the "
+                        "server then starts a session where the arm is")
     p.add_argument("--plant-factory", default=None, metavar="MODULE:CALLABLE",
                    help="emulate a custom plant: a callable returning a sim.plant.Plant (instead of --device)")
     p.set_defaults(func=run)
@@ -63,8 +66,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"exo device-emulator: {exc}", file=sys.stderr)
         return 2
     try:
+        from backend.bridge import protocol as P
+        caps = 0 if args.no_reset else P.Capability.RESET | P.Capability.SIMULATED
         emu = Emulator(plant, listen, emit=json_line_emitter(), watchdog_s=args.watchdog_ms / 1000.0,
-                       spin_s=args.spin_us * 1e-6)
+                       spin_s=args.spin_us * 1e-6, capabilities=caps)
     except OSError as exc:
         print(f"exo device-emulator: cannot listen on {args.listen}: {exc}", file=sys.stderr)
         return 2

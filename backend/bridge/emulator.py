@@ -194,6 +194,7 @@ class DeviceCore:
         self.applied = self.u_cmd.copy()
         self.last_command_seq = 0
         self.last_command_tick = 0
+        self.last_command_t: float | None = None   # when last_command_seq was applied (the emulator's clock)
         self.physics_failed = False
         self.safe.enter(self.obs, self.applied)
         self._rest_ticks = self._rest_needed = round(REST_HOLD_S / self.dt)   # a fresh reset is at rest
@@ -250,10 +251,13 @@ class DeviceCore:
 
     # ---- inputs ------------------------------------------------------------------------------
 
-    def on_command(self, cmd: P.Command, seq: int) -> bool:
-        """Apply a COMMAND (already validated and sequence-filtered). True if it was applied."""
+    def on_command(self, cmd: P.Command, seq: int, t: float | None = None) -> bool:
+        """Apply a COMMAND (already validated and sequence-filtered) at once: the actuators take it now
+        (the next physics step runs on it) and the next STATE reports it. `t`: when it was received on
+        the emulator's clock (for the STATE's command_age_us). True if it was applied."""
         if cmd.action == P.Action.DISARM:
             self.last_command_seq = seq
+            self.last_command_t = t
             if self.armed:
                 self._enter_safe("disarm")
                 self._event("disarmed", cause="command")
@@ -279,6 +283,7 @@ class DeviceCore:
             return False
         self.u_cmd = np.clip(np.asarray(cmd.u, float), self.u_min, self.u_max)
         self.last_command_seq = seq
+        self.last_command_t = t
         self.last_command_tick = self.tick_count
         self.counters["commands"] += 1
         return True
@@ -295,7 +300,7 @@ class DeviceCore:
             self._enter_safe("new_controller")
             self._event("disarmed", cause="new_controller", peer=peer)
 
-    def on_reset(self, msg: P.Reset, seq: int) -> bool:
+    def on_reset(self, msg: P.Reset, seq: int, t: float | None = None) -> bool:
         if not self.capabilities & P.Capability.RESET:
             self._fault(P.FaultCode.UNSUPPORTED, "RESET: not a simulated device")
             return False
@@ -325,13 +330,15 @@ class DeviceCore:
             return False
         self._latch = 0
         self.last_command_seq = seq
+        self.last_command_t = t
         self.counters["resets"] += 1
         self._event("reset", q0=None if msg.q0 is None else [round(x, 6) for x in msg.q0], seed=self.seed)
         return True
 
     # ---- one control period ------------------------------------------------------------------
 
-    def tick(self) -> P.State:
+    def tick(self, t: float | None = None) -> P.State:
+        """One control period; `t` is its sampling instant on the emulator's clock (None: no clock)."""
         if self.armed and self.tick_count - self.last_command_tick >= self.watchdog_ticks:
             self.counters["watchdog_trips"] += 1
             since_ms = (self.tick_count - self.last_command_tick) * self.dt * 1000.0
@@ -356,7 +363,7 @@ class DeviceCore:
         self.counters["ticks"] += 1
         if not self.armed and not self._at_rest:
             self._track_rest()
-        return self.state()
+        return self.state(t)
 
     def _track_rest(self) -> None:
         speed = np.abs(self.obs.qdot)
@@ -377,12 +384,16 @@ class DeviceCore:
         """(dof,) rad/s, the largest |qdot| since the safe state was last entered."""
         return self._max_safe_speed.copy()
 
-    def state(self) -> P.State:
+    def state(self, t: float | None = None) -> P.State:
+        """The STATE sampled at `t` (the emulator's clock; None, as in lockstep: command_age_us 0)."""
         o = self.obs
+        age = 0
+        if t is not None and self.last_command_t is not None:
+            age = min(max(int(round((t - self.last_command_t) * 1e6)), 0), 0xFFFF)
         return P.State(self.tick_count & P.U32, self.status, self.last_command_seq, float(o.t_s),
                        tuple(np.asarray(o.q, float).tolist()), tuple(np.asarray(o.qdot, float).tolist()),
                        tuple(np.asarray(o.actuator, float).tolist()), tuple(np.asarray(o.tau_h, float).tolist()),
-                       tuple(np.asarray(o.x_ee, float).tolist()))
+                       tuple(np.asarray(o.x_ee, float).tolist()), age)
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -454,7 +465,8 @@ class Emulator:
 
     # ---- receiving ---------------------------------------------------------------------------
 
-    def _drain(self, now: float) -> None:
+    def _drain(self, now: float | None = None) -> None:
+        clock = time.perf_counter
         while True:
             try:
                 data, addr = self.sock.recvfrom(65536)
@@ -462,7 +474,7 @@ class Emulator:
                 return
             except OSError:
                 continue
-            self._handle(data, addr, now)
+            self._handle(data, addr, clock())       # each datagram is applied the moment it is read
 
     def _handle(self, data: bytes, addr, now: float) -> None:
         packet = self.link.decode(data)
@@ -486,7 +498,7 @@ class Emulator:
         self._last_peer_rx = now
         answer = self.lockstep
         if isinstance(msg, P.Command):
-            self.core.on_command(msg, packet.seq)
+            self.core.on_command(msg, packet.seq, None if self.lockstep else now)
             if self.lockstep and msg.action != P.Action.DISARM:
                 self.core.tick()
         elif isinstance(msg, P.Hello):
@@ -498,7 +510,7 @@ class Emulator:
         elif isinstance(msg, P.Estop):
             self.core.on_estop(msg, "server")
         elif isinstance(msg, P.Reset):
-            self.core.on_reset(msg, packet.seq)
+            self.core.on_reset(msg, packet.seq, None if self.lockstep else now)
         else:
             answer = False
             self.counters["drop_unexpected"] += 1
@@ -531,7 +543,7 @@ class Emulator:
         if self.lockstep:
             while not self._stop and (end is None or clock() < end):
                 if select.select([sock], [], [], 0.05)[0]:
-                    self._drain(clock())
+                    self._drain()
         while not self._stop and not self.lockstep:
             now = clock()
             if end is not None and now >= end:
@@ -541,12 +553,12 @@ class Emulator:
                 if wait > self.spin_s:
                     readable, _, _ = select.select([sock], [], [], wait - self.spin_s)
                     if readable:
-                        self._drain(clock())
+                        self._drain()
                     continue
                 while clock() < next_tick:     # spin the last part
                     pass
-            self._drain(clock())
-            state = self.core.tick()
+            self._drain()
+            state = self.core.tick(clock())        # the sampling instant of this period's STATE
             self._flush_faults()
             if self.peer is not None:
                 if clock() - self._last_peer_rx > self.peer_timeout_s:

@@ -102,12 +102,23 @@ class BridgePlant:
         self._closed = False
         self._failure: BridgeLinkError | None = None
         self._pending_fault: str | None = None
+        # per acknowledged COMMAND (section 6 of docs/bridge-protocol.md): the round trip (sent -> its
+        # acknowledging STATE received, less the time the device held the acknowledgement for its next
+        # sampling instant), the raw time to the acknowledging STATE, and the loop latency (the STATE the
+        # command answered sampled -> the command applied, on the device's clock)
         self.rtt_s: deque[float] = deque(maxlen=rtt_samples)
-        self._sent: deque[tuple[int, float]] = deque(maxlen=256)
+        self.ack_s: deque[float] = deque(maxlen=rtt_samples)
+        self.loop_s: deque[float] = deque(maxlen=rtt_samples)
+        # (seq, sent at, header t_us of the STATE it answers or None for a resend, tick of that STATE)
+        self._sent: deque[tuple[int, float, float | None, int]] = deque(maxlen=256)
         self._c = {"states_received": 0, "states_lost": 0, "states_late": 0, "states_skipped": 0,
-                   "commands_sent": 0, "socket_errors": 0, "faults_received": 0, "unexpected": 0}
+                   "commands_sent": 0, "socket_errors": 0, "faults_received": 0, "unexpected": 0,
+                   "acks_late": 0}
+        self.period_start_s = 0.0     # perf_counter: when the period the loop is in began (its STATE arrived)
+        self.blocked_s = 0.0          # total time step() spent waiting for the device
         self._lost_t: deque[float] = deque()
         self._state: P.State | None = None
+        self._t0_s = 0.0              # device time at reset(): read().t_s is plant time since the reset
         self._state_rx_t = 0.0
         self.last_state_t_us = 0
         self._used_tick: int | None = None
@@ -128,6 +139,8 @@ class BridgePlant:
             raise DeviceUnavailable(f"device at {self._addr_text()} is {d.device!r}, expected {expected_device!r}")
         self.dt = d.period_us / 1e6
         self.lockstep = bool(d.capabilities & P.Capability.LOCKSTEP)
+        # the device's STATE stream clocks the loop (step() blocks on it); a lockstep device has no clock
+        self.device_clocked = not self.lockstep
         self.state_timeout_s = float(state_timeout_s) if state_timeout_s is not None else 1.5 * self.dt
         self._deadline = 0.0
         self._desc = PlantDescription(
@@ -137,7 +150,7 @@ class BridgePlant:
             u_min=np.array([j.u_min for j in d.joints]), u_max=np.array([j.u_max for j in d.joints]),
             control_period_s=self.dt, qdot_max=np.array([j.qdot_max for j in d.joints]),
             extra={"transport": "bridge", "address": self._addr_text(), "firmware": d.firmware,
-                   "lockstep": self.lockstep,
+                   "lockstep": self.lockstep, "device_clocked": self.device_clocked,
                    "watchdog_s": d.watchdog_ms / 1000.0, "safe_speed_rad_s": d.safe_speed_rad_s,
                    "simulated": bool(d.capabilities & P.Capability.SIMULATED),
                    "supports_reset": bool(d.capabilities & P.Capability.RESET)})
@@ -215,9 +228,17 @@ class BridgePlant:
         s = st.last_command_seq
         sent = self._sent
         while sent and ((s - sent[0][0]) & P.U32) < 0x80000000:
-            seq, t_sent = sent.popleft()
-            if seq == s:
-                self.rtt_s.append(now - t_sent)
+            seq, t_sent, answered_t_us, answered_tick = sent.popleft()
+            if seq != s:
+                continue                  # superseded before a STATE reported it
+            age_s = st.command_age_us * 1e-6
+            self.ack_s.append(now - t_sent)
+            if st.command_age_us < 0xFFFF:
+                self.rtt_s.append(max(now - t_sent - age_s, 0.0))
+            if answered_t_us is not None:      # both on the device's clock (STATE header timestamps)
+                self.loop_s.append((self.last_state_t_us - answered_t_us) * 1e-6 - age_s)
+                if ((st.tick - answered_tick) & P.U32) > 1:
+                    self._c["acks_late"] += 1    # not reported by the next STATE: missed (or lost) a period
 
     def _wait_for(self, cond, timeout_s: float, what: str) -> None:
         end = time.perf_counter() + timeout_s
@@ -227,8 +248,8 @@ class BridgePlant:
                 return
             remaining = end - time.perf_counter()
             if remaining <= 0:
-                raise BridgeLinkError(f"timed out after {timeout_s:g} s waiting for {what} from "
-                                      f"{self._addr_text()}", self.counters())
+                raise BridgeLinkError(f"timed out after {timeout_s:g} s waiting for {what} from device "
+                                      f"{self._descriptor.device} at {self._addr_text()}", self.counters())
             select.select([self._sock], [], [], min(remaining, 0.02))
 
     def _handshake(self, nonce: int | None = None) -> P.Descriptor:
@@ -300,9 +321,11 @@ class BridgePlant:
             msg = P.Reset(None if q0 is None else tuple(q0.tolist()), self.seed)
             self._wait_ack(self._send(msg), msg, "RESET")   # the acknowledging STATE is post-reset
             self._last_rx_tick = self._state.tick
+            self._t0_s = 0.0                  # the device's time restarted with the RESET
         else:
             self._wait_for(lambda: bool(self._state.status & P.Status.AT_REST), self.rest_timeout_s,
                            "the device to come to rest before arming")
+            self._t0_s = self._state.t_s      # hardware keeps its clock: plant time counts from this reset
         self._armed = False
         self._arming = True                   # the next COMMAND is the ARM
         self._arm_seq = None
@@ -311,6 +334,7 @@ class BridgePlant:
         self._written = False
         self._used_tick = self._state.tick
         self._deadline = self._state_rx_t + self.state_timeout_s
+        self.period_start_s = self._state_rx_t
         self._lost_t.clear()
         return self.read()
 
@@ -326,8 +350,9 @@ class BridgePlant:
             except BridgeLinkError:
                 if time.perf_counter() >= end:
                     detail = f" ({self._last_fault})" if getattr(self, "_last_fault", None) else ""
-                    raise BridgeLinkError(f"device did not acknowledge {what} within "
-                                          f"{self.connect_timeout_s:g} s{detail}", self.counters()) from None
+                    raise BridgeLinkError(f"device {self._descriptor.device} at {self._addr_text()} did not "
+                                          f"acknowledge {what} within {self.connect_timeout_s:g} s (no STATE "
+                                          f"reported its seq){detail}", self.counters()) from None
                 seq = self._send(msg)
 
     def read(self) -> Observation:
@@ -335,7 +360,7 @@ class BridgePlant:
         st = self._state
         if st is None:
             raise PlantError("no STATE received from the device yet")
-        return Observation(t_s=st.t_s, q=np.array(st.q), qdot=np.array(st.qdot),
+        return Observation(t_s=st.t_s - self._t0_s, q=np.array(st.q), qdot=np.array(st.qdot),
                            actuator=np.array(st.actuator), tau_h=np.array(st.tau_h),
                            x_ee=np.array(st.x_ee), status=int(st.status))
 
@@ -352,17 +377,20 @@ class BridgePlant:
         u = np.clip(u, self._u_min, self._u_max)
         self._held = u
         if not self.lockstep:           # lockstep: one COMMAND per step() is one device tick
-            self._transmit(u)
+            self._transmit(u, fresh=True)
             self._written = True
         return u.copy()
 
-    def _transmit(self, u: np.ndarray) -> None:
+    def _transmit(self, u: np.ndarray, fresh: bool = False) -> None:
+        """Send u as APPLY (ARM while arming). `fresh`: the loop computed it from the STATE it has now."""
         arming = self._arming
         seq = self._send(P.Command(P.Action.ARM if arming else P.Action.APPLY, tuple(u.tolist())))
         now = time.perf_counter()
         if arming and self._arm_seq is None:
             self._arm_seq, self._arm_t0 = seq, now
-        self._sent.append((seq, now))
+        st = self._state
+        self._sent.append((seq, now, self.last_state_t_us if fresh and st is not None else None,
+                           st.tick if st is not None else 0))
         self._c["commands_sent"] += 1
 
     def step(self) -> None:
@@ -379,16 +407,21 @@ class BridgePlant:
         self._recv_all()
         clock = time.perf_counter
         deadline = clock() + self.connect_timeout_s if self.lockstep else self._deadline
+        t_block = clock()
         while self._state.tick == self._used_tick:
             remaining = deadline - clock()
             if remaining <= 0:
                 break
             select.select([self._sock], [], [], remaining)
             self._recv_all()
+        t_end = clock()
+        self.blocked_s += t_end - t_block
         if self._state.tick == self._used_tick:
             self._c["states_late"] += 1
+            self.period_start_s = t_end                # the period starts at the deadline, without a STATE
             self._deadline = deadline + self.dt       # the step clock advances one period
         else:
+            self.period_start_s = self._state_rx_t
             if self._new_states > 1:
                 self._c["states_skipped"] += self._new_states - 1
             self._used_tick = self._state.tick
@@ -459,15 +492,22 @@ class BridgePlant:
     # ---- telemetry ---------------------------------------------------------------------------
 
     def counters(self) -> dict:
-        """A snapshot: link counters, protocol drop counters, round trip (s) p50/p99/max."""
+        """A snapshot: link counters, protocol drop counters, and p50/p99/max (s) of the round trip
+        (`rtt_*`), the time to the acknowledging STATE (`ack_*`) and the loop latency (`loop_*`)."""
         out = dict(self._c)
         out.update({f"rx_{k}": v for k, v in self._rx.counters.items()})
         out["dropped"] = self._rx.dropped
-        if self.rtt_s:
-            r = np.fromiter(self.rtt_s, float)
-            out["rtt_p50_s"], out["rtt_p99_s"] = (float(x) for x in np.percentile(r, [50, 99]))
-            out["rtt_max_s"] = float(r.max())
+        for name, samples in (("rtt", self.rtt_s), ("ack", self.ack_s), ("loop", self.loop_s)):
+            if samples:
+                r = np.fromiter(samples, float)
+                out[f"{name}_p50_s"], out[f"{name}_p99_s"] = (float(x) for x in np.percentile(r, [50, 99]))
+                out[f"{name}_max_s"] = float(r.max())
         return out
+
+    @property
+    def periods_skipped(self) -> int:
+        """STATEs superseded before the loop read them (periods the loop missed); cheap, for the pacer."""
+        return self._c["states_skipped"]
 
     @property
     def descriptor(self) -> P.Descriptor:

@@ -225,6 +225,7 @@ class State:
     actuator: tuple[float, ...]     # (dof,) PAM pressure MPa or applied motor torque N m
     tau_h: tuple[float, ...]        # (dof,) N m, interaction torque
     x_ee: tuple[float, float, float]  # (3,) m, end point in the device's world frame
+    command_age_us: int = 0         # u16: µs from applying last_command_seq to sampling this STATE (saturates)
 
     @property
     def dof(self) -> int:
@@ -282,7 +283,7 @@ class Packet:
 _HELLO = struct.Struct("<I")
 _DESC_HEAD = struct.Struct("<I16s16sBBHIHHd")   # 56 bytes
 _DESC_JOINT = struct.Struct("<32s5d")           # 72 bytes
-_STATE_HEAD = struct.Struct("<IIIB3xd")         # 24 bytes
+_STATE_HEAD = struct.Struct("<IIIBxHd")         # 24 bytes: tick, status, last_command_seq, dof, pad, age, t_s
 _COMMAND_HEAD = struct.Struct("<BB2x")          # 4 bytes
 _HEARTBEAT = struct.Struct("<B3xQ")             # 12 bytes
 _TEXT_MSG = struct.Struct("<HH32s")             # 36 bytes (ESTOP, FAULT)
@@ -295,7 +296,7 @@ _float_structs: dict[int, struct.Struct] = {}
 def _state_struct(dof: int) -> struct.Struct:
     s = _state_structs.get(dof)
     if s is None:
-        s = _state_structs[dof] = struct.Struct(f"<IIIB3xd{4 * dof + 3}d")
+        s = _state_structs[dof] = struct.Struct(f"<IIIBxHd{4 * dof + 3}d")
     return s
 
 
@@ -359,7 +360,8 @@ def _encode_payload(msg: Message) -> tuple[MsgType, bytes]:
         (t_s,) = _finite((msg.t_s,), "t_s")
         return MsgType.STATE, _state_struct(dof).pack(
             _u(msg.tick, 32, "tick"), _u(int(msg.status), 32, "status"),
-            _u(msg.last_command_seq, 32, "last_command_seq"), dof, t_s, *values)
+            _u(msg.last_command_seq, 32, "last_command_seq"), dof, _u(msg.command_age_us, 16, "command_age_us"),
+            t_s, *values)
     if isinstance(msg, Command):
         try:
             action = Action(msg.action)
@@ -460,15 +462,16 @@ def _dec_state(p: bytes) -> State:
     if not 1 <= dof <= MAX_DOF:
         raise BadPayload(f"STATE dof {dof} outside 1-{MAX_DOF}")
     s = _state_struct(dof)
-    if len(p) != s.size or p[13:16] != b"\x00\x00\x00":
+    if len(p) != s.size or p[13] != 0:
         raise BadPayload(f"STATE with dof {dof} must be {s.size} bytes with zero padding, got {len(p)}")
     v = s.unpack(p)
-    if not _all_finite(v[4:]):
+    if not _all_finite(v[5:]):
         raise BadPayload("STATE carries a non-finite number")
-    a = 5
-    return State(tick=v[0], status=v[1], last_command_seq=v[2], t_s=v[4], q=v[a:a + dof],
+    a = 6
+    return State(tick=v[0], status=v[1], last_command_seq=v[2], t_s=v[5], q=v[a:a + dof],
                  qdot=v[a + dof:a + 2 * dof], actuator=v[a + 2 * dof:a + 3 * dof],
-                 tau_h=v[a + 3 * dof:a + 4 * dof], x_ee=v[a + 4 * dof:a + 4 * dof + 3])
+                 tau_h=v[a + 3 * dof:a + 4 * dof], x_ee=v[a + 4 * dof:a + 4 * dof + 3],
+                 command_age_us=v[4])
 
 
 def _dec_command(p: bytes) -> Command:

@@ -28,7 +28,7 @@ VECTORS = {
         0x12345678, "pam3", "exorehab-emu 1.0", P.ActuatorCode.VALVE_VOLTAGE,
         P.Capability.RESET | P.Capability.SIMULATED, 1000, 50, 0.35, PAM3_JOINTS)),
     "state": (1240, 2_234_000, P.State(1234, 0, 1233, 1.234, (0.1, 0.2, 0.3), (0.0, -0.5, 0.25),
-                                       (0.3, 0.25, 0.2), (0.0, 0.5, -0.5), (0.25, 0.1, -0.375))),
+                                       (0.3, 0.25, 0.2), (0.0, 0.5, -0.5), (0.25, 0.1, -0.375), 640)),
     "state_safe": (1300, 2_300_000, P.State(1300, 0x07, 1233, 1.3, (0.1, 0.2, 0.3), (0.0,) * 3, (0.0,) * 3,
                                             (0.0,) * 3, (0.25, 0.1, -0.375))),
     "command": (1234, 2_233_100, P.Command(P.Action.APPLY, (2.5, 5.0, 7.5))),
@@ -126,6 +126,8 @@ def test_header_fields_sit_at_the_documented_offsets():
     payload = data[24:]
     assert int.from_bytes(payload[0:4], "little") == 1234           # tick
     assert int.from_bytes(payload[8:12], "little") == 1233          # last_command_seq
+    assert payload[12] == 3 and payload[13] == 0                     # dof, padding
+    assert int.from_bytes(payload[14:16], "little") == 640          # command_age_us
     assert struct.unpack_from("<d", payload, 16)[0] == 1.234        # t_s
     assert struct.unpack_from("<3d", payload, 24 + 32 * 3) == (0.25, 0.1, -0.375)  # x_ee
 
@@ -169,7 +171,8 @@ def states(draw):
     dof = draw(st.integers(1, P.MAX_DOF))
     vec = st.lists(finite, min_size=dof, max_size=dof).map(tuple)
     return P.State(draw(u32), draw(u32), draw(u32), draw(finite), draw(vec), draw(vec), draw(vec),
-                   draw(vec), draw(st.lists(finite, min_size=3, max_size=3).map(tuple)))
+                   draw(vec), draw(st.lists(finite, min_size=3, max_size=3).map(tuple)),
+                   draw(st.integers(0, 0xFFFF)))
 
 
 @st.composite

@@ -6,7 +6,7 @@
 Per direction: loss, duplicates, jitter (a uniform random delay, so datagrams also reorder),
 corruption that breaks the CRC (`corrupt`: COMMAND u[0] or STATE q[0] rewritten to 9.5, CRC left),
 a wrong protocol version with a valid CRC (`bad_version`), a NaN in that float with a valid CRC
-(`nan`), and
+(`nan`), every datagram of some message types (`drop_types`), and
 replays of old datagrams (`replay`: a datagram seen `replay_lag` datagrams ago, sent again). Every
 injection is counted in `stats`. Runs in a daemon thread; seeded, so a run is repeatable.
 """
@@ -34,6 +34,7 @@ class Faults:
     nan: float = 0.0
     replay: float = 0.0
     replay_lag: int = 50
+    drop_types: tuple[int, ...] = ()      # message types never passed on (e.g. (8,): every RESET is lost)
 
 
 # datagram offset of the first actuator/joint float, by message type (header 24 + payload offset)
@@ -84,6 +85,9 @@ class UdpProxy:
         f, st, rng = self.faults[direction], self.stats[direction], self.rng
         st["in"] += 1
         self._history[direction].append(data)
+        if f.drop_types and len(data) > 5 and data[5] in f.drop_types:
+            st["lost"] += 1
+            return []
         if rng.random() < f.loss:
             st["lost"] += 1
             return []
