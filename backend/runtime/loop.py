@@ -18,6 +18,12 @@ command to the controller's over `ramp_s`, so the actuators never jump. While pa
 stepping on the supervisor's safe command (the real device keeps running too) and the reference clock
 stands still; samples are logged throughout (the `state` column tells paused rows apart).
 
+Start pose: a motor arm is reset to the reference's first point, a PAM arm rests on its stops. A device that
+cannot be placed (`describe().extra["supports_reset"]` False: hardware behind the bridge) starts where it is,
+and the joint reference fades in from the measured pose (`SessionReference.start_from`). A device that does
+not answer its set-up is a `SpecError` on "device" (a refusal naming it, never a server error). A plant the
+device clocks (`device_clocked`) is paced by its own `step()`; the session process then adds no wall clock.
+
 The parts come from factories named as "module:attribute" strings (`Factories`), so that a spawned
 process can rebuild them and tests can substitute a plant or a mode.
 
@@ -35,6 +41,7 @@ import numpy as np
 from backend.game import GameConfig, TouchBallGame
 from backend.runtime.samples import CHUNK_MAX_SAMPLES, SAFETY_CODES, STATE_CODES, SampleBuffer, columns_for
 from controllers.safety import SafetyLimits, SafetySupervisor
+from sim.plant import PlantError
 
 FINAL_STATES = ("stopped", "estopped", "faulted", "interrupted")
 LIVE_STATES = ("running", "paused")
@@ -42,6 +49,8 @@ HAND_FORCE_MAX_N = 150.0          # a hand force from the stream above this is r
 HAND_FORCE_HOLD_S = 0.5           # a hand force not refreshed for this long drops to zero
 RAMP_S_DEFAULT = 0.3              # bumpless blend at start, resume and mode switch
 SETTLE_S_DEFAULT = 0.25           # safe command held (and logged) after the session ends
+APPROACH_MIN_S = 1.0              # a device that starts where it is: the reference fades in from there ...
+APPROACH_SPEED_RAD_S = 0.2        # ... over at least 1 s, no joint faster than this from the fade alone
 
 
 class SpecError(ValueError):
@@ -128,6 +137,8 @@ class SessionReference:
     def __init__(self, trajectory) -> None:
         self._traj = trajectory
         self.offset_s = 0.0
+        self._delta: np.ndarray | None = None     # start offset (start_from), fading over approach_s
+        self.approach_s = 0.0
         for name in self._STATIC:
             if hasattr(trajectory, name):
                 setattr(self, name, getattr(trajectory, name))
@@ -140,14 +151,50 @@ class SessionReference:
         if hasattr(trajectory, "s_of_t"):
             self.s_of_t = self._s_of_t
 
+    def start_from(self, q_measured: np.ndarray) -> np.ndarray | None:
+        """Start the (joint) reference at `q_measured` instead of the trajectory's first point: the offset
+        q_measured - q_ref(0) fades out along a minimum-jerk curve over `approach_s` (at least
+        APPROACH_MIN_S, long enough that the fade alone moves no joint faster than APPROACH_SPEED_RAD_S), then
+        the reference is the trajectory's own. For a device that starts where it is (no RESET to q0).
+        Returns the offset (rad), None if there is none to fade."""
+        delta = np.asarray(q_measured, float) - np.asarray(self._traj.q_ref(0.0), float)
+        if not np.all(np.isfinite(delta)) or float(np.max(np.abs(delta), initial=0.0)) < 1e-6:
+            return None
+        self._delta = delta
+        self.approach_s = max(APPROACH_MIN_S, 1.875 * float(np.max(np.abs(delta))) / APPROACH_SPEED_RAD_S)
+        return delta.copy()
+
+    def _fade(self, tau: float) -> tuple[float, float]:
+        """(w, dw/dt) of the start offset at reference time tau: 1 -> 0 (minimum jerk)."""
+        T = self.approach_s
+        if tau >= T:
+            return 0.0, 0.0
+        x = max(tau, 0.0) / T
+        s = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
+        return 1.0 - s, -ds
+
     def q_ref(self, t_s: float) -> np.ndarray:
-        return self._traj.q_ref(t_s - self.offset_s)
+        tau = t_s - self.offset_s
+        q = self._traj.q_ref(tau)
+        if self._delta is not None and tau < self.approach_s:
+            q = q + self._fade(tau)[0] * self._delta
+        return q
 
     def qdot_ref(self, t_s: float) -> np.ndarray:
-        return self._traj.qdot_ref(t_s - self.offset_s)
+        tau = t_s - self.offset_s
+        qd = self._traj.qdot_ref(tau)
+        if self._delta is not None and tau < self.approach_s:
+            qd = qd + self._fade(tau)[1] * self._delta
+        return qd
 
     def _ref_into(self, t_s: float, q_out: np.ndarray, qdot_out: np.ndarray) -> None:
-        self._traj.ref_into(t_s - self.offset_s, q_out, qdot_out)
+        tau = t_s - self.offset_s
+        self._traj.ref_into(tau, q_out, qdot_out)
+        if self._delta is not None and tau < self.approach_s:
+            w, dw = self._fade(tau)
+            q_out += w * self._delta
+            qdot_out += dw * self._delta
 
     def _x_ref(self, t_s: float) -> np.ndarray:
         return self._traj.x_ref(t_s - self.offset_s)
@@ -209,15 +256,32 @@ class SessionLoop:
             raise
         # a simulated device has no clock of its own (the session process may step it in short bursts)
         self.simulated = bool(getattr(self.plant, "simulated", type(self.plant).__module__.startswith("sim.")))
+        extra = self.desc.extra or {}
+        # a device with its own clock (the bridge: `step()` blocks on the device's next STATE) paces the loop
+        # itself; the session process then must not wait on the wall clock as well (`backend.runtime.worker`)
+        self.device_clocked = bool(getattr(self.plant, "device_clocked", extra.get("device_clocked", False)))
+        # a real device cannot be put at q0 by fiat: it starts where it is (`supports_reset` False)
+        self.supports_reset = bool(extra.get("supports_reset", True))
         self.ramp_s = float(spec.get("ramp_s", RAMP_S_DEFAULT))
         self.settle_s = float(spec.get("settle_s", SETTLE_S_DEFAULT))
         self.duration_s = spec.get("duration_s")
         # start pose (as sim.scenario): a PAM arm cannot hold a pose on vented valves, so it starts at rest
-        # on its stops; a motor arm starts at the reference's first point
+        # on its stops; a motor arm starts at the reference's first point - if the device can be placed there
         q0 = None
-        if self.desc.actuator_kind != "valve_voltage":
+        if self.desc.actuator_kind != "valve_voltage" and self.supports_reset:
             q0 = np.clip(np.asarray(self.trajectory.q_ref(0.0), float), self.desc.q_min, self.desc.q_max)
-        self.obs = self.plant.reset(q0)
+        try:
+            self.obs = self.plant.reset(q0)
+        except (PlantError, ValueError, OSError) as exc:
+            # a device that does not answer its set-up (RESET, DISARM, coming to rest) is a refusal naming the
+            # device, not a failure of the server
+            self.plant.close()
+            raise SpecError("device", f"device {spec['device']!r} could not be set up: {exc}") from exc
+        self.start_offset = None
+        if (self.desc.actuator_kind != "valve_voltage" and not self.supports_reset and not self.cartesian):
+            # the arm is where it is: the joint reference starts from the measured pose and blends into the
+            # trajectory (a Cartesian mode follows the nearest point of its path from wherever the hand is)
+            self.start_offset = self.ref.start_from(np.asarray(self.obs.q, float))
 
         self.columns = columns_for(self.dof, self.desc.actuator_kind)
         self.buffer = SampleBuffer(self.columns, CHUNK_MAX_SAMPLES)

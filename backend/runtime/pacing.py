@@ -9,6 +9,12 @@ for percentiles. A loop that falls more than `max_behind_s` behind skips ahead i
 catch up, and counts the skipped periods as overruns; each skipped deadline also enters the histogram
 with the lateness it had, so the percentiles cover every period, whether it ran or not.
 
+`DeviceClock(plant, period_s)` is the same interface for a loop that a device clocks (the hardware bridge:
+the plant's `step()` blocks until the device's next STATE): it never sleeps, so the loop waits once per
+period, on the device, and runs at the device's rate rather than at the server's idea of 1 kHz. Its
+lateness is measured from the moment the period began at the server (the STATE's arrival) to the moment
+the loop starts the period; a STATE the loop never used (a newer one superseded it) is a missed period.
+
 Standard library and numpy only.
 """
 from __future__ import annotations
@@ -152,4 +158,51 @@ class Pacer:
         self.stats.add(late_ms)
         self.last_lateness_ms = late_ms
         self._t_return = t
+        return late_ms
+
+
+class DeviceClock:
+    """`Pacer`'s interface for a device-clocked plant (`plant.device_clocked`): see the module docstring.
+
+    Reads from the plant, each `wait()`: `period_start_s` (perf_counter when the current period began: the
+    arrival of the STATE that `step()` returned on, or the deadline at which it gave up on a late one),
+    `blocked_s` (total time `step()` has waited on the device) and `periods_skipped` (STATEs superseded
+    before the loop read them). Lateness = now - period_start_s; every skipped period is an overrun and
+    enters the histogram as late by at least one period; `busy_s` is the loop's own work (time outside
+    `wait()` less the time blocked on the device)."""
+
+    def __init__(self, plant, period_s: float, *, clock=time.perf_counter) -> None:
+        self.plant = plant
+        self.period_s = float(period_s)
+        self.clock = clock
+        self.stats = LatenessStats()
+        self.overruns = 0
+        self.skips = 0
+        self.last_lateness_ms = 0.0
+        self.busy_s = 0.0
+        self._t_return: float | None = None
+        self._blocked_mark = 0.0
+        self._skipped_mark: int | None = None
+
+    def wait(self) -> float:
+        """Returns at once (the device already paced the period); the lateness (ms) of the period starting.
+        The first call starts the count: STATEs the device sent before the loop ran are not missed periods."""
+        now = self.clock()
+        blocked = float(getattr(self.plant, "blocked_s", 0.0))
+        if self._t_return is not None:
+            self.busy_s += max(0.0, (now - self._t_return) - (blocked - self._blocked_mark))
+        self._blocked_mark = blocked
+        late_s = max(0.0, now - float(getattr(self.plant, "period_start_s", now)))
+        skipped = int(getattr(self.plant, "periods_skipped", 0))
+        missed = 0 if self._skipped_mark is None else skipped - self._skipped_mark
+        self._skipped_mark = skipped
+        if missed > 0:
+            for i in range(missed):          # the periods whose STATE the loop never saw, oldest first
+                self.stats.add((late_s + (missed - i) * self.period_s) * 1000.0)
+            self.overruns += missed
+            self.skips += 1
+        late_ms = late_s * 1000.0
+        self.stats.add(late_ms)
+        self.last_lateness_ms = late_ms
+        self._t_return = self.clock()
         return late_ms

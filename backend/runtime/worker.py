@@ -1,7 +1,9 @@
 """The session process: one live session's 1 kHz loop, outside the web server.
 
 `run(...)` is the target of a `multiprocessing` spawn process started by `backend.runtime.manager`. It
-builds a `SessionLoop`, then paces it to the wall clock (`Pacer`) and between two steps:
+builds a `SessionLoop`, then paces it to the wall clock (`Pacer`) - or, for a plant the device clocks (the
+hardware bridge), lets the device's STATE stream pace it (`DeviceClock`, no wall-clock wait) - and between
+two steps:
 
 - drains the command pipe (the server's requests: pause/resume/stop/estop/params/hand_force/heartbeat),
   applies each at the step boundary and answers it (`ack`) on the uplink;
@@ -30,7 +32,7 @@ import traceback
 from collections import deque
 
 from backend.runtime.loop import FINAL_STATES, CommandError, SessionLoop, SpecError
-from backend.runtime.pacing import Pacer, lower_timer_slack, raise_priority
+from backend.runtime.pacing import DeviceClock, Pacer, lower_timer_slack, raise_priority
 
 UPLINK_MAX_RELIABLE = 10000
 OVERLOAD_FRACTION = 0.6
@@ -189,17 +191,25 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
     # A simulated device has no clock of its own: the loop wakes every `spw` periods and runs that many steps
     # (each a full control period of plant time), staying within spw ms of the wall clock at a fraction of
     # the cost (a step right after a wake-up, with cold caches, costs 2-3 times one that follows another).
-    # A real device (the bridge) is stepped once per period, on its deadline.
-    spw = int(options.get("steps_per_wake") or (SIM_STEPS_PER_WAKE if loop.simulated else 1))
-    spw = max(1, min(spw, frame_every))
-    # A missed wake-up is missed (as on the device): after a stall the loop starts again on the next
-    # deadline instead of running the missed periods back to back; the skipped periods are overruns.
-    pacer = Pacer(loop.dt * spw, max_behind_s=2 * loop.dt * spw)
+    # A real device (the bridge) is stepped once per period. A device with its own clock (`device_clocked`:
+    # the plant's step() blocks until its next STATE) paces the loop by itself: no wall-clock pacer on top
+    # (two clocks would make the loop wait twice and drift against each other), lateness counted from the
+    # STATE's arrival (`DeviceClock`).
+    if loop.device_clocked:
+        spw = 1
+        pacer = DeviceClock(loop.plant, loop.dt)
+    else:
+        spw = int(options.get("steps_per_wake") or (SIM_STEPS_PER_WAKE if loop.simulated else 1))
+        spw = max(1, min(spw, frame_every))
+        # A missed wake-up is missed (as on the device): after a stall the loop starts again on the next
+        # deadline instead of running the missed periods back to back; the skipped periods are overruns.
+        pacer = Pacer(loop.dt * spw, max_behind_s=2 * loop.dt * spw)
+    clock = "device" if loop.device_clocked else "wall"
     loop.start(options.get("who"))
     writer.put_session(state="running", started_at=_utcnow())
     uplink.send(("ready", {"state": loop.state, "columns": loop.columns, "pid": os.getpid(),
                            "dt_s": loop.dt, "dof": loop.dof, "priority": options.get("priority"),
-                           "steps_per_wake": spw}))
+                           "steps_per_wake": spw, "clock": clock}))
     next_frame, next_stats = frame_every, stats_every
     priority = options.get("priority") or "normal"
     busy_mark, hot_seconds = 0.0, 0
@@ -290,7 +300,7 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
                 priority = demote_priority(options.get("nice"))
                 loop._event("runtime.priority", f"loop busy {busy:.0%} of a core for {hot_seconds} s: "
                             f"real-time priority dropped ({priority})", {"busy_fraction": busy})
-            uplink.send(("stats", {**_stats(loop, pacer, writer, uplink), "priority": priority}))
+            uplink.send(("stats", {**_stats(loop, pacer, writer, uplink), "priority": priority, "clock": clock}))
         if not loop.done:
             pacer.wait()
 
@@ -298,7 +308,7 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
     loop.flush()
     for t0, rows in loop.take_chunks():
         writer.put_chunk(t0, rows)
-    stats = _stats(loop, pacer, writer, uplink)
+    stats = {**_stats(loop, pacer, writer, uplink), "clock": clock}
     writer.put_events([{"t_s": loop.t_s, "kind": "runtime.stats", "message": "loop timing of the session",
                         "data": stats}])
     try:
@@ -308,12 +318,12 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
     uplink.send(("stats", stats))
 
 
-def pacer_steps(pacer: Pacer, loop: SessionLoop) -> int:
+def pacer_steps(pacer: Pacer | DeviceClock, loop: SessionLoop) -> int:
     """Control periods per wake-up of the pacer."""
     return max(1, int(round(pacer.period_s / loop.dt)))
 
 
-def _stats(loop: SessionLoop, pacer: Pacer, writer, uplink: Uplink) -> dict:
+def _stats(loop: SessionLoop, pacer: Pacer | DeviceClock, writer, uplink: Uplink) -> dict:
     return {"steps": loop.steps, "lateness": pacer.stats.summary(), "lateness_hist": pacer.stats.to_dict(),
             "overruns": pacer.overruns * pacer_steps(pacer, loop), "busy_fraction": round(pacer.busy_s / max(loop.steps * loop.dt, 1e-9), 4),
             "chunks_written": writer.chunks_written, "samples_written": writer.samples_written,

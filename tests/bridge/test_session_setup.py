@@ -1,0 +1,128 @@
+"""Setting a session up over the bridge: a device that cannot be reset to q0 (hardware) starts where it is,
+and a device that does not acknowledge its set-up is a refusal naming it, never a server error."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from backend.runtime.loop import Factories, SessionLoop, SpecError
+from tests.bridge.conftest import LENIENT, EmulatorProcess
+from tests.bridge.udp_proxy import Faults, UdpProxy
+from tests.runtime.conftest import PASSIVE_BODY
+
+API = "/api/v1"
+RESET = 8
+# joint 1 (shoulder flexion) 20 +- 5 deg: 0.35 rad at t = 0, motor5 rests at 0.26 rad
+TRAJ = {"kind": "sine", "frequency_hz": 0.2, "amplitude_deg": 5, "offset_deg": 20}
+PD = {"kp": 40.0, "kd": 1.0, "u0": 0.0}
+BRIDGE = Factories(make_plant="backend.bridge.factory:make_plant", make_mode="tests.runtime.fakes:make_mode")
+
+
+def _spec(device: str, params=None) -> dict:
+    return {"device": device, "mode": "passive", "trajectory": TRAJ, "params": params or {},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}}
+
+
+@pytest.fixture
+def bridge_env(monkeypatch):
+    def use(address, **options) -> None:
+        monkeypatch.setenv("EXO_BRIDGE_ADDR", f"{address[0]}:{address[1]}")
+        monkeypatch.setenv("EXO_BRIDGE_OPTIONS", json.dumps({"link_timeout_s": 1.0, **options}))
+    return use
+
+
+def test_a_motor_device_without_reset_starts_where_it_is_and_the_reference_fades_in_from_there(
+        emulator_process, bridge_env):
+    emu = emulator_process("--device", "motor5", "--no-reset", *LENIENT)
+    bridge_env(emu.address)
+    loop = SessionLoop(_spec("motor5", PD), BRIDGE)
+    try:
+        assert loop.plant.describe().extra["supports_reset"] is False
+        assert not loop.supports_reset and loop.device_clocked
+        q_meas = np.asarray(loop.obs.q)
+        traj_q0 = np.asarray(loop.trajectory.q_ref(0.0))
+        assert np.max(np.abs(q_meas - traj_q0)) > 0.05           # the device is not at the reference's start
+        np.testing.assert_allclose(loop.ref.q_ref(0.0), q_meas, atol=1e-12)   # the reference starts there ...
+        T = loop.ref.approach_s
+        assert T >= 1.0
+        for t in (T, T + 0.37, T + 3.0):                          # ... and is the trajectory's own after T
+            np.testing.assert_allclose(loop.ref.q_ref(t), loop.trajectory.q_ref(t), atol=1e-12)
+            np.testing.assert_allclose(loop.ref.qdot_ref(t), loop.trajectory.qdot_ref(t), atol=1e-12)
+        ts = np.linspace(0.0, T, 2001)                            # continuous, and no faster than its bound
+        q = np.array([loop.ref.q_ref(t) for t in ts])
+        fade_speed = np.abs(np.diff(q - np.array([loop.trajectory.q_ref(t) for t in ts]), axis=0)) / np.diff(ts)[:, None]
+        assert fade_speed.max() <= 0.2 + 1e-6
+        loop.start()
+        for _ in range(50):
+            loop.step()
+        assert loop.state == "running" and loop.supervisor.state == "ok", loop.take_events()
+        rows = loop.buffer.take()
+        i_qd, i_q = loop.columns.index("q_d_0"), loop.columns.index("q_0")
+        q_d, q = rows[:, i_qd:i_qd + 5], rows[:, i_q:i_q + 5]
+        # the passive mode's target starts at the measured pose and stays near the arm: no step toward the
+        # trajectory's own start (0.09 rad away on the shoulder) when the session begins
+        np.testing.assert_allclose(q_d[0], q_meas, atol=1e-9)
+        np.testing.assert_allclose(q[0], q_meas, atol=1e-9)
+        assert np.max(np.abs(np.diff(q_d, axis=0))) < 0.3 * loop.dt          # a smooth target, no jump
+    finally:
+        loop.close()
+    names = emu.names()
+    assert "reset" not in names and "armed" in names                # never asked to RESET, armed where it was
+
+
+def test_a_hardware_device_is_still_refused_a_q0(emulator_process):
+    from backend.bridge.plant import BridgePlant
+    from sim.plant import PlantError
+
+    emu = emulator_process("--device", "motor5", "--no-reset", *LENIENT)
+    with BridgePlant(emu.address, expected_device="motor5") as plant:
+        with pytest.raises(PlantError, match="motor5 .* is hardware: it cannot be placed at q0"):
+            plant.reset(np.zeros(5))
+
+
+@pytest.fixture
+def deaf_to_reset(emulator_process):
+    """pam3 emulator behind a proxy that loses every RESET on its way to the device."""
+    emu = emulator_process("--device", "pam3", *LENIENT)
+    proxy = UdpProxy(emu.address, to_device=Faults(drop_types=(RESET,)))
+    yield emu, proxy
+    proxy.close()
+
+
+def test_an_unacknowledged_reset_is_a_spec_error_naming_the_device(deaf_to_reset, bridge_env):
+    emu, proxy = deaf_to_reset
+    bridge_env(proxy.address, connect_timeout_s=0.4)
+    with pytest.raises(SpecError) as err:
+        SessionLoop(_spec("pam3"), BRIDGE)
+    assert err.value.field == "device"
+    address = f"{proxy.address[0]}:{proxy.address[1]}"
+    assert f"device pam3 at {address} did not acknowledge RESET within 0.4 s" in err.value.message
+    assert proxy.stats["to_device"]["lost"] >= 5                   # resent every 20 ms, every one lost
+
+
+@pytest.fixture
+def settings(db_url, deaf_to_reset, bridge_env):
+    from backend.config import Settings
+    from tests.conftest import TEST_SECRET_KEY
+
+    _, proxy = deaf_to_reset
+    bridge_env(proxy.address, connect_timeout_s=0.4)
+    return Settings(environment="test", database_url=db_url, secret_key=TEST_SECRET_KEY, _env_file=None,
+                    plant="bridge", bridge_addr=f"{proxy.address[0]}:{proxy.address[1]}")
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+def test_a_session_whose_device_does_not_acknowledge_its_reset_is_a_422_naming_it(
+        deaf_to_reset, client, therapist_headers, make_patient, db_kind):
+    _, proxy = deaf_to_reset
+    patient = make_patient(therapist_headers)
+    r = client.post(f"{API}/sessions", json={**PASSIVE_BODY, "patient_id": patient["id"]},
+                    headers=therapist_headers)
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"][0]
+    assert detail["loc"][-1] == "device"
+    assert "device pam3 at" in detail["msg"] and "did not acknowledge RESET" in detail["msg"], detail
+    sessions = client.get(f"{API}/patients/{patient['id']}/sessions", headers=therapist_headers)
+    assert sessions.status_code == 200 and sessions.json()["items"] == []      # nothing was stored
