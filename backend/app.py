@@ -5,9 +5,12 @@
 - `/`: the built web app from `backend/static/` (or `settings.static_dir`) when it exists; paths that are
   not files fall back to `index.html` so the web app's own routes load.
 
-`app.state` holds `settings`, `engine` and `sessionmaker` for the dependencies in `backend.deps`. Database
-errors that slip past validation become 409 (constraint), 422 (a value the database cannot store) or 503
-(database unreachable), never 500.
+`app.state` holds `settings`, `engine` and `sessionmaker` for the dependencies in `backend.deps`, a
+`read_engine` / `read_sessionmaker` without transactions for routes that only read, the `audit_writer`
+(group commit of the audit entries of reads, `backend.audit`; drained at shutdown) and the `user_cache`
+of the bearer-token check (`backend.deps`). Database errors that slip past validation become 409
+(constraint), 422 (a value the database cannot store) or 503 (database unreachable, or an audit entry that
+could not be written), never 500.
 
 `uvicorn --factory backend.app:create_app` serves it with settings from the environment.
 """
@@ -21,11 +24,14 @@ from fastapi import FastAPI, Request, status
 from fastapi.responses import FileResponse, JSONResponse
 from sqlalchemy import text
 from sqlalchemy.exc import DataError, IntegrityError, OperationalError
+from starlette.concurrency import run_in_threadpool
 
 from backend import db as dbmod
 from backend.api import api_router, router_lifespans
 from backend.api.common import COMMON_RESPONSES
+from backend.audit import AuditUnavailable, AuditWriter
 from backend.config import Settings, get_settings
+from backend.deps import UserCache, shutdown_db_executor
 
 log = logging.getLogger("exorehab")
 
@@ -45,10 +51,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         current = _safe_revision(engine)
         if current != head:
             log.warning("database at revision %s, migrations head is %s: run `exo db upgrade`", current, head)
+        if app.state.audit_writer.closed:  # the app is started again (tests): a fresh writer
+            app.state.audit_writer = AuditWriter(engine)
         async with AsyncExitStack() as stack:
             for hook in router_lifespans:
                 await stack.enter_async_context(hook(app))
-            yield
+            try:
+                yield
+            finally:
+                # Entries of reads still waiting are committed before the engine goes.
+                await run_in_threadpool(app.state.audit_writer.close)
+                await run_in_threadpool(shutdown_db_executor, app)
         engine.dispose()
 
     app = FastAPI(
@@ -60,6 +73,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = dbmod.make_sessionmaker(engine)
+    # Reads that change nothing run without a transaction: no BEGIN / ROLLBACK round trips.
+    app.state.read_engine = engine.execution_options(isolation_level="AUTOCOMMIT")
+    app.state.read_sessionmaker = dbmod.make_sessionmaker(app.state.read_engine)
+    app.state.audit_writer = AuditWriter(engine)
+    app.state.user_cache = UserCache(settings.auth_user_cache_ttl_s)
     app.state.migration_head = head
     app.include_router(api_router, prefix=API_PREFIX, responses=COMMON_RESPONSES)
 
@@ -73,6 +91,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         log.info("data error on %s %s: %s", request.method, request.url.path, exc.orig)
         return JSONResponse({"detail": [{"loc": ["body"], "msg": "a value the database cannot store",
                                          "type": "value_error"}]}, status.HTTP_422_UNPROCESSABLE_CONTENT)
+
+    @app.exception_handler(AuditUnavailable)
+    async def _audit_unavailable(request: Request, exc: AuditUnavailable) -> JSONResponse:
+        log.error("audit entry not written on %s %s: %s", request.method, request.url.path, exc)
+        return JSONResponse({"detail": "audit trail unavailable: the record is not shown without its audit "
+                                       "entry"}, status.HTTP_503_SERVICE_UNAVAILABLE)
 
     @app.exception_handler(OperationalError)
     async def _operational(request: Request, exc: OperationalError) -> JSONResponse:

@@ -37,6 +37,10 @@ class Settings(BaseSettings):
     #: HS256 key for the access tokens.
     secret_key: str = DEV_SECRET_KEY
     access_token_expire_minutes: int = Field(default=8 * 60, ge=1, le=7 * 24 * 60)
+    #: The user row behind a bearer token is cached this long (per server process; 0 = read it on every
+    #: request). A deactivated user or changed role takes effect within it in other worker processes and
+    #: after direct database edits; a change through `PATCH /users/{id}` at once in its process.
+    auth_user_cache_ttl_s: float = Field(default=5.0, ge=0, le=60)
     #: Failed logins for one account: after `login_max_failures` in a row the account is locked for
     #: `login_lockout_s`, doubling with every further failure up to `login_lockout_max_s`.
     login_max_failures: int = Field(default=5, ge=1, le=100)

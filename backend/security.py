@@ -9,6 +9,7 @@ Imports `backend.config`, `backend.db`, `backend.models`, `backend.audit`; never
 from __future__ import annotations
 
 import datetime as dt
+import time
 from dataclasses import dataclass
 
 import jwt
@@ -92,6 +93,31 @@ def decode_access_token(token: str, settings: Settings) -> TokenPayload:
         raise InvalidToken("not an access token")
     return TokenPayload(user_id=user_id, role=str(payload.get("role", "")),
                         expires_at=dt.datetime.fromtimestamp(payload["exp"], dt.UTC))
+
+
+class VerifiedTokens:
+    """Access tokens whose signature this process has verified, with their payload (at most `max_size`).
+
+    A client sends the same token with every request; checking the same bytes against the same key again
+    gives the same answer, so a token seen before skips the HMAC and JSON parsing. Its expiry is still
+    checked on every use (`check`), and a token never verified (or verified under another key) goes through
+    `decode_access_token`. Thread-safe enough: a lost race only costs one more verification."""
+
+    def __init__(self, settings: Settings, max_size: int = 4096):
+        self._settings = settings
+        self._max_size = max_size
+        self._payloads: dict[str, tuple[float, TokenPayload]] = {}
+
+    def check(self, token: str) -> TokenPayload:
+        """The payload of `token`; `InvalidToken` when it is malformed, badly signed or expired."""
+        held = self._payloads.get(token)
+        if held is not None and time.time() < held[0]:
+            return held[1]
+        payload = decode_access_token(token, self._settings)  # raises "token expired" for a cached one too
+        if len(self._payloads) >= self._max_size:
+            self._payloads.clear()
+        self._payloads[token] = (payload.expires_at.timestamp(), payload)
+        return payload
 
 
 # --- login ------------------------------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 patients. Prints p50/p99 latency and throughput per request kind, and the peak RSS of the server.
 
     .venv/bin/python -m benchmarks.api_load [--duration-s 20] [--clients 50] [--rate-rps 300]
-                                            [--workers 2] [--create-share 0.2] [--json]
+                                            [--workers 2] [--create-share 0.2] [--json] [--save]
 
 Each client is a loop of requests over its own keep-alive connection (httpx, asyncio). With `--rate-rps R`
 the clients together issue R requests per second on a fixed schedule (a client that falls behind sends at
@@ -106,6 +106,30 @@ def _process_tree_cpu_s(pid: int) -> float:
     return total
 
 
+def _postgres_cpu_s() -> float:
+    """User + system CPU seconds of every PostgreSQL server process on the machine (all databases)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            head, rest = (d / "stat").read_text().rsplit(")", 1)
+        except OSError:
+            continue
+        if head.split("(", 1)[-1] != "postgres":
+            continue
+        fields = rest.split()
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def _machine_cpu_s() -> float:
+    """Busy CPU seconds of the whole machine (all cores) since boot."""
+    parts = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    return (sum(parts) - parts[3] - parts[4]) / os.sysconf("SC_CLK_TCK")  # minus idle and iowait
+
+
 class RssSampler(threading.Thread):
     def __init__(self, pid: int, period_s: float = 0.2):
         super().__init__(daemon=True)
@@ -154,6 +178,20 @@ def _start_server(url: str, port: int, workers: int) -> subprocess.Popen:
         [str(REPO / ".venv/bin/exo"), "serve", "--host", "127.0.0.1", "--port", str(port), "--workers",
          str(workers), "--log-level", "warning"],
         cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _wait_settled(pid: int, timeout_s: float = 30.0, period_s: float = 0.5, idle_share: float = 0.05) -> float:
+    """Wait until the server's process tree uses under `idle_share` of a core (its start-up warm-up of the
+    session runtime, which compiles and forks, is over). Returns the seconds waited."""
+    t0 = time.monotonic()
+    last = _process_tree_cpu_s(pid)
+    while time.monotonic() - t0 < timeout_s:
+        time.sleep(period_s)
+        now = _process_tree_cpu_s(pid)
+        if now - last < idle_share * period_s:
+            break
+        last = now
+    return round(time.monotonic() - t0, 1)
 
 
 def _wait_healthy(base: str, proc: subprocess.Popen, timeout_s: float = 60) -> None:
@@ -233,6 +271,7 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
         base = f"http://127.0.0.1:{port}"
         proc = _start_server(url, port, workers)
         _wait_healthy(base, proc)
+        settle_s = _wait_settled(proc.pid)
         token = httpx.post(base + "/api/v1/auth/token",
                            data={"username": USERNAME, "password": PASSWORD}).json()["access_token"]
         sampler = RssSampler(proc.pid)
@@ -249,9 +288,11 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
                         results, errors) for i in range(clients)])
 
         cpu0, wall0, gen0 = _process_tree_cpu_s(proc.pid), time.perf_counter(), time.process_time()
+        pg0, machine0 = _postgres_cpu_s(), _machine_cpu_s()
         asyncio.run(main())
         cpu_s, wall_s = _process_tree_cpu_s(proc.pid) - cpu0, time.perf_counter() - wall0
         gen_s = time.process_time() - gen0
+        pg_s, machine_s = _postgres_cpu_s() - pg0, _machine_cpu_s() - machine0
         sampler.stop()
         measured = [r for r in results if r[1] >= warmup_s]
         out = {
@@ -262,9 +303,14 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
             "list": _summary([r[2] for r in measured if r[0] == "list"], duration_s),
             "create": _summary([r[2] for r in measured if r[0] == "create"], duration_s),
             "errors": len(errors), "error_kinds": sorted(set(errors))[:5],
+            "server_settle_s": settle_s,
             "server_cpu_ms_per_request": round(1000 * cpu_s / max(1, len(results)), 2),
             "server_cpu_share": round(cpu_s / wall_s, 2),
             "load_generator_cpu_share": round(gen_s / wall_s, 2),
+            "postgres_cpu_share": round(pg_s / wall_s, 2),
+            "postgres_cpu_ms_per_request": round(1000 * pg_s / max(1, len(results)), 2),
+            # Everything else that ran meanwhile (other users of the machine, the kernel's own work).
+            "other_cpu_share": round(max(0.0, machine_s - cpu_s - gen_s - pg_s) / wall_s, 2),
             "machine_load_avg_1min": round(os.getloadavg()[0], 2),
             "server_peak_rss_mb": round(sampler.peak_total_kib / 1024, 1),
             "server_peak_rss_per_process_mb": round(sampler.peak_hwm_kib / 1024, 1),
@@ -297,9 +343,69 @@ def _print(out: dict) -> None:
     print(f"server CPU: {out['server_cpu_ms_per_request']} ms per request, {out['server_cpu_share']} cores busy; "
           f"load generator {out['load_generator_cpu_share']} cores; machine load average "
           f"{out['machine_load_avg_1min']} at the end")
+    print(f"PostgreSQL CPU: {out['postgres_cpu_ms_per_request']} ms per request, {out['postgres_cpu_share']} "
+          f"cores busy; everything else on the machine {out['other_cpu_share']} cores")
     print(f"server peak RSS: {out['server_peak_rss_mb']} MB total, {out['server_peak_rss_per_process_mb']} MB "
           f"largest process")
     print(f"target p99 < 50 ms at >= 300 req/s: {'met' if out['target_met'] else 'NOT met'}")
+
+
+RESULTS = REPO / "benchmarks" / "results"
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], check=False, cwd=REPO,
+                              capture_output=True, text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def save(out: dict) -> None:
+    """Merge `out` into `results/api_load.json` (one entry per worker count and rate, the latest run of each)
+    and rewrite `results/api_load.md` from all of them."""
+    RESULTS.mkdir(exist_ok=True)
+    path = RESULTS / "api_load.json"
+    try:
+        runs = json.loads(path.read_text()).get("runs", [])
+    except (OSError, ValueError):
+        runs = []
+    c = out["config"]
+    out = {**out, "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "commit": _git_commit()}
+    key = (c["workers"], c["rate_rps"], c["clients"], c["duration_s"], c["create_share"])
+    runs = [r for r in runs if (r["config"]["workers"], r["config"]["rate_rps"], r["config"]["clients"],
+                                r["config"]["duration_s"], r["config"]["create_share"]) != key]
+    runs.append(out)
+    runs.sort(key=lambda r: (str(r["config"]["rate_rps"]), r["config"]["workers"]))
+    path.write_text(json.dumps({"name": "api_load", "target": "p99 < 50 ms at >= 300 req/s (issue 2)",
+                                "runs": runs}, indent=2) + "\n")
+    lines = [
+        "# API load (PostgreSQL, 2 cores)",
+        "",
+        ("`flock /tmp/exo-bench.lock .venv/bin/python -m benchmarks.api_load --rate-rps R --workers W --save`: "
+        "50 keep-alive clients for 20 s (after 2 s of warm-up, once the server's start-up warm-up is over), "
+        "80 % list (`GET /api/v1/patients`, a page of 20 of ~200+ records, a quarter of them searches), "
+        "20 % create. Open loop: R requests per second on a fixed schedule. Latency is measured in the load "
+        "generator, which shares the 2 cores with the server and PostgreSQL. Target (issue 2): p99 < 50 ms "
+        "at >= 300 req/s."),
+        "",
+        ("| workers | offered req/s | achieved req/s | list p50 / p99 ms | create p50 / p99 ms | all p99 ms | "
+        "errors | server CPU ms/req | server cores | PostgreSQL CPU ms/req | load gen cores | other cores | RSS MB | "
+         "target | commit |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        rc, lst, cre, a = r["config"], r["list"], r["create"], r["all"]
+        lines.append(
+            f"| {rc['workers']} | {rc['rate_rps']} | {a.get('rps', 0)} | {lst.get('p50_ms', '-')} / "
+            f"{lst.get('p99_ms', '-')} | {cre.get('p50_ms', '-')} / {cre.get('p99_ms', '-')} | "
+            f"{a.get('p99_ms', '-')} | {r['errors']} | {r['server_cpu_ms_per_request']} | "
+            f"{r['server_cpu_share']} | {r.get('postgres_cpu_ms_per_request', '-')} | "
+            f"{r['load_generator_cpu_share']} | {r.get('other_cpu_share', '-')} | {r['server_peak_rss_mb']} | "
+            f"{'met' if r['target_met'] else 'NOT met'} | {r.get('commit') or '-'} |")
+    lines += ["", (f"Machine load average (1 min) at the end of each run: "
+              f"{', '.join(str(r['machine_load_avg_1min']) for r in runs)}.")]
+    (RESULTS / "api_load.md").write_text("\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -310,9 +416,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="uvicorn worker processes")
     ap.add_argument("--create-share", type=float, default=0.2, help="fraction of requests that create a patient")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--save", action="store_true", help="merge the result into benchmarks/results/api_load.*")
     args = ap.parse_args(argv)
     out = run(args.duration_s, args.clients, args.rate_rps, args.workers, args.create_share)
     print(json.dumps(out, indent=2)) if args.json else _print(out)
+    if args.save:
+        save(out)
     return 0
 
 

@@ -2,23 +2,24 @@
 
 A therapist sees and changes only their own patients (another therapist's patient answers 404, as if it did
 not exist); an admin sees all of them and may hand a patient to another therapist (`owner_id`). Records are
-archived, never deleted (`DELETE` archives). Every read and write writes an audit entry in the same
-transaction as the change.
+archived, never deleted (`DELETE` archives). Every read and write writes an audit entry: a write in the
+same transaction as the change, a read through the group-committing `AuditWriter` (`backend.audit`) -
+the response leaves only once its entry is committed.
 """
 from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, status
+from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.exceptions import RequestValidationError
-from pydantic import ValidationError
-from sqlalchemy import Select, func, or_, select
+from pydantic import TypeAdapter, ValidationError
+from sqlalchemy import func, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from backend import audit
 from backend.api.common import ERROR_RESPONSES, PatientId, PlanId, field_error
-from backend.deps import CurrentUser, SessionDep
+from backend.deps import CurrentUser, SessionDep, run_db
 from backend.models import Patient, TrainingPlan, User
 from backend.schemas import (
     PatientCreate,
@@ -38,10 +39,6 @@ Offset = Annotated[int, Query(ge=0, le=1_000_000, description="rows to skip")]
 IncludeArchived = Annotated[bool, Query(description="include archived records")]
 Search = Annotated[str | None, Query(max_length=200, pattern=r"^[^\x00]*$",
                                      description="part of the name or record number (case-insensitive)")]
-
-
-def _visible(stmt: Select, user: User) -> Select:
-    return stmt if user.is_admin else stmt.where(Patient.owner_id == user.id)
 
 
 def get_patient_for(db: Session, user: User, patient_id: int) -> Patient:
@@ -66,52 +63,87 @@ def _commit_or_conflict(db: Session, record_number: str | None) -> None:
         raise _record_number_taken(record_number or "") from None
 
 
-@router.get("", response_model=PatientsPublic)
-def list_patients(db: SessionDep, user: CurrentUser, q: Search = None, limit: Limit = 50, offset: Offset = 0,
-                  include_archived: IncludeArchived = False) -> PatientsPublic:
-    """Your patients, by name, with an optional search over name and record number."""
-    stmt = _visible(select(Patient), user)
+def _json(content: bytes, status_code: int = status.HTTP_200_OK) -> Response:
+    # Serialised once by the response model's own pydantic serializer (the same JSON FastAPI would make),
+    # in the worker thread; FastAPI passes a Response through without validating it again.
+    return Response(content, status_code=status_code, media_type="application/json")
+
+
+_PAGE = TypeAdapter(PatientsPublic)
+_ONE = TypeAdapter(PatientPublic)
+_PUBLIC_COLUMNS = [Patient.__table__.c[name] for name in PatientPublic.model_fields]
+_PUBLIC_KEYS = tuple(PatientPublic.model_fields)
+
+
+def _list_page(app, user: User, q: str | None, limit: int, offset: int,
+               include_archived: bool) -> tuple[bytes, list[int]]:
+    cond = [] if user.is_admin else [Patient.owner_id == user.id]
     if not include_archived:
-        stmt = stmt.where(Patient.archived.is_(False))
+        cond.append(Patient.archived.is_(False))
     if q:
         pattern = "%" + q.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
-        stmt = stmt.where(or_(Patient.name.ilike(pattern, escape="\\"),
-                              Patient.record_number.ilike(pattern, escape="\\")))
+        cond.append(or_(Patient.name.ilike(pattern, escape="\\"),
+                        Patient.record_number.ilike(pattern, escape="\\")))
     # One round trip for the page and the total (a window count); a second only for a page past the end.
-    result = db.execute(stmt.add_columns(func.count().over().label("total"))
-                        .order_by(Patient.name, Patient.id).limit(limit).offset(offset)).all()
-    rows = [r[0] for r in result]
-    total = result[0][1] if result else (db.scalar(select(func.count()).select_from(stmt.subquery())) or 0)
-    audit.record(db, user, "patient.list", "patient", None, q=q, include_archived=include_archived,
-                 offset=offset, ids=[p.id for p in rows])
-    page = PatientsPublic(items=[PatientPublic.model_validate(p) for p in rows], total=total)
-    db.commit()
-    return page
+    # Columns, not ORM objects: nothing here is changed, so no identity map or instance state is needed.
+    stmt = (select(*_PUBLIC_COLUMNS, func.count().over().label("total")).where(*cond)
+            .order_by(Patient.name, Patient.id).limit(limit).offset(offset))
+    with app.state.read_engine.connect() as conn:
+        rows = conn.execute(stmt).all()
+        total = rows[0][-1] if rows else (
+            conn.scalar(select(func.count()).select_from(Patient).where(*cond)) or 0)
+    items = [dict(zip(_PUBLIC_KEYS, row, strict=False)) for row in rows]
+    page = _PAGE.validate_python({"items": items, "total": total})
+    return _PAGE.dump_json(page), [item["id"] for item in items]
+
+
+@router.get("", response_model=PatientsPublic)
+async def list_patients(request: Request, user: CurrentUser, q: Search = None, limit: Limit = 50,
+                        offset: Offset = 0, include_archived: IncludeArchived = False) -> Response:
+    """Your patients, by name, with an optional search over name and record number."""
+    app = request.app
+    content, ids = await run_db(app, _list_page, app, user, q, limit, offset, include_archived)
+    # Answered only once the audit entry is committed (group commit with other reads, backend.audit).
+    await app.state.audit_writer.write(audit.entry(user, "patient.list", "patient", None, q=q,
+                                                   include_archived=include_archived, offset=offset, ids=ids))
+    return _json(content)
+
+
+def _create(app, body: PatientCreate, user: User) -> bytes:
+    with app.state.sessionmaker() as db:
+        # The unique constraint is the check (no look-up first): a taken record number fails the flush -> 409.
+        patient = Patient(**body.model_dump(), owner_id=user.id)
+        db.add(patient)
+        try:
+            db.flush()
+        except IntegrityError:
+            db.rollback()
+            raise _record_number_taken(body.record_number) from None
+        # A write: its audit entry commits in the same transaction as the record.
+        audit.record(db, user, "patient.create", "patient", patient.id, fields=sorted(body.model_fields_set))
+        _commit_or_conflict(db, body.record_number)
+        return _ONE.dump_json(_ONE.validate_python(patient, from_attributes=True))
 
 
 @router.post("", response_model=PatientPublic, status_code=status.HTTP_201_CREATED)
-def create_patient(body: PatientCreate, db: SessionDep, user: CurrentUser) -> Patient:
+async def create_patient(body: PatientCreate, request: Request, user: CurrentUser) -> Response:
     """Create a patient record owned by you."""
-    # The unique constraint is the check (no look-up first): a taken record number fails the flush -> 409.
-    patient = Patient(**body.model_dump(), owner_id=user.id)
-    db.add(patient)
-    try:
-        db.flush()
-    except IntegrityError:
-        db.rollback()
-        raise _record_number_taken(body.record_number) from None
-    audit.record(db, user, "patient.create", "patient", patient.id, fields=sorted(body.model_fields_set))
-    _commit_or_conflict(db, body.record_number)
-    return patient
+    return _json(await run_db(request.app, _create, request.app, body, user), status.HTTP_201_CREATED)
+
+
+def _read(app, user: User, patient_id: int) -> bytes:
+    with app.state.read_sessionmaker() as db:
+        patient = get_patient_for(db, user, patient_id)
+        return _ONE.dump_json(_ONE.validate_python(patient, from_attributes=True))
 
 
 @router.get("/{patient_id}", response_model=PatientPublic)
-def read_patient(patient_id: PatientId, db: SessionDep, user: CurrentUser) -> Patient:
+async def read_patient(patient_id: PatientId, request: Request, user: CurrentUser) -> Response:
     """One patient record (archived ones too)."""
-    patient = get_patient_for(db, user, patient_id)
-    audit.record(db, user, "patient.read", "patient", patient.id)
-    db.commit()
-    return patient
+    app = request.app
+    content = await run_db(app, _read, app, user, patient_id)
+    await app.state.audit_writer.write(audit.entry(user, "patient.read", "patient", patient_id))
+    return _json(content)
 
 
 @router.patch("/{patient_id}", response_model=PatientPublic)

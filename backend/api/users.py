@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Query, status
+from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
 from backend import audit
 from backend.api.common import ERROR_RESPONSES, UserId
-from backend.deps import AdminUser, CurrentUser, SessionDep
+from backend.deps import AdminUser, CurrentUser, SessionDep, invalidate_user
 from backend.models import User
 from backend.schemas import UserCreate, UserPublic, UsersPublic, UserUpdate
 from backend.security import hash_password
@@ -66,7 +66,8 @@ def read_user(user_id: UserId, db: SessionDep, admin: AdminUser) -> User:
 
 
 @router.patch("/{user_id}", response_model=UserPublic)
-def update_user(user_id: UserId, body: UserUpdate, db: SessionDep, admin: AdminUser) -> User:
+def update_user(user_id: UserId, body: UserUpdate, request: Request, db: SessionDep,
+                admin: AdminUser) -> User:
     """Change a user's name, role, password or active flag (admins only)."""
     user = _get(db, user_id)
     changes = body.model_dump(exclude_unset=True)
@@ -82,4 +83,7 @@ def update_user(user_id: UserId, body: UserUpdate, db: SessionDep, admin: AdminU
             setattr(user, key, value)
     audit.record(db, admin, "user.update", "user", user.id, fields=sorted(changes))
     db.commit()
+    # A deactivated user or a changed role counts at once in this process (other worker processes within
+    # settings.auth_user_cache_ttl_s, see backend.deps).
+    invalidate_user(request.app, user.id)
     return user
