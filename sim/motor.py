@@ -123,6 +123,17 @@ def _motor_kernel(par, u, qdot, braking, tau, applied):  # pragma: no cover - co
         tau[i] = m - fcs - par[i, 5] * w
 
 
+@njit(cache=True, nogil=True)
+def _motor_step_apply(par, u, qdot, braking, tau, applied, tau_ext, tau_dist, noise, k, qfrc,
+                      tau_h):  # pragma: no cover - compiled
+    """`_motor_kernel` and the plant's torque sum in one call (MujocoPlant's fast path for motor devices):
+    qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]."""
+    _motor_kernel(par, u, qdot, braking, tau, applied)
+    for i in range(qfrc.shape[0]):
+        qfrc[i] = tau[i] + tau_ext[i] + tau_dist[i]
+        tau_h[i] = tau_ext[i] + noise[k, i]
+
+
 @dataclass
 class MotorActuation:
     """Actuation hook for motor devices: commanded joint torque (N m) in, joint torque (N m) out.
@@ -151,6 +162,9 @@ class MotorActuation:
         self._set_par()
         self.braking = False
         _motor_kernel(self._par, np.zeros(n), np.zeros(n), False, self._tau, self._applied)  # compile now
+        z = np.zeros(n)
+        _motor_step_apply(self._par, z, z, False, self._tau, self._applied, z, z, np.zeros((1, n)), 0, np.zeros(n),
+                          np.zeros(n))
         self.reset()
 
     def _set_par(self) -> None:
@@ -177,6 +191,15 @@ class MotorActuation:
             self.braking = False
         _motor_kernel(self._par, u, qdot, self.braking, self._tau, self._applied)
         return self._tau
+
+    def torque_apply(self, u: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray, tau_dist: np.ndarray,
+                     noise: np.ndarray, k: int, qfrc: np.ndarray, tau_h: np.ndarray) -> None:
+        """`torque()` and the plant's sum in one compiled call: qfrc = tau + tau_ext + tau_dist,
+        tau_h = tau_ext + noise[k] (MujocoPlant's fast path; the same numbers)."""
+        if self.braking and np.any(u != 0.0):
+            self.braking = False
+        _motor_step_apply(self._par, u, qdot, self.braking, self._tau, self._applied, tau_ext, tau_dist, noise,
+                          k, qfrc, tau_h)
 
     def state(self) -> np.ndarray:
         """Motor torque applied in the last step after saturation (or braking), (dof,) N m (copy)."""

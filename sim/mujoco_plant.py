@@ -179,12 +179,15 @@ class MujocoPlant:
         self._f_hand = np.zeros(3)
         self._has_force = False
         self._patient = None
+        self._ptorque = None
         self._broken: str | None = None
         self._warn_count = 0
         self._steps = 0
         # PAM devices: one compiled call for the actuation and the torque sum
         fused = getattr(actuation, "fused_args", None)
         self._fused, self._fused_lead = fused() if callable(fused) else (None, ())
+        # motor devices: the hook's torque and the sum in one compiled call
+        self._torque_apply = getattr(actuation, "torque_apply", None) if self._fused is None else None
         self._rng = np.random.default_rng(self._seed)
         self._noise = np.zeros((_NOISE_BLOCK, dof))
         self._noise_i = 0
@@ -250,6 +253,9 @@ class MujocoPlant:
             act = self._act
             self._fused(*self._fused_lead, self._u, self._qpos, self._qvel, self._dt, act._fscale, act._hscale,
                         act._tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
+        elif self._torque_apply is not None:
+            self._torque_apply(self._u, self._qvel, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc,
+                               self._tau_h)
         else:
             tau = self._act.torque(self._u, self._qpos, self._qvel, self._dt)
             _apply(tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
@@ -287,6 +293,13 @@ class MujocoPlant:
         if patient is not None and not callable(getattr(patient, "torque", None)):
             raise TypeError("patient must have a torque(t_s, q, qdot, x_ee, jac) method")
         self._patient = patient
+        # a patient that hands out its own float64 (dof,) buffer (sim.patient.VirtualPatient) skips a copy
+        # and the checks; its finiteness is still checked below
+        # (only when `torque` is VirtualPatient's own, so that a subclass overriding it is still called)
+        tv = getattr(patient, "torque_view", None) if patient is not None else None
+        if tv is not None and getattr(type(patient).torque, "__qualname__", "") != "VirtualPatient.torque":
+            tv = None
+        self._ptorque = tv
         if patient is None and not self._has_force:
             self._tau_ext[:] = 0.0
 
@@ -339,7 +352,10 @@ class MujocoPlant:
         tp = self._zeros
         if self._patient is not None:
             q_ro, qdot_ro, x_ro = self._ro
-            tp = self._patient.torque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
+            if self._ptorque is not None:
+                tp = self._ptorque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
+            else:
+                tp = self._patient.torque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
             if type(tp) is not np.ndarray or tp.dtype != np.float64:
                 tp = np.asarray(tp, dtype=float)
             if tp.shape != (self._dof,):

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 import sim.trajectories as _traj
-from sim.trajectories import _jit, _nearest_polyline, drop_stale_cache
+from sim.trajectories import _jit, _nearest_polyline_b, drop_stale_cache, polyline_spheres
 
 drop_stale_cache(__file__, _traj.__file__)
 
@@ -186,6 +186,8 @@ class VirtualPatient:
         self._along = self._cartesian and p.intent == "along" and hasattr(ref, "P")
         self._P = np.ascontiguousarray(ref.P, float) if self._along else np.zeros((2, 3))
         self._S = np.ascontiguousarray(ref.S, float) if self._along else np.zeros(2)
+        B = getattr(ref, "B", None) if self._along else None
+        self._B = np.ascontiguousarray(B, float) if B is not None else polyline_spheres(self._P)
         self._ref_into = getattr(ref, "ref_into", None)
         self._qd_scratch = np.zeros(n)
         if ref is None or p.strength <= 0 or p.force_n <= 0:
@@ -237,6 +239,12 @@ class VirtualPatient:
 
     def torque(self, t_s: float, q: np.ndarray, qdot: np.ndarray, x_ee: np.ndarray, jac: np.ndarray) -> np.ndarray:
         """Human joint torque (dof,) N m at time t_s (see module docstring). Returns a fresh array."""
+        return self.torque_view(t_s, q, qdot, x_ee, jac).copy()
+
+    def torque_view(self, t_s: float, q: np.ndarray, qdot: np.ndarray, x_ee: np.ndarray,
+                    jac: np.ndarray) -> np.ndarray:
+        """`torque` without the copy: the patient's own (dof,) float64 buffer, overwritten by the next call
+        (the plant's 1 kHz path reads it at once). q, qdot, x_ee, jac: float64 arrays."""
         t = float(t_s)
         v = self._v
         if not self._rest_set:
@@ -245,7 +253,7 @@ class VirtualPatient:
         tau = self._tau
         if self._replace and self._f_ext_on:
             tau[:] = jac.T @ self._f_ext
-            return tau.copy()
+            return tau
         if t >= self._next_event:            # rare: a pause or a jump starts
             self._events(t)
         if self._noise_i >= _NOISE_BLOCK:
@@ -264,10 +272,10 @@ class VirtualPatient:
                 self._ref_into(t, v[6], self._qd_scratch)     # no allocation
             else:
                 v[6] = self.reference.q_ref(t)
-        _patient_kernel(self._pp, v, self._g, sc, self._P, self._S, q, qdot, x_ee, jac, self._noise, tau, t)
+        _patient_kernel(self._pp, v, self._g, sc, self._P, self._S, self._B, q, qdot, x_ee, jac, self._noise, tau, t)
         if self._f_ext_on:
             tau += jac.T @ self._f_ext
-        return tau.copy()
+        return tau
 
     def _events(self, t: float) -> None:
         p = self.params
@@ -284,7 +292,7 @@ class VirtualPatient:
 
 
 @_jit
-def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau, t):  # pragma: no cover - compiled
+def _patient_kernel(pp, v, g, sc, P, S, B, q, qdot, x, J, noise_block, tau, t):  # pragma: no cover - compiled
     """The per-step arithmetic of VirtualPatient.torque (see the module docstring). Writes tau (n,) N m."""
     n = q.shape[0]
     L = sc[2]
@@ -329,7 +337,7 @@ def _patient_kernel(pp, v, g, sc, P, S, q, qdot, x, J, noise_block, tau, t):  # 
     for i in range(n):
         tau[i] = 0.0
     if mode == 1:   # along the path: tangent at the nearest point, back and forth between the ends
-        s = _nearest_polyline(P, S, x, g[0], g[1])
+        s = _nearest_polyline_b(P, S, B, x, g[0], g[1])
         sc[1] = s
         direc = sc[0]
         if not closed:

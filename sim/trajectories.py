@@ -343,6 +343,47 @@ except ImportError:  # pragma: no cover
 
 
 @_jit
+def _segment_d2(P, i, x):  # pragma: no cover - compiled
+    """Squared distance from x to segment i of P and the clamped parameter u of the nearest point on it
+    (the arithmetic of `_nearest_polyline`'s loop)."""
+    ax = P[i, 0]
+    ay = P[i, 1]
+    az = P[i, 2]
+    dx = P[i + 1, 0] - ax
+    dy = P[i + 1, 1] - ay
+    dz = P[i + 1, 2] - az
+    L2 = dx * dx + dy * dy + dz * dz
+    u = 0.0
+    if L2 > 0.0:
+        u = ((x[0] - ax) * dx + (x[1] - ay) * dy + (x[2] - az) * dz) / L2
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+    ex = ax + u * dx - x[0]
+    ey = ay + u * dy - x[1]
+    ez = az + u * dz - x[2]
+    return ex * ex + ey * ey + ez * ez, u
+
+
+@_jit
+def _polyline_point(P, S, i, bu, x0_out, t_out):  # pragma: no cover - compiled
+    """Write the point at parameter bu of segment i and the segment's unit tangent; return its arc length."""
+    dx = P[i + 1, 0] - P[i, 0]
+    dy = P[i + 1, 1] - P[i, 1]
+    dz = P[i + 1, 2] - P[i, 2]
+    L = math.sqrt(dx * dx + dy * dy + dz * dz)
+    x0_out[0] = P[i, 0] + bu * dx
+    x0_out[1] = P[i, 1] + bu * dy
+    x0_out[2] = P[i, 2] + bu * dz
+    if L > 0.0:
+        t_out[0] = dx / L
+        t_out[1] = dy / L
+        t_out[2] = dz / L
+    return S[i] + bu * (S[i + 1] - S[i])
+
+
+@_jit
 def _nearest_polyline(P, S, x, x0_out, t_out):  # pragma: no cover - compiled
     """Nearest point of the polyline P (n, 3) (cumulative arc length S (n,)) to x (3,).
 
@@ -390,6 +431,69 @@ def _nearest_polyline(P, S, x, x0_out, t_out):  # pragma: no cover - compiled
         t_out[2] = dz / L
     bs = S[i] + bu * (S[i + 1] - S[i])
     return bs
+
+
+SPHERE_CHUNK = 8     # segments per bounding sphere of the pruned nearest-point query
+
+
+def polyline_spheres(P: np.ndarray, chunk: int = SPHERE_CHUNK) -> np.ndarray:
+    """Bounding spheres of the polyline P (n, 3) in runs of `chunk` segments, for `_nearest_polyline_b`:
+    (n_chunks, 6) rows of centre x, y, z (m), radius (m, inflated by 1e-9 against rounding), first segment,
+    end segment (exclusive)."""
+    P = np.asarray(P, float)
+    nseg = max(P.shape[0] - 1, 0)
+    rows = []
+    for i0 in range(0, nseg, chunk):
+        i1 = min(i0 + chunk, nseg)
+        pts = P[i0:i1 + 1]
+        c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        r = float(np.sqrt(((pts - c) ** 2).sum(axis=1)).max()) + 1e-9
+        rows.append([c[0], c[1], c[2], r, float(i0), float(i1)])
+    return np.ascontiguousarray(np.array(rows, float).reshape(-1, 6))
+
+
+@_jit
+def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compiled
+    """`_nearest_polyline` with the bounding spheres B of `polyline_spheres`: the same answer (the first
+    segment at the least distance, the same arithmetic), but runs of segments whose sphere is farther than
+    the best distance found so far are skipped. Segments lie inside their run's sphere, so a skipped run
+    holds no segment at or below that distance."""
+    nc = B.shape[0]
+    if nc == 0:
+        return _nearest_polyline(P, S, x, x0_out, t_out)
+    # an upper bound on the least squared distance: the run whose sphere is nearest
+    bc = 0
+    blb = 1e300
+    for c in range(nc):
+        ex = x[0] - B[c, 0]
+        ey = x[1] - B[c, 1]
+        ez = x[2] - B[c, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - B[c, 3]
+        if d < blb:
+            blb = d
+            bc = c
+    ub = 1e300
+    for i in range(int(B[bc, 4]), int(B[bc, 5])):
+        d2, u = _segment_d2(P, i, x)
+        if d2 < ub:
+            ub = d2
+    best = 1e300
+    bi = 0
+    bu = 0.0
+    for c in range(nc):
+        ex = x[0] - B[c, 0]
+        ey = x[1] - B[c, 1]
+        ez = x[2] - B[c, 2]
+        d = math.sqrt(ex * ex + ey * ey + ez * ez) - B[c, 3]
+        if d > 0.0 and d * d > ub:
+            continue
+        for i in range(int(B[c, 4]), int(B[c, 5])):
+            d2, u = _segment_d2(P, i, x)
+            if d2 < best:
+                best = d2
+                bi = i
+                bu = u
+    return _polyline_point(P, S, bi, bu, x0_out, t_out)
 
 
 def _vec3(spec: dict, key: str, default) -> np.ndarray:
@@ -505,6 +609,7 @@ class CartesianPath(Trajectory):
         self.P = np.ascontiguousarray(P, float)
         seg = np.linalg.norm(np.diff(self.P, axis=0), axis=1)
         self.S = np.ascontiguousarray(np.r_[0.0, np.cumsum(seg)])
+        self.B = polyline_spheres(self.P)         # for the pruned nearest-point query
         self.Q = np.ascontiguousarray(Q, float)
         self.dof = Q.shape[1]
         self.length_m = float(self.S[-1])
@@ -518,12 +623,12 @@ class CartesianPath(Trajectory):
     # -- geometry --------------------------------------------------------------------------------------
     def nearest_into(self, x: np.ndarray, x0_out: np.ndarray, tangent_out: np.ndarray) -> float:
         """Allocation-free nearest-point query: writes X0 (3,) m and the unit tangent (3,); returns s (m)."""
-        return _nearest_polyline(self.P, self.S, x, x0_out, tangent_out)
+        return _nearest_polyline_b(self.P, self.S, self.B, x, x0_out, tangent_out)
 
     def nearest(self, x) -> tuple[np.ndarray, float, np.ndarray]:
         """(X0 (3,) m, arc length s_m of X0 from the start, unit tangent (3,) toward increasing s)."""
         self._xq[:] = x
-        s = _nearest_polyline(self.P, self.S, self._xq, self._x0, self._t)
+        s = _nearest_polyline_b(self.P, self.S, self.B, self._xq, self._x0, self._t)
         return self._x0.copy(), float(s), self._t.copy()
 
     def point_at(self, s_m: float) -> np.ndarray:
