@@ -16,9 +16,11 @@ dead or hung loop trips it.
 Counted (see `counters()`): STATEs received, lost (gaps in the device's tick count), late (a step
 deadline passed without one), skipped (superseded before the loop read them); every datagram
 dropped by the protocol checks (magic, version, length, CRC, type, payload, duplicate, stale);
-commands sent; the command-to-state round trip (COMMAND sent -> first STATE whose
-`last_command_seq` covers it). `BridgeLinkError` (a `PlantError`, with `.counters`) is raised by
-`step()` when:
+commands sent; per acknowledged command (docs/bridge-protocol.md section 4a) the round trip (COMMAND
+sent -> first STATE whose `last_command_seq` covers it, less the `command_age_us` that STATE reports:
+the time the device held the acknowledgement until its sampling instant), the raw time to that STATE,
+and the loop latency (the STATE the command answered -> the command applied, on the device's clock).
+`BridgeLinkError` (a `PlantError`, with `.counters`) is raised by `step()` when:
 
 - no valid STATE arrived for `link_timeout_s` (default 50 ms, the device's own watchdog time), or
 - STATEs lost in the last `window_s` (1 s) exceed `max_lost_fraction` (10 %) of its periods, or
@@ -102,7 +104,7 @@ class BridgePlant:
         self._closed = False
         self._failure: BridgeLinkError | None = None
         self._pending_fault: str | None = None
-        # per acknowledged COMMAND (section 6 of docs/bridge-protocol.md): the round trip (sent -> its
+        # per acknowledged COMMAND (section 4a of docs/bridge-protocol.md): the round trip (sent -> its
         # acknowledging STATE received, less the time the device held the acknowledgement for its next
         # sampling instant), the raw time to the acknowledging STATE, and the loop latency (the STATE the
         # command answered sampled -> the command applied, on the device's clock)

@@ -105,6 +105,53 @@ def machine_is_quiet() -> bool:
     return os.getloadavg()[0] < (os.cpu_count() or 1) - 0.5
 
 
+class OtherLoad:
+    """CPU (in cores) that processes other than `pids` used while the block ran, from /proc: what the
+    1-minute load average cannot say about the last second or two. `cores` is None where /proc is not
+    readable (then only the load average decides)."""
+
+    def __init__(self, *pids: int) -> None:
+        self.pids = (os.getpid(), *pids)
+        self.cores: float | None = None
+
+    @staticmethod
+    def _busy_jiffies() -> int:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+        return sum(v) - v[3] - (v[4] if len(v) > 4 else 0)        # all but idle and iowait
+
+    def _ours(self) -> int:
+        total = 0
+        for pid in self.pids:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rpartition(")")[2].split()
+            total += int(fields[11]) + int(fields[12])               # utime + stime
+        return total
+
+    def __enter__(self):
+        try:
+            self._t, self._busy, self._mine = time.perf_counter(), self._busy_jiffies(), self._ours()
+        except (OSError, ValueError, IndexError):
+            self._t = None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._t is None:
+            return
+        try:
+            busy, mine = self._busy_jiffies() - self._busy, self._ours() - self._mine
+        except (OSError, ValueError, IndexError):
+            return
+        hz = os.sysconf("SC_CLK_TCK")
+        self.cores = max(busy - mine, 0) / hz / max(time.perf_counter() - self._t, 1e-3)
+
+
+def quiet_during(load: OtherLoad) -> bool:
+    """`machine_is_quiet()`, and nothing else used more than half a core while the block ran (a benchmark
+    that starts during a test raises the load average only a minute later)."""
+    return machine_is_quiet() and (load.cores is None or load.cores < 0.5)
+
+
 def drive(plant, seconds: float, command=None, on_step=None) -> dict:
     """Run read -> write -> step for `seconds` of wall time; period statistics and observations."""
     desc = plant.describe()

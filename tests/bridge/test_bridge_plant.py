@@ -16,7 +16,7 @@ from backend.bridge import protocol as P
 from backend.bridge.emulator import SAFE_LOWERING_SPEED_RAD_S
 from backend.bridge.plant import BridgeLinkError, BridgePlant
 from sim.plant import Plant, PlantError
-from tests.bridge.conftest import LENIENT, LENIENT_LINK, ROOT, TINY_PAM, drive, machine_is_quiet
+from tests.bridge.conftest import LENIENT, LENIENT_LINK, ROOT, TINY_PAM, OtherLoad, drive, quiet_during
 from tests.bridge.tiny_device import make_pam
 
 
@@ -51,21 +51,24 @@ def test_the_device_clocks_the_loop_and_commands_take_effect(emulator_process):
         plant.reset()
         before = plant.counters()
         t0 = plant.read().t_s
-        run = drive(plant, 1.5, command=[5.0, 5.0])
+        with OtherLoad(emu.proc.pid) as load:
+            run = drive(plant, 1.5, command=[5.0, 5.0])
         c = plant.counters()
         ticks = round((plant.read().t_s - t0) / 0.001)
     used = run["steps"] - (c["states_late"] - before["states_late"])
     # every device period is used by one step, superseded before the loop read it, or lost
     assert used + (c["states_skipped"] - before["states_skipped"]) + c["states_lost"] == ticks
     assert run["rate_hz"] <= 1050                                        # never ahead of the device
-    if machine_is_quiet():
+    if quiet_during(load):               # the rate is the machine's as much as ours: only when it had a core
         assert run["rate_hz"] >= 950, run["rate_hz"]
         assert run["period_p50_s"] == pytest.approx(0.001, abs=0.0002)
     last = run["obs"][-1]
     np.testing.assert_allclose(last.actuator, [0.3, 0.3], atol=0.01)     # 5 V -> 0.3 MPa through the valve
     assert c["states_lost"] <= 5 and c["dropped"] == 0            # loopback: nothing lost but a stall
     assert c["commands_sent"] >= run["steps"]
-    assert 0.0 < c["rtt_p50_s"] < 0.0015
+    # the round trip (the device's hold for its sampling instant taken out) is shorter than the time to
+    # the acknowledging STATE, which is about one period minus the server's reaction
+    assert 0.0 < c["rtt_p50_s"] < c["ack_p50_s"] < 0.0015
     ticks = [o.t_s for o in run["obs"]]
     assert all(b >= a for a, b in itertools.pairwise(ticks))                # device time never goes back
 

@@ -48,6 +48,10 @@ def test_emulator_killed_mid_session_faults_it_with_an_event_and_keeps_its_data(
     wait_for(lambda: c.get(f"{API}/sessions/{sid}", headers=h).json()["steps_run"] > 1500, 30.0,
              what="1.5 s of the session over the bridge")
     emu.wait_for("armed")                                     # the session drives the emulator
+    stats = wait_for(lambda: (c.get(f"{API}/sessions/{sid}", headers=h).json()["live"] or {}).get("stats"),
+                     10.0, what="the session's loop statistics")
+    # the device's STATE stream paces the session, not a wall-clock pacer of the server's
+    assert stats["clock"] == "device" and stats["lateness"]["n"] > 0, stats
     emu.proc.send_signal(signal.SIGKILL)
     def faulted():
         j = c.get(f"{API}/sessions/{sid}", headers=h).json()
