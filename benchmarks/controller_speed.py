@@ -7,7 +7,10 @@ Target (issue 4): every mode at 50x real time or faster, i.e. at most 20 us per 
 
 Measured in one process, interleaved in chunks so that the load of a shared machine hits every case alike;
 figures are medians over the chunks, and ratios are to the bare mj_step of the same model measured in the
-same chunk round. The controller alone (mode.step on a fixed observation) is printed too.
+same chunk round. The controller alone (mode.step on a fixed observation) is printed too. Each section is
+timed on two clocks: CPU time of the process (`time.process_time`: what a step costs on the core it runs
+on, the target's measure) and wall time (`time.perf_counter`: also counts the time the process waited while
+other work had the core, so it reads high on a shared, loaded machine). The load average is printed beside.
 Results: benchmarks/results/controller_speed.{json,md}.
 """
 from __future__ import annotations
@@ -23,7 +26,7 @@ import numpy as np
 NAME = "controller_speed"
 RESULTS = Path(__file__).resolve().parent / "results"
 CHUNK = 2000
-ROUNDS = 7
+ROUNDS = 15
 TARGET_US = 20.0
 
 
@@ -66,30 +69,33 @@ class _Case:
         self.bare_data = mujoco.MjData(self.bare_model)
         self.bare_data.qpos[:] = self.ref.q_start()
         self._mj_step = mujoco.mj_step
-        self.t = {"bare": [], "loop": [], "ctrl": []}
+        self.t = {"bare": [], "loop": [], "ctrl": [], "bare_wall": [], "loop_wall": [], "ctrl_wall": []}
         self.steps = 0
 
     def chunk(self):
         m, d, step = self.bare_model, self.bare_data, self._mj_step
-        t0 = time.perf_counter()
+        cpu, wall = time.process_time, time.perf_counter
+        c0, w0 = cpu(), wall()
         for _ in range(CHUNK):
             step(m, d)
-        t1 = time.perf_counter()
+        c1, w1 = cpu(), wall()
         plant, mode, ref, obs = self.plant, self.modeobj, self.ref, self.obs
         for _ in range(CHUNK):
             u, _ = mode.step(obs, ref, 0.001)
             plant.write(u)
             plant.step()
             obs = plant.read()
-        t2 = time.perf_counter()
+        c2, w2 = cpu(), wall()
         for _ in range(CHUNK):
             mode.step(obs, ref, 0.001)
-        t3 = time.perf_counter()
+        c3, w3 = cpu(), wall()
         self.obs = obs
         self.steps += CHUNK
-        self.t["bare"].append((t1 - t0) / CHUNK * 1e6)
-        self.t["loop"].append((t2 - t1) / CHUNK * 1e6)
-        self.t["ctrl"].append((t3 - t2) / CHUNK * 1e6)
+        k = 1e6 / CHUNK
+        for key, a, b in (("bare", c0, c1), ("loop", c1, c2), ("ctrl", c2, c3)):
+            self.t[key].append((b - a) * k)
+        for key, a, b in (("bare_wall", w0, w1), ("loop_wall", w1, w2), ("ctrl_wall", w2, w3)):
+            self.t[key].append((b - a) * k)
 
 
 def _breakdown(device: str = "motor5") -> dict:
@@ -111,12 +117,12 @@ def _breakdown(device: str = "motor5") -> dict:
         "mode.step (kinematics, X0, filter, admittance, MFASMC)": lambda: mode.step(obs, ref, 0.001),
     }
     res = {}
-    for _ in range(3):
+    for _ in range(5):
         for name, f in parts.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             for _ in range(CHUNK):
                 f()
-            res.setdefault(name, []).append((time.perf_counter() - t0) / CHUNK * 1e6)
+            res.setdefault(name, []).append((time.process_time() - t0) / CHUNK * 1e6)
     med = {k: float(np.median(v)) for k, v in res.items()}
     return {k: {"us": v, "x_bare": v / med["bare mj_step"]} for k, v in med.items()}
 
@@ -127,7 +133,7 @@ def run(write: bool = True) -> dict:
     cases = [_Case(*c) for c in _cases()]
     for c in cases:           # warm-up: compiled kernels loaded, caches hot
         c.chunk()
-        c.t = {"bare": [], "loop": [], "ctrl": []}
+        c.t = {k: [] for k in c.t}
     for _ in range(ROUNDS):
         for c in cases:
             c.chunk()
@@ -137,12 +143,18 @@ def run(write: bool = True) -> dict:
         loop = float(np.median(c.t["loop"]))
         ctrl = float(np.median(c.t["ctrl"]))
         ratio = float(np.median(np.array(c.t["loop"]) / np.array(c.t["bare"])))
+        bare_w = float(np.median(c.t["bare_wall"]))
+        loop_w = float(np.median(c.t["loop_wall"]))
         rows[c.name] = {"bare_mj_step_us": bare, "closed_loop_us": loop, "controller_us": ctrl,
+                        "bare_mj_step_wall_us": bare_w, "closed_loop_wall_us": loop_w,
+                        "closed_loop_wall_over_bare": float(np.median(np.array(c.t["loop_wall"])
+                                                                      / np.array(c.t["bare_wall"]))),
                         "closed_loop_over_bare": ratio, "closed_loop_steps_per_s": 1e6 / loop,
                         "realtime_factor": 1000.0 / loop, "bare_steps_per_s": 1e6 / bare,
                         "meets_50x": loop <= TARGET_US}
     load = os.getloadavg()
-    out = {"name": NAME, "chunk_steps": CHUNK, "rounds": ROUNDS, "target_us": TARGET_US, "results": rows,
+    out = {"name": NAME, "chunk_steps": CHUNK, "rounds": ROUNDS, "target_us": TARGET_US, "clock": "process_time",
+           "results": rows,
            "breakdown_motor5_active": breakdown,
            "load_average_1_5_15": load, "cpu_count": os.cpu_count(),
            "all_meet_50x": all(r["meets_50x"] for r in rows.values()),
@@ -162,13 +174,16 @@ def run(write: bool = True) -> dict:
 
 def _table(out: dict) -> str:
     lines = ["## Closed-loop speed per mode and device (median of chunks, one run)", "",
+             "CPU time per 1 ms step on the core it runs on (process_time); wall time beside (perf_counter: "
+             "includes waiting for the core on a shared machine).", "",
              "| device mode/controller | bare mj_step (us) | closed loop (us/step) | x real time | loop / bare "
-             "| controller alone (us) | 50x target |", "|---|---|---|---|---|---|---|"]
+             "| controller alone (us) | 50x target | wall: bare / loop (us) |", "|---|---|---|---|---|---|---|---|"]
     for name, r in out["results"].items():
         lines.append(f"| {name} | {r['bare_mj_step_us']:.2f} | {r['closed_loop_us']:.2f} | {r['realtime_factor']:.0f} | "
                      f"{r['closed_loop_over_bare']:.1f} | {r['controller_us']:.2f} | "
-                     f"{'yes' if r['meets_50x'] else '**no**'} |")
-    lines += ["", "Where a motor5 active step goes (each part alone):", "", "| part | us | x bare mj_step |",
+                     f"{'yes' if r['meets_50x'] else '**no**'} | {r['bare_mj_step_wall_us']:.2f} / "
+                     f"{r['closed_loop_wall_us']:.2f} |")
+    lines += ["", "Where a motor5 active step goes (each part alone, CPU time):", "", "| part | us | x bare mj_step |",
               "|---|---|---|"]
     lines += [f"| {k} | {v['us']:.2f} | {v['x_bare']:.1f} |" for k, v in out["breakdown_motor5_active"].items()]
     la = out["load_average_1_5_15"]

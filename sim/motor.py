@@ -124,14 +124,27 @@ def _motor_kernel(par, u, qdot, braking, tau, applied):  # pragma: no cover - co
 
 
 @njit(cache=True, nogil=True)
-def _motor_step_apply(par, u, qdot, braking, tau, applied, tau_ext, tau_dist, noise, k, qfrc,
+def _motor_step_apply(par, u, qdot, braking, tau, applied, tp, jac, f, ext, tau_ext, tau_dist, noise, k, qfrc,
                       tau_h):  # pragma: no cover - compiled
-    """`_motor_kernel` and the plant's torque sum in one call (MujocoPlant's fast path for motor devices):
-    qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]."""
+    """`_motor_kernel` and the plant's torque sum in one call (MujocoPlant's fast path for motor devices).
+    With ext > 0 the interaction torque first: tau_ext = tp + (J^T f if ext == 2), a non-finite tp entry
+    counted as 0; then qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]. Returns False if tp was
+    not finite (the plant raises)."""
+    ok = True
+    if ext > 0:
+        for i in range(tau_ext.shape[0]):
+            v = tp[i]
+            if not math.isfinite(v):
+                ok = False
+                v = 0.0
+            if ext == 2:
+                v += jac[0, i] * f[0] + jac[1, i] * f[1] + jac[2, i] * f[2]
+            tau_ext[i] = v
     _motor_kernel(par, u, qdot, braking, tau, applied)
     for i in range(qfrc.shape[0]):
         qfrc[i] = tau[i] + tau_ext[i] + tau_dist[i]
         tau_h[i] = tau_ext[i] + noise[k, i]
+    return ok
 
 
 @dataclass
@@ -163,8 +176,8 @@ class MotorActuation:
         self.braking = False
         _motor_kernel(self._par, np.zeros(n), np.zeros(n), False, self._tau, self._applied)  # compile now
         z = np.zeros(n)
-        _motor_step_apply(self._par, z, z, False, self._tau, self._applied, z, z, np.zeros((1, n)), 0, np.zeros(n),
-                          np.zeros(n))
+        _motor_step_apply(self._par, z, z, False, self._tau, self._applied, z, np.zeros((3, n)), np.zeros(3), 0,
+                          np.zeros(n), z, np.zeros((1, n)), 0, np.zeros(n), np.zeros(n))    # compile now
         self.reset()
 
     def _set_par(self) -> None:
@@ -192,14 +205,16 @@ class MotorActuation:
         _motor_kernel(self._par, u, qdot, self.braking, self._tau, self._applied)
         return self._tau
 
-    def torque_apply(self, u: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray, tau_dist: np.ndarray,
-                     noise: np.ndarray, k: int, qfrc: np.ndarray, tau_h: np.ndarray) -> None:
-        """`torque()` and the plant's sum in one compiled call: qfrc = tau + tau_ext + tau_dist,
-        tau_h = tau_ext + noise[k] (MujocoPlant's fast path; the same numbers)."""
+    def torque_apply(self, u: np.ndarray, qdot: np.ndarray, tp: np.ndarray, jac: np.ndarray, f: np.ndarray, ext: int,
+                     tau_ext: np.ndarray, tau_dist: np.ndarray, noise: np.ndarray, k: int, qfrc: np.ndarray,
+                     tau_h: np.ndarray) -> bool:
+        """`torque()` and the plant's sum in one compiled call (MujocoPlant's fast path; the same numbers):
+        with ext > 0 first tau_ext = tp + (J^T f if ext == 2); then qfrc = tau + tau_ext + tau_dist,
+        tau_h = tau_ext + noise[k]. Returns False if tp was not finite."""
         if self.braking and np.any(u != 0.0):
             self.braking = False
-        _motor_step_apply(self._par, u, qdot, self.braking, self._tau, self._applied, tau_ext, tau_dist, noise,
-                          k, qfrc, tau_h)
+        return _motor_step_apply(self._par, u, qdot, self.braking, self._tau, self._applied, tp, jac, f, ext,
+                                 tau_ext, tau_dist, noise, k, qfrc, tau_h)
 
     def state(self) -> np.ndarray:
         """Motor torque applied in the last step after saturation (or braking), (dof,) N m (copy)."""

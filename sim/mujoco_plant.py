@@ -243,22 +243,33 @@ class MujocoPlant:
     def step(self) -> None:
         if self._broken is not None:
             raise PlantError(f"plant stopped after: {self._broken}; reset() first")
+        fast = self._fused is not None or self._torque_apply is not None
+        ext = 0
+        tp = self._zeros
         if self._patient is not None or self._has_force:
-            self._external_torque()
+            if not fast:
+                self._external_torque()
+            else:        # the interaction torque is summed inside the actuation's compiled call
+                tp = self._patient_torque()
+                ext = 2 if self._has_force else 1
         if self._noise_i >= _NOISE_BLOCK:
             self._refill_noise()
         k = self._noise_i
         self._noise_i = k + 1
         if self._fused is not None:
             act = self._act
-            self._fused(*self._fused_lead, self._u, self._qpos, self._qvel, self._dt, act._fscale, act._hscale,
-                        act._tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
+            ok = self._fused(*self._fused_lead, self._u, self._qpos, self._qvel, self._dt, act._fscale, act._hscale,
+                             act._tau, tp, self._jac, self._f_hand, ext, self._tau_ext, self._tau_dist, self._noise,
+                             k, self._qfrc, self._tau_h)
         elif self._torque_apply is not None:
-            self._torque_apply(self._u, self._qvel, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc,
-                               self._tau_h)
+            ok = self._torque_apply(self._u, self._qvel, tp, self._jac, self._f_hand, ext, self._tau_ext,
+                                    self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
         else:
+            ok = True
             tau = self._act.torque(self._u, self._qpos, self._qvel, self._dt)
             _apply(tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
+        if not ok:
+            raise PlantError(f"patient torque must be finite, got {tp!r}")
         m, d = self.model, self.data
         if self._nsub == 1:
             mujoco.mj_step2(m, d)
@@ -346,20 +357,25 @@ class MujocoPlant:
         return self._tau_ext.copy()
 
     # ------------------------------------------------------------------ internals
-    def _external_torque(self) -> None:
+    def _patient_torque(self) -> np.ndarray:
+        """Jacobian of the hand site at the current state (into self._jac) and the patient's torque (or zeros)."""
         d = self.data
         mujoco.mj_jacSite(self.model, d, self._jac, None, self._sid)
-        tp = self._zeros
-        if self._patient is not None:
-            q_ro, qdot_ro, x_ro = self._ro
-            if self._ptorque is not None:
-                tp = self._ptorque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
-            else:
-                tp = self._patient.torque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
-            if type(tp) is not np.ndarray or tp.dtype != np.float64:
-                tp = np.asarray(tp, dtype=float)
-            if tp.shape != (self._dof,):
-                raise PlantError(f"patient torque must be a ({self._dof},) vector, got shape {tp.shape}")
+        if self._patient is None:
+            return self._zeros
+        q_ro, qdot_ro, x_ro = self._ro
+        if self._ptorque is not None:
+            tp = self._ptorque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
+        else:
+            tp = self._patient.torque(d.time, q_ro, qdot_ro, x_ro, self._jac_ro)
+        if type(tp) is not np.ndarray or tp.dtype != np.float64:
+            tp = np.asarray(tp, dtype=float)
+        if tp.shape != (self._dof,):
+            raise PlantError(f"patient torque must be a ({self._dof},) vector, got shape {tp.shape}")
+        return tp
+
+    def _external_torque(self) -> None:
+        tp = self._patient_torque()
         if not _external(tp, self._jac, self._f_hand, self._has_force, self._tau_ext):
             raise PlantError(f"patient torque must be finite, got {tp!r}")
 

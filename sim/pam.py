@@ -304,14 +304,27 @@ def _pam_step(par, geo, st, ring, idx, u, q, qdot, dt, fscale, hscale, tau):  # 
 
 
 @njit(cache=True)
-def _pam_step_apply(par, geo, st, ring, ix, u, q, qdot, dt, fscale, hscale, tau, tau_ext, tau_dist, noise, k,
-                    qfrc, tau_h):  # pragma: no cover - compiled
-    """`_pam_step` and the plant's torque sum in one call (MujocoPlant's fast path for PAM devices):
-    qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]; ix[0] is the valve ring index."""
+def _pam_step_apply(par, geo, st, ring, ix, u, q, qdot, dt, fscale, hscale, tau, tp, jac, f, ext, tau_ext, tau_dist,
+                    noise, k, qfrc, tau_h):  # pragma: no cover - compiled
+    """`_pam_step` and the plant's torque sum in one call (MujocoPlant's fast path for PAM devices). With
+    ext > 0 the interaction torque first: tau_ext = tp + (J^T f if ext == 2), a non-finite tp entry counted
+    as 0; then qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]; ix[0] is the valve ring index.
+    Returns False if tp was not finite (the plant raises)."""
+    ok = True
+    if ext > 0:
+        for i in range(tau_ext.shape[0]):
+            v = tp[i]
+            if not math.isfinite(v):
+                ok = False
+                v = 0.0
+            if ext == 2:
+                v += jac[0, i] * f[0] + jac[1, i] * f[1] + jac[2, i] * f[2]
+            tau_ext[i] = v
     ix[0] = _pam_step(par, geo, st, ring, ix[0], u, q, qdot, dt, fscale, hscale, tau)
     for i in range(qfrc.shape[0]):
         qfrc[i] = tau[i] + tau_ext[i] + tau_dist[i]
         tau_h[i] = tau_ext[i] + noise[k, i]
+    return ok
 
 
 # ---------------------------------------------------------------------------------------------- actuation
@@ -388,7 +401,7 @@ class PamActuation:
     def fused_args(self):
         """(kernel, leading arguments) of the compiled step that also sums the plant's torques; used by
         `MujocoPlant` to save a call per step. The kernel's remaining arguments are u, q, qdot, dt, fscale,
-        hscale, tau, tau_ext, tau_dist, noise, k, qfrc, tau_h (see `_pam_step_apply`)."""
+        hscale, tau, tp, jac, f, ext, tau_ext, tau_dist, noise, k, qfrc, tau_h (see `_pam_step_apply`)."""
         return _pam_step_apply, (self._par, self._geo, self._st, self._ring, self._ix)
 
     def state(self) -> np.ndarray:

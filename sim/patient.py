@@ -212,7 +212,14 @@ class VirtualPatient:
         sc[9] = -1.0
         sc[12] = p.fatigue_s if math.isfinite(p.fatigue_s) else -1.0
         sc[13] = p.fatigue_floor
-        self._sc = sc
+        # one block for the kernel (fewer arguments per call): pp (9) | sc (15) | g (3, 3) | v (7, n); the
+        # attributes become views of it
+        blk = np.concatenate([self._pp, sc, self._g.ravel(), self._v.ravel()])
+        self._blk = blk
+        self._pp = blk[:9]
+        self._sc = blk[9:24]
+        self._g = blk[24:33].reshape(3, 3)
+        self._v = blk[33:].reshape(7, n)
 
     def _draw(self, rate: float, t: float) -> float:
         return math.inf if rate <= 0 else t + float(self._rng.exponential(1.0 / rate))
@@ -272,7 +279,7 @@ class VirtualPatient:
                 self._ref_into(t, v[6], self._qd_scratch)     # no allocation
             else:
                 v[6] = self.reference.q_ref(t)
-        _patient_kernel(self._pp, v, self._g, sc, self._P, self._S, self._B, q, qdot, x_ee, jac, self._noise, tau, t)
+        _patient_kernel(self._blk, self._P, self._S, self._B, q, qdot, x_ee, jac, self._noise, tau, t)
         if self._f_ext_on:
             tau += jac.T @ self._f_ext
         return tau
@@ -292,9 +299,14 @@ class VirtualPatient:
 
 
 @_jit
-def _patient_kernel(pp, v, g, sc, P, S, B, q, qdot, x, J, noise_block, tau, t):  # pragma: no cover - compiled
-    """The per-step arithmetic of VirtualPatient.torque (see the module docstring). Writes tau (n,) N m."""
+def _patient_kernel(blk, P, S, B, q, qdot, x, J, noise_block, tau, t):  # pragma: no cover - compiled
+    """The per-step arithmetic of VirtualPatient.torque (see the module docstring). Writes tau (n,) N m.
+    blk: pp (9) | sc (15) | g (3, 3) | v (7, n), see VirtualPatient.reset."""
     n = q.shape[0]
+    pp = blk[:9]
+    sc = blk[9:24]
+    g = blk[24:33].reshape((3, 3))
+    v = blk[33:].reshape((7, n))
     L = sc[2]
     closed = sc[3] > 0.5
     mode = int(sc[4])
