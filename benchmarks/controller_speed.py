@@ -174,10 +174,10 @@ def run(write: bool = True) -> dict:
 
 def _table(out: dict) -> str:
     lines = ["## Closed-loop speed per mode and device (median of chunks, one run)", "",
-             "CPU time per 1 ms step on the core it runs on (process_time); wall time beside (perf_counter: "
-             "includes waiting for the core on a shared machine).", "",
-             "| device mode/controller | bare mj_step (us) | closed loop (us/step) | x real time | loop / bare "
-             "| controller alone (us) | 50x target | wall: bare / loop (us) |", "|---|---|---|---|---|---|---|---|"]
+             ("CPU time per 1 ms step on the core it runs on (process_time); wall time beside (perf_counter: "
+              "includes waiting for the core on a shared machine)."), "",
+             ("| device mode/controller | bare mj_step (us) | closed loop (us/step) | x real time | loop / bare "
+              "| controller alone (us) | 50x target | wall: bare / loop (us) |"), "|---|---|---|---|---|---|---|---|"]
     for name, r in out["results"].items():
         lines.append(f"| {name} | {r['bare_mj_step_us']:.2f} | {r['closed_loop_us']:.2f} | {r['realtime_factor']:.0f} | "
                      f"{r['closed_loop_over_bare']:.1f} | {r['controller_us']:.2f} | "

@@ -474,9 +474,8 @@ def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compil
             bc = c
     ub = 1e300
     for i in range(int(B[bc, 4]), int(B[bc, 5])):
-        d2, u = _segment_d2(P, i, x)
-        if d2 < ub:
-            ub = d2
+        d2, _ = _segment_d2(P, i, x)
+        ub = min(ub, d2)
     best = 1e300
     bi = 0
     bu = 0.0
