@@ -2,12 +2,14 @@
 patients. Prints p50/p99 latency and throughput per request kind, and the peak RSS of the server.
 
     .venv/bin/python -m benchmarks.api_load [--duration-s 20] [--clients 50] [--rate-rps 300]
-                                            [--workers 2] [--create-share 0.2] [--json] [--save]
+                                            [--workers 2] [--create-share 0.2] [--http-client raw|httpx]
+                                            [--json] [--save]
 
-Each client is a loop of requests over its own keep-alive connection (httpx, asyncio). With `--rate-rps R`
-the clients together issue R requests per second on a fixed schedule (a client that falls behind sends at
-once, so an overloaded server shows as lost throughput and growing latency); `--rate-rps 0` sends as fast
-as the server answers (closed loop), which measures the ceiling. Latency is from sending the request to
+Each client is a loop of requests over its own keep-alive connection (asyncio; by default a minimal
+HTTP/1.1 client, `--http-client httpx` for httpx, which costs the shared cores ~10x more CPU per request).
+With `--rate-rps R` the clients together issue R requests per second on a fixed schedule (a client that
+falls behind sends at once, so an overloaded server shows as lost throughput and growing latency);
+`--rate-rps 0` sends as fast as the server answers (closed loop), which measures the ceiling. Latency is from sending the request to
 reading the whole response, measured in the load generator, which shares the machine's cores with the
 server and PostgreSQL.
 
@@ -170,10 +172,10 @@ def _setup_database(url: str, n_patients: int) -> None:
     engine.dispose()
 
 
-def _start_server(url: str, port: int, workers: int) -> subprocess.Popen:
+def _start_server(url: str, port: int, workers: int, extra_env: dict[str, str] | None = None) -> subprocess.Popen:
     env = {k: v for k, v in os.environ.items() if not k.startswith("EXO_")}
     env.update({"EXO_DATABASE_URL": url, "EXO_ENVIRONMENT": "development",
-                "EXO_SECRET_KEY": "benchmark-secret-key-0123456789abcdef"})
+                "EXO_SECRET_KEY": "benchmark-secret-key-0123456789abcdef", **(extra_env or {})})
     return subprocess.Popen(
         [str(REPO / ".venv/bin/exo"), "serve", "--host", "127.0.0.1", "--port", str(port), "--workers",
          str(workers), "--log-level", "warning"],
@@ -250,6 +252,105 @@ async def _client(idx: int, base: str, token: str, t_start: float, t_end: float,
             k += 1
 
 
+class _RawHttp:
+    """A minimal HTTP/1.1 keep-alive client on one asyncio connection: the load generator shares the cores
+    with the server, and httpx costs about 1.5 ms of CPU per request, this a tenth of that. Reads
+    Content-Length and chunked bodies; anything else is an error."""
+
+    def __init__(self, host: str, port: int, token: str):
+        self.host, self.port = host, port
+        self._auth = f"Authorization: Bearer {token}\r\nHost: {host}:{port}\r\n".encode()
+        self._reader: asyncio.StreamReader | None = None
+        self._writer: asyncio.StreamWriter | None = None
+
+    async def request(self, method: str, target: str, body: bytes | None = None) -> tuple[int, bytes]:
+        if self._writer is None:
+            self._reader, self._writer = await asyncio.open_connection(self.host, self.port)
+        head = f"{method} {target} HTTP/1.1\r\n".encode() + self._auth
+        if body is not None:
+            head += b"Content-Type: application/json\r\nContent-Length: " + str(len(body)).encode() + b"\r\n"
+        self._writer.write(head + b"\r\n" + (body or b""))
+        try:
+            raw = await self._reader.readuntil(b"\r\n\r\n")
+            lines = raw.decode("latin-1").split("\r\n")
+            status = int(lines[0].split(" ", 2)[1])
+            headers = {k.strip().lower(): v.strip() for k, _, v in (ln.partition(":") for ln in lines[1:] if ln)}
+            if "content-length" in headers:
+                data = await self._reader.readexactly(int(headers["content-length"]))
+            elif headers.get("transfer-encoding", "").lower() == "chunked":
+                parts = []
+                while True:
+                    size = int((await self._reader.readuntil(b"\r\n")).split(b";")[0], 16)
+                    chunk = await self._reader.readexactly(size + 2)
+                    if size == 0:
+                        break
+                    parts.append(chunk[:-2])
+                data = b"".join(parts)
+            else:
+                raise OSError(f"response without a length: {lines[0]}")
+            if headers.get("connection", "").lower() == "close":
+                await self.close()
+            return status, data
+        except (OSError, asyncio.IncompleteReadError, asyncio.LimitOverrunError, ValueError):
+            await self.close()
+            raise
+
+    async def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+async def _raw_client(idx: int, base: str, token: str, t_start: float, t_end: float, period_s: float,
+                      offset_s: float, create_share: float, results: list, errors: list) -> None:
+    """The same schedule and mix as `_client`, over `_RawHttp`."""
+    from urllib.parse import urlencode, urlsplit
+
+    rng = random.Random(idx)
+    url = urlsplit(base)
+    http = _RawHttp(url.hostname, url.port, token)
+    k = 0
+    next_t = t_start + offset_s
+    try:
+        while True:
+            if period_s > 0:
+                delay = next_t - time.perf_counter()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                next_t += period_s
+            if time.perf_counter() >= t_end:
+                return
+            create = rng.random() < create_share
+            t0 = time.perf_counter()
+            try:
+                async with asyncio.timeout(10):
+                    if create:
+                        body = json.dumps({
+                            "name": f"Load {idx}-{k}", "record_number": f"L-{idx}-{k}-{uuid.uuid4().hex[:6]}",
+                            "upper_arm_length_mm": 310.0, "forearm_length_mm": 260.0,
+                            "body_mass_kg": 70.0}).encode()
+                        status, data = await http.request("POST", "/api/v1/patients", body)
+                        ok = status == 201
+                    else:
+                        params = {"limit": 20, "offset": rng.randrange(0, 180)}
+                        if rng.random() < 0.25:
+                            params = {"q": rng.choice(["wang", "li", "00", "zhao 01"]), "limit": 20}
+                        status, data = await http.request("GET", "/api/v1/patients?" + urlencode(params))
+                        ok = status == 200
+                        json.loads(data)
+                err = str(status)
+            except (OSError, TimeoutError, asyncio.IncompleteReadError, ValueError) as exc:
+                ok, err = False, type(exc).__name__
+            t1 = time.perf_counter()
+            if ok:
+                results.append(("create" if create else "list", t0 - t_start, (t1 - t0) * 1000.0))
+            else:
+                errors.append(err)
+            k += 1
+    finally:
+        await http.close()
+
+
 def _summary(lat_ms: list[float], duration_s: float) -> dict:
     if not lat_ms:
         return {"n": 0}
@@ -260,7 +361,7 @@ def _summary(lat_ms: list[float], duration_s: float) -> dict:
 
 
 def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_share: float,
-        warmup_s: float = 2.0) -> dict:
+        warmup_s: float = 2.0, http_client: str = "raw", server_env: dict[str, str] | None = None) -> dict:
     name = f"exo_bench_{os.getpid()}_{uuid.uuid4().hex[:6]}"
     _admin(f'CREATE DATABASE "{name}"')
     url = make_url(PG_ADMIN_URL).set(database=name).render_as_string(hide_password=False)
@@ -269,7 +370,7 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
         _setup_database(url, n_patients=200)
         port = _free_port()
         base = f"http://127.0.0.1:{port}"
-        proc = _start_server(url, port, workers)
+        proc = _start_server(url, port, workers, server_env)
         _wait_healthy(base, proc)
         settle_s = _wait_settled(proc.pid)
         token = httpx.post(base + "/api/v1/auth/token",
@@ -280,12 +381,14 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
         results: list = []
         errors: list = []
 
+        client = _raw_client if http_client == "raw" else _client
+
         async def main():
             t_start = time.perf_counter() + 0.2
             t_end = t_start + warmup_s + duration_s
             await asyncio.gather(*[
-                _client(i, base, token, t_start, t_end, period_s, period_s * i / clients, create_share,
-                        results, errors) for i in range(clients)])
+                client(i, base, token, t_start, t_end, period_s, period_s * i / clients, create_share,
+                       results, errors) for i in range(clients)])
 
         cpu0, wall0, gen0 = _process_tree_cpu_s(proc.pid), time.perf_counter(), time.process_time()
         pg0, machine0 = _postgres_cpu_s(), _machine_cpu_s()
@@ -298,6 +401,7 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
         out = {
             "config": {"duration_s": duration_s, "clients": clients, "rate_rps": rate_rps or "max",
                        "workers": workers, "create_share": create_share, "database": "postgresql",
+                       "http_client": http_client, "server_env": server_env or {},
                        "cpus": os.cpu_count()},
             "all": _summary([r[2] for r in measured], duration_s),
             "list": _summary([r[2] for r in measured if r[0] == "list"], duration_s),
@@ -372,9 +476,11 @@ def save(out: dict) -> None:
         runs = []
     c = out["config"]
     out = {**out, "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "commit": _git_commit()}
-    key = (c["workers"], c["rate_rps"], c["clients"], c["duration_s"], c["create_share"])
-    runs = [r for r in runs if (r["config"]["workers"], r["config"]["rate_rps"], r["config"]["clients"],
-                                r["config"]["duration_s"], r["config"]["create_share"]) != key]
+    def key(cfg: dict) -> tuple:
+        return (cfg["workers"], cfg["rate_rps"], cfg["clients"], cfg["duration_s"], cfg["create_share"],
+                cfg.get("http_client", "httpx"), json.dumps(cfg.get("server_env", {}), sort_keys=True))
+
+    runs = [r for r in runs if key(r["config"]) != key(c)]
     runs.append(out)
     runs.sort(key=lambda r: (str(r["config"]["rate_rps"]), r["config"]["workers"]))
     path.write_text(json.dumps({"name": "api_load", "target": "p99 < 50 ms at >= 300 req/s (issue 2)",
@@ -415,10 +521,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate-rps", type=float, default=300.0, help="total request rate; 0 = as fast as possible")
     ap.add_argument("--workers", type=int, default=2, help="uvicorn worker processes")
     ap.add_argument("--create-share", type=float, default=0.2, help="fraction of requests that create a patient")
+    ap.add_argument("--http-client", choices=["raw", "httpx"], default="raw",
+                    help="load generator's HTTP client: a minimal keep-alive client (default) or httpx")
+    ap.add_argument("--server-env", action="append", default=[], metavar="EXO_NAME=VALUE",
+                    help="an extra setting for the server (repeatable), e.g. EXO_DB_POOL_SIZE=8")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--save", action="store_true", help="merge the result into benchmarks/results/api_load.*")
     args = ap.parse_args(argv)
-    out = run(args.duration_s, args.clients, args.rate_rps, args.workers, args.create_share)
+    server_env = {}
+    for item in args.server_env:
+        name, sep, value = item.partition("=")
+        if not sep or not name.startswith("EXO_"):
+            ap.error(f"--server-env wants EXO_NAME=VALUE, got {item!r}")
+        server_env[name] = value
+    out = run(args.duration_s, args.clients, args.rate_rps, args.workers, args.create_share,
+              http_client=args.http_client, server_env=server_env)
     print(json.dumps(out, indent=2)) if args.json else _print(out)
     if args.save:
         save(out)

@@ -8,19 +8,20 @@ the response leaves only once its entry is committed.
 """
 from __future__ import annotations
 
+import functools
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from pydantic import TypeAdapter, ValidationError
-from sqlalchemy import func, or_, select
+from sqlalchemy import Select, bindparam, func, insert, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from backend import audit
 from backend.api.common import ERROR_RESPONSES, PatientId, PlanId, field_error
 from backend.deps import CurrentUser, SessionDep, run_db
-from backend.models import Patient, TrainingPlan, User
+from backend.models import AuditLog, Patient, TrainingPlan, User
 from backend.schemas import (
     PatientCreate,
     PatientPublic,
@@ -75,23 +76,35 @@ _PUBLIC_COLUMNS = [Patient.__table__.c[name] for name in PatientPublic.model_fie
 _PUBLIC_KEYS = tuple(PatientPublic.model_fields)
 
 
-def _list_page(app, user: User, q: str | None, limit: int, offset: int,
-               include_archived: bool) -> tuple[bytes, list[int]]:
-    cond = [] if user.is_admin else [Patient.owner_id == user.id]
+@functools.cache
+def _list_statements(scoped: bool, include_archived: bool, search: bool) -> tuple[Select, Select]:
+    """(page, count) statements of one shape of the list, built once: the values (owner, pattern, limit,
+    offset) are bound parameters, so a request neither builds a statement nor walks a new one."""
+    cond = [Patient.owner_id == bindparam("owner_id")] if scoped else []
     if not include_archived:
         cond.append(Patient.archived.is_(False))
+    if search:
+        cond.append(or_(Patient.name.ilike(bindparam("pattern"), escape="\\"),
+                        Patient.record_number.ilike(bindparam("pattern"), escape="\\")))
+    # One round trip for the page and the total (a window count); the count alone only for a page past
+    # the end. Columns, not ORM objects: nothing here is changed, so no identity map or instance state.
+    page = (select(*_PUBLIC_COLUMNS, func.count().over().label("total")).where(*cond)
+            .order_by(Patient.name, Patient.id).limit(bindparam("limit")).offset(bindparam("offset")))
+    count = select(func.count()).select_from(Patient).where(*cond)
+    return page, count
+
+
+def _list_page(app, user: User, q: str | None, limit: int, offset: int,
+               include_archived: bool) -> tuple[bytes, list[int]]:
+    page_stmt, count_stmt = _list_statements(not user.is_admin, include_archived, bool(q))
+    params: dict[str, Any] = {"limit": limit, "offset": offset}
+    if not user.is_admin:
+        params["owner_id"] = user.id
     if q:
-        pattern = "%" + q.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
-        cond.append(or_(Patient.name.ilike(pattern, escape="\\"),
-                        Patient.record_number.ilike(pattern, escape="\\")))
-    # One round trip for the page and the total (a window count); a second only for a page past the end.
-    # Columns, not ORM objects: nothing here is changed, so no identity map or instance state is needed.
-    stmt = (select(*_PUBLIC_COLUMNS, func.count().over().label("total")).where(*cond)
-            .order_by(Patient.name, Patient.id).limit(limit).offset(offset))
+        params["pattern"] = "%" + q.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
     with app.state.read_engine.connect() as conn:
-        rows = conn.execute(stmt).all()
-        total = rows[0][-1] if rows else (
-            conn.scalar(select(func.count()).select_from(Patient).where(*cond)) or 0)
+        rows = conn.execute(page_stmt, params).all()
+        total = rows[0][-1] if rows else (conn.scalar(count_stmt, params) or 0)
     items = [dict(zip(_PUBLIC_KEYS, row, strict=False)) for row in rows]
     page = _PAGE.validate_python({"items": items, "total": total})
     return _PAGE.dump_json(page), [item["id"] for item in items]
@@ -109,20 +122,23 @@ async def list_patients(request: Request, user: CurrentUser, q: Search = None, l
     return _json(content)
 
 
+_INSERT_PATIENT = insert(Patient.__table__).returning(*_PUBLIC_COLUMNS)
+_INSERT_AUDIT = insert(AuditLog.__table__)
+
+
 def _create(app, body: PatientCreate, user: User) -> bytes:
-    with app.state.sessionmaker() as db:
-        # The unique constraint is the check (no look-up first): a taken record number fails the flush -> 409.
-        patient = Patient(**body.model_dump(), owner_id=user.id)
-        db.add(patient)
-        try:
-            db.flush()
-        except IntegrityError:
-            db.rollback()
-            raise _record_number_taken(body.record_number) from None
-        # A write: its audit entry commits in the same transaction as the record.
-        audit.record(db, user, "patient.create", "patient", patient.id, fields=sorted(body.model_fields_set))
-        _commit_or_conflict(db, body.record_number)
-        return _ONE.dump_json(_ONE.validate_python(patient, from_attributes=True))
+    # Core, not the ORM: one INSERT ... RETURNING for the record (its column defaults - timestamps,
+    # archived - apply as in the ORM), its audit entry in the same transaction, one COMMIT.
+    params = {**body.model_dump(), "owner_id": user.id}
+    try:
+        with app.state.engine.begin() as conn:
+            # The unique constraint is the check (no look-up first): a taken record number -> 409.
+            row = conn.execute(_INSERT_PATIENT, params).one()
+            conn.execute(_INSERT_AUDIT, [audit.entry(user, "patient.create", "patient", row[0],
+                                                     fields=sorted(body.model_fields_set))])
+    except IntegrityError:
+        raise _record_number_taken(body.record_number) from None
+    return _ONE.dump_json(_ONE.validate_python(dict(zip(_PUBLIC_KEYS, row, strict=True))))
 
 
 @router.post("", response_model=PatientPublic, status_code=status.HTTP_201_CREATED)
