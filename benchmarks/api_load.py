@@ -471,9 +471,10 @@ def save(out: dict) -> None:
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / "api_load.json"
     try:
-        runs = json.loads(path.read_text()).get("runs", [])
+        previous = json.loads(path.read_text())
     except (OSError, ValueError):
-        runs = []
+        previous = {}
+    runs, notes = previous.get("runs", []), previous.get("notes", [])
     c = out["config"]
     out = {**out, "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "commit": _git_commit()}
     def key(cfg: dict) -> tuple:
@@ -484,7 +485,7 @@ def save(out: dict) -> None:
     runs.append(out)
     runs.sort(key=lambda r: (str(r["config"]["rate_rps"]), r["config"]["workers"]))
     path.write_text(json.dumps({"name": "api_load", "target": "p99 < 50 ms at >= 300 req/s (issue 2)",
-                                "runs": runs}, indent=2) + "\n")
+                                "notes": notes, "runs": runs}, indent=2) + "\n")
     lines = [
         "# API load (PostgreSQL, 2 cores)",
         "",
@@ -511,6 +512,15 @@ def save(out: dict) -> None:
             f"{'met' if r['target_met'] else 'NOT met'} | {r.get('commit') or '-'} |")
     lines += ["", (f"Machine load average (1 min) at the end of each run: "
               f"{', '.join(str(r['machine_load_avg_1min']) for r in runs)}.")]
+    for r in runs:
+        if r.get("repeats"):
+            lines.append(f"- {r['config']['workers']} worker(s), rate {r['config']['rate_rps']}: the median (by p99) "
+                         f"of {len(r['repeats'])} runs; all of them: " + "; ".join(
+                             f"{x['rps']} req/s, p50 {x['p50_ms']} ms, p99 {x['p99_ms']} ms, "
+                             f"{x['server_cpu_ms_per_request']} ms CPU/req, other load {x['other_cpu_share']} cores"
+                             for x in r["repeats"]))
+    if notes:  # kept across runs (edit them in the JSON)
+        lines += [""] + notes
     (RESULTS / "api_load.md").write_text("\n".join(lines) + "\n")
 
 
