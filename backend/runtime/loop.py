@@ -277,11 +277,7 @@ class SessionLoop:
             # device, not a failure of the server
             self.plant.close()
             raise SpecError("device", f"device {spec['device']!r} could not be set up: {exc}") from exc
-        self.start_offset = None
-        if (self.desc.actuator_kind != "valve_voltage" and not self.supports_reset and not self.cartesian):
-            # the arm is where it is: the joint reference starts from the measured pose and blends into the
-            # trajectory (a Cartesian mode follows the nearest point of its path from wherever the hand is)
-            self.start_offset = self.ref.start_from(np.asarray(self.obs.q, float))
+        self.start_offset = None      # set by start() for a device that starts where it is
 
         self.columns = columns_for(self.dof, self.desc.actuator_kind)
         self.buffer = SampleBuffer(self.columns, CHUNK_MAX_SAMPLES)
@@ -368,7 +364,23 @@ class SessionLoop:
     def start(self, user_id: int | None = None) -> None:
         if self.state != "created":
             raise CommandError(409, f"session is {self.state}: only a created session can start")
+        if self.device_clocked:
+            # a device's clock ran on while the session was set up, so the observation read then is stale:
+            # start on its current STATE (the first COMMAND sent is the held safe command, which arms it)
+            try:
+                self.plant.step()
+                self.obs = self.plant.read()
+            except Exception as exc:  # noqa: BLE001 - as in step(): a plant failure faults the session
+                self._plant_failed(exc)
+                return
+        if (self.desc.actuator_kind != "valve_voltage" and not self.supports_reset and not self.cartesian):
+            # the arm is where it is (now, not at set-up: it may have moved since): the joint reference starts
+            # from the measured pose and blends into the trajectory (a Cartesian mode follows the nearest
+            # point of its path from wherever the hand is)
+            self.start_offset = self.ref.start_from(np.asarray(self.obs.q, float))
         self.state = "running"
+        # the reference clock starts now, at the plant's time (a device's clock does not start at 0)
+        self.ref.offset_s = float(self.obs.t_s) - self.ref_t_s
         self.supervisor.reset(self.t_s)
         self._hand_over()
         self._event("state.running", "session started", {"previous": "created"}, user_id)
@@ -426,7 +438,7 @@ class SessionLoop:
                 raise CommandError(409, f"session is {st}: only a paused session can be resumed")
             self.supervisor.reset(self.t_s, who=str(who))
             self.state = "running"
-            self.ref.offset_s = self.t_s - self.ref_t_s
+            self.ref.offset_s = float(self.obs.t_s) - self.ref_t_s     # the modes ask at plant time
             self._hand_over()
             self._event("state.running", "resumed", {"previous": st}, who)
             return {"state": self.state}
@@ -552,7 +564,12 @@ class SessionLoop:
         self.t_s = self.steps * self.dt
         if running and self.state == "running":
             self.ref_steps += 1
-            self.ref_t_s = self.ref_steps * self.dt
+            if self.device_clocked:
+                # the device's clock: periods it ran without the loop (skipped, late) are reference time too,
+                # so the game and the planned duration keep the time the modes' reference keeps
+                self.ref_t_s = max(self.ref_t_s, float(new_obs.t_s) - self.ref.offset_s)
+            else:
+                self.ref_t_s = self.ref_steps * self.dt
             if self.game is not None:
                 for e in self.game.step(self.ref_t_s, new_obs.x_ee):
                     self._game_event(e)

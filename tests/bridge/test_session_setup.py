@@ -41,31 +41,41 @@ def test_a_motor_device_without_reset_starts_where_it_is_and_the_reference_fades
     try:
         assert loop.plant.describe().extra["supports_reset"] is False
         assert not loop.supports_reset and loop.device_clocked
+        loop.start()                                  # on the device's current STATE: the arm may have moved
         q_meas = np.asarray(loop.obs.q)
-        traj_q0 = np.asarray(loop.trajectory.q_ref(0.0))
-        assert np.max(np.abs(q_meas - traj_q0)) > 0.05           # the device is not at the reference's start
-        np.testing.assert_allclose(loop.ref.q_ref(0.0), q_meas, atol=1e-12)   # the reference starts there ...
-        T = loop.ref.approach_s
-        assert T >= 1.0
-        for t in (T, T + 0.37, T + 3.0):                          # ... and is the trajectory's own after T
-            np.testing.assert_allclose(loop.ref.q_ref(t), loop.trajectory.q_ref(t), atol=1e-12)
-            np.testing.assert_allclose(loop.ref.qdot_ref(t), loop.trajectory.qdot_ref(t), atol=1e-12)
-        ts = np.linspace(0.0, T, 2001)                            # continuous, and no faster than its bound
-        q = np.array([loop.ref.q_ref(t) for t in ts])
-        fade_speed = np.abs(np.diff(q - np.array([loop.trajectory.q_ref(t) for t in ts]), axis=0)) / np.diff(ts)[:, None]
-        assert fade_speed.max() <= 0.2 + 1e-6
-        loop.start()
-        for _ in range(50):
+        t0 = loop.ref.offset_s                        # the device's time at the start
+        for _ in range(50):                           # at once, as the session process does
             loop.step()
         assert loop.state == "running" and loop.supervisor.state == "ok", loop.take_events()
         rows = loop.buffer.take()
+        traj_q0 = np.asarray(loop.trajectory.q_ref(0.0))
+        assert np.max(np.abs(q_meas - traj_q0)) > 0.05           # the device is not at the reference's start
+        ref = lambda t: loop.ref.q_ref(t0 + t)                    # noqa: E731 - the reference on its own clock
+        np.testing.assert_allclose(ref(0.0), q_meas, atol=1e-12)   # the reference starts there ...
+        T = loop.ref.approach_s
+        assert T >= 1.0
+        for t in (T, T + 0.37, T + 3.0):                          # ... and is the trajectory's own after T
+            np.testing.assert_allclose(ref(t), loop.trajectory.q_ref(t), atol=1e-12)
+            np.testing.assert_allclose(loop.ref.qdot_ref(t0 + t), loop.trajectory.qdot_ref(t), atol=1e-12)
+        ts = np.linspace(0.0, T, 2001)                            # continuous, and no faster than its bound
+        q = np.array([ref(t) for t in ts])
+        fade_speed = np.abs(np.diff(q - np.array([loop.trajectory.q_ref(t) for t in ts]), axis=0)) / np.diff(ts)[:, None]
+        assert fade_speed.max() <= 0.2 + 1e-6
         i_qd, i_q = loop.columns.index("q_d_0"), loop.columns.index("q_0")
         q_d, q = rows[:, i_qd:i_qd + 5], rows[:, i_q:i_q + 5]
         # the passive mode's target starts at the measured pose and stays near the arm: no step toward the
         # trajectory's own start (0.09 rad away on the shoulder) when the session begins
         np.testing.assert_allclose(q_d[0], q_meas, atol=1e-9)
         np.testing.assert_allclose(q[0], q_meas, atol=1e-9)
-        assert np.max(np.abs(np.diff(q_d, axis=0))) < 0.3 * loop.dt          # a smooth target, no jump
+        # a smooth target, no jump: it is the reference on the device's clock (which the loop's reference time
+        # follows: a period the device ran without the loop, on a busy machine, makes one step span two, and
+        # a late STATE none), so its speed stays near the trajectory's 0.11 rad/s plus the fade's
+        t_ref = rows[:, loop.columns.index("ref_t_s")]
+        np.testing.assert_allclose(q_d, [ref(t) for t in t_ref], atol=1e-9)
+        dt_ref, dq_d = np.diff(t_ref), np.abs(np.diff(q_d, axis=0))
+        assert t_ref[0] == 0.0 and np.all(dt_ref >= 0) and t_ref[-1] >= 0.045
+        assert np.all(dq_d[dt_ref == 0] == 0)
+        assert np.max(dq_d[dt_ref > 0] / dt_ref[dt_ref > 0, None]) < 0.35
     finally:
         loop.close()
     names = emu.names()

@@ -120,12 +120,14 @@ def test_a_device_clocked_session_runs_at_the_devices_rate_without_the_wall_cloc
     stats = [m[1] for m in uplink.sent if m[0] == "stats"][-1]
     assert ready["clock"] == "device" and ready["steps_per_wake"] == 1 and stats["clock"] == "device"
     steps = loop.steps
-    assert steps == plant.steps == 600 + 250 and loop.state == "stopped"   # 0.6 s of reference + 0.25 s settle
-    # the periods the device ran while the session set up (before its first step) are not the loop's misses
-    missed = plant.periods_skipped - plant.skipped_at[1]
+    assert steps == 600 + 250 and loop.state == "stopped"                  # 0.6 s of reference + 0.25 s settle
+    assert plant.steps == steps + 1          # start() waits once for the device's current STATE
+    # the periods the device ran while the session set up (to the end of the loop's first step, whose one-off
+    # costs are the set-up's) are not the loop's misses
+    missed = plant.periods_skipped - plant.skipped_at[2]
     assert stats["overruns"] == missed <= 0.05 * steps
     # one device period per step, missed periods (a stall of this shared machine) skipped, not caught up
-    wall = plant.step_t[-1] - plant.step_t[0]
+    wall = plant.step_t[-1] - plant.step_t[1]             # from the end of the loop's first step
     assert wall == pytest.approx((steps - 1 + missed) * 0.002, rel=0.05), (wall, steps, missed)
     assert (steps - 1) / wall < 600                    # the device's 500 Hz, not the described 1 kHz
     # the figures are the device's periods: one lateness sample per step (the first starts the count) and
