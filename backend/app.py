@@ -16,7 +16,10 @@ could not be written), never 500.
 """
 from __future__ import annotations
 
+import asyncio
+import gc
 import logging
+import threading
 from contextlib import AsyncExitStack, asynccontextmanager
 from pathlib import Path
 
@@ -56,9 +59,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         async with AsyncExitStack() as stack:
             for hook in router_lifespans:
                 await stack.enter_async_context(hook(app))
+            # Not in tests: there many short-lived apps would each freeze the previous ones' leftovers.
+            freezer = asyncio.create_task(_freeze_gc_after_warm_up() if settings.environment != "test"
+                                          else asyncio.sleep(0))
             try:
                 yield
             finally:
+                freezer.cancel()
                 # Entries of reads still waiting are committed before the engine goes.
                 await run_in_threadpool(app.state.audit_writer.close)
                 await run_in_threadpool(shutdown_db_executor, app)
@@ -144,6 +151,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return FileResponse(index, headers={"Cache-Control": "no-cache"})
 
     return app
+
+
+async def _freeze_gc_after_warm_up() -> None:
+    """Move everything alive once start-up is over (imports, MuJoCo, numba, the session runtime's warm-up
+    thread, `backend.runtime.warm`) out of the cyclic garbage collector's reach (`gc.freeze`). A full
+    collection over those ~200 000 objects stalls the whole server ~90 ms, and under load one comes every
+    few seconds: that was the API's p99. Later garbage is collected as before."""
+    for thread in threading.enumerate():
+        if thread.name == "session-warm-up":
+            await asyncio.get_running_loop().run_in_executor(None, thread.join)
+    gc.collect()
+    gc.freeze()
+    log.info("%d objects alive after start-up frozen out of the garbage collector", gc.get_freeze_count())
 
 
 def _safe_revision(engine) -> str | None:

@@ -297,3 +297,26 @@ def test_pages_totals_and_a_page_past_the_end(client, therapist_headers, other_t
     assert client.get(P, params={"limit": 200}, headers=admin_headers).json()["total"] == 7
     one = client.get(P, params={"q": "pat 0", "limit": 1}, headers=therapist_headers).json()
     assert one["total"] == 6 and one["items"][0].keys() == made[1].keys()
+
+
+def test_start_up_objects_are_frozen_out_of_the_gc_once_the_warm_up_thread_ends():
+    import gc
+
+    from backend.app import _freeze_gc_after_warm_up
+
+    ended = threading.Event()
+
+    def warm_up():
+        time.sleep(0.3)
+        ended.set()
+
+    thread = threading.Thread(target=warm_up, name="session-warm-up")
+    gc.unfreeze()
+    thread.start()
+    try:
+        asyncio.run(_freeze_gc_after_warm_up())
+        assert ended.is_set()  # waited for the warm-up before freezing what it loaded
+        assert gc.get_freeze_count() > 1000
+    finally:
+        thread.join()
+        gc.unfreeze()
