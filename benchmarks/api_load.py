@@ -476,7 +476,8 @@ def save(out: dict) -> None:
         previous = {}
     runs, notes = previous.get("runs", []), previous.get("notes", [])
     c = out["config"]
-    out = {**out, "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "commit": _git_commit()}
+    # A run saved again (to rewrite the markdown) keeps when and on which commit it was measured.
+    out = {"measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "commit": _git_commit(), **out}
     def key(cfg: dict) -> tuple:
         return (cfg["workers"], cfg["rate_rps"], cfg["clients"], cfg["duration_s"], cfg["create_share"],
                 cfg.get("http_client", "httpx"), json.dumps(cfg.get("server_env", {}), sort_keys=True))
