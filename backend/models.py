@@ -85,7 +85,9 @@ class Patient(TimestampMixin, Base):
     __table_args__ = (
         CheckConstraint(_in("sex", SEX_CHOICES), name="sex"),
         CheckConstraint(_in("affected_side", SIDE_CHOICES), name="affected_side"),
-        Index("ix_patient_owner_id_archived", "owner_id", "archived"),
+        # the patient list: a therapist's (non-)archived patients in name order, read off the index in order
+        # (no sort of the whole list per page)
+        Index("ix_patient_owner_id_archived_name_id", "owner_id", "archived", "name", "id"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
