@@ -591,7 +591,8 @@ def raise_priority(rt_priority: int | None = None, nice: int | None = None) -> s
     slack (Linux' default 50 us would blur every sleep), then SCHED_FIFO at `rt_priority` if given and
     allowed, else `nice` if given and allowed - the session loop's own policy
     (`backend.runtime.pacing.raise_priority`). Returns "fifo:<p>", "nice:<n>" or "normal"."""
-    from backend.runtime.pacing import lower_timer_slack, raise_priority as _raise
+    from backend.runtime.pacing import lower_timer_slack
+    from backend.runtime.pacing import raise_priority as _raise
 
     lower_timer_slack()
     return _raise(rt_priority, nice)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from backend.runtime.loop import Factories, SessionLoop, SpecError
-from tests.bridge.conftest import LENIENT, EmulatorProcess
+from tests.bridge.conftest import LENIENT
 from tests.bridge.udp_proxy import Faults, UdpProxy
 from tests.runtime.conftest import PASSIVE_BODY
 

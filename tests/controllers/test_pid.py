@@ -1,7 +1,6 @@
 """controllers.pid: components, limits, anti-windup, bumpless start, refusal of bad parameters."""
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
