@@ -253,6 +253,18 @@ def cmd_serve(args: argparse.Namespace) -> int:
     settings = _settings(argparse.Namespace())
     host = args.host or settings.host
     port = args.port or settings.port
+    if args.workers < 1:
+        print(f"error: --workers must be 1 or more, got {args.workers}", file=sys.stderr)
+        return 2
+    if args.workers > 1:
+        # each worker process would run its own session runtime, and at start-up each takes the others' live
+        # sessions for sessions a crashed server left behind (it marks them interrupted): not for a clinic
+        why = (f"--workers {args.workers}: live training sessions need exactly one worker process (each worker "
+               f"would run its own session runtime and interrupt the others' live sessions)")
+        if settings.environment == "production":
+            print(f"error: {why}; serve with --workers 1", file=sys.stderr)
+            return 2
+        print(f"warning: {why}; use this only to measure the records API", file=sys.stderr, flush=True)
     print(f"ExoRehab on http://{host}:{port}  (database {_redact(settings.database_url)}, plant "
           f"{settings.plant}{' ' + settings.bridge_addr if settings.bridge_addr else ''})", flush=True)
     uvicorn.run("backend.app:create_app", factory=True, host=host, port=port, workers=max(1, args.workers),

@@ -88,3 +88,13 @@ def test_bad_configuration_is_a_clear_error(tmp_path):
 def test_serve_refuses_a_bridge_plant_without_an_address(tmp_path):
     r = exo("serve", "--plant", "bridge", "--port", "1", cwd=tmp_path)
     assert r.returncode != 0 and "bridge_addr" in r.stderr
+
+
+def test_serve_refuses_more_than_one_worker_in_production(tmp_path):
+    """More workers would each run a session runtime and interrupt the others' live sessions."""
+    exo("db", "upgrade", cwd=tmp_path)
+    r = exo("serve", "--workers", "2", "--port", "1", cwd=tmp_path, EXO_ENVIRONMENT="production",
+            EXO_SECRET_KEY="s" * 40)
+    assert r.returncode == 2 and "--workers 2" in r.stderr and "exactly one worker" in r.stderr, r.stderr
+    r = exo("serve", "--workers", "0", "--port", "1", cwd=tmp_path)
+    assert r.returncode == 2 and "--workers must be 1 or more, got 0" in r.stderr
