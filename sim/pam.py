@@ -22,6 +22,10 @@ For each joint i, in order:
    follows a Dahl (exponential pre-sliding) law in the contraction x with pre-sliding length `presliding_m`.
    It is rate independent on its own; with the valve lag and the muscle's viscous term the joint's
    valve-voltage -> angle loop widens with frequency (seed 000 Fig. 12). PAMs only pull: F = max(F, 0).
+   Optional air compressibility (off by default, `ValveParams.polytropic_n` = 0): the muscle's volume
+   V(x) = V0 + V_line + int_0^x A dx' with the effective area A(x) = dF/dp = f2 - k12 x - k22 x^2 (virtual
+   work, F = p dV/dx), and a contraction changes the pressure by dp = -n (p + p_atm) A dx / V on top of the
+   valve's lag: a gas spring that the valve relaxes (a Maxwell spring-damper at the joint).
 4. Joint torque tau = F * l(theta) * force_scale (the PAM lifts its joint; gravity returns it).
 
 The per-step arithmetic runs in one compiled kernel (numba) over preallocated arrays: the hook costs about a
@@ -77,8 +81,11 @@ class PamMuscle:
     h0: float
     h1: float
     presliding_m: float
+    volume_m3: float = 0.0     # internal volume at zero contraction (used only with air compressibility)
 
     def __post_init__(self) -> None:
+        if not (0.0 <= self.volume_m3 <= 0.01):
+            raise ValueError(f"volume_m3 must be in [0, 0.01] m^3, got {self.volume_m3}")
         if not (0.01 <= self.nominal_length_m <= 2.0):
             raise ValueError(f"nominal_length_m must be in [0.01, 2] m, got {self.nominal_length_m}")
         if self.presliding_m <= 0:
@@ -97,7 +104,7 @@ class PamMuscle:
 def festo_muscle(model: str, nominal_length_m: float, f_max_n: float, *, threshold_mpa: float = 0.02,
                  max_contraction: float = 0.25, curvature: float = 0.6, k11: float = 1000.0,
                  c1: float = 150.0, c2: float = 400.0, friction_fraction: float = 0.06,
-                 presliding_m: float = 0.0008) -> PamMuscle:
+                 presliding_m: float = 0.0008, volume_m3: float = 0.0) -> PamMuscle:
     """Three-element parameters that reproduce a DMSP datasheet's force curve.
 
     At 0.6 MPa: F(0) = `f_max_n`, F(max_contraction * L_n) = 0, and the convex Festo shape
@@ -115,11 +122,18 @@ def festo_muscle(model: str, nominal_length_m: float, f_max_n: float, *, thresho
     h_total = friction_fraction * f_max_n
     return PamMuscle(model=model, nominal_length_m=nominal_length_m, f1=f1, f2=f2, c1=c1, c2=c2,
                      k11=k11, k12=k12, k21=k21, k22=k22, h0=0.1 * h_total, h1=0.9 * h_total / P_MAX_MPA,
-                     presliding_m=presliding_m)
+                     presliding_m=presliding_m, volume_m3=volume_m3)
+
+
+def _bore_volume(inner_diameter_m: float, nominal_length_m: float) -> float:
+    """Internal volume of a DMSP at zero contraction: a cylinder of the bore (the 20 or 10 in DMSP-20/-10, mm)
+    and the nominal length, m^3 [ours: the datasheet gives no volume]."""
+    return math.pi * (0.5 * inner_diameter_m) ** 2 * nominal_length_m
 
 
 def DMSP20(nominal_length_m: float, **kw) -> PamMuscle:
     """Festo DMSP-20-xxxN: about 1500 N at 0.6 MPa and zero contraction, 25 % maximum contraction."""
+    kw.setdefault("volume_m3", _bore_volume(0.020, nominal_length_m))
     return festo_muscle(f"DMSP-20-{round(nominal_length_m * 1000)}N", nominal_length_m, 1500.0, **kw)
 
 
@@ -127,6 +141,7 @@ def DMSP10(nominal_length_m: float, **kw) -> PamMuscle:
     """Festo DMSP-10-xxxN: about 630 N at 0.6 MPa and zero contraction, 25 % maximum contraction."""
     kw.setdefault("c1", 60.0)
     kw.setdefault("c2", 160.0)
+    kw.setdefault("volume_m3", _bore_volume(0.010, nominal_length_m))
     return festo_muscle(f"DMSP-10-{round(nominal_length_m * 1000)}N", nominal_length_m, 630.0, **kw)
 
 
@@ -197,15 +212,26 @@ class PulleyGeometry:
 
 @dataclass(frozen=True)
 class ValveParams:
-    """Proportional pressure valve and line: first order plus dead time, 0-10 V -> 0-0.6 MPa."""
+    """Proportional pressure valve and line: first order plus dead time, 0-10 V -> 0-0.6 MPa.
+
+    `polytropic_n` = 0 (default) treats the air as incompressible: the muscle pressure follows the valve alone.
+    With n in [1, 1.4] (isothermal .. adiabatic) the muscle's volume change moves its pressure too (see the
+    module docstring); `line_volume_m3` is the tubing's volume added to the muscle's.
+    """
 
     delay_s: float = 0.02
     tau_fill_s: float = 0.12
     tau_exhaust_s: float = 0.16
     p_max_mpa: float = P_MAX_MPA
     u_max_v: float = U_MAX_V
+    line_volume_m3: float = 0.0
+    polytropic_n: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (self.polytropic_n == 0.0 or 1.0 <= self.polytropic_n <= 1.4):
+            raise ValueError(f"polytropic_n must be 0 (off) or in [1, 1.4], got {self.polytropic_n}")
+        if not (0.0 <= self.line_volume_m3 <= 0.01):
+            raise ValueError(f"line_volume_m3 must be in [0, 0.01] m^3, got {self.line_volume_m3}")
         if not (0 <= self.delay_s <= 1.0):
             raise ValueError(f"delay_s must be in [0, 1] s, got {self.delay_s}")
         for name in ("tau_fill_s", "tau_exhaust_s"):
@@ -244,8 +270,9 @@ def _geometry(g, theta):  # pragma: no cover - compiled
 
 
 # muscle row layout
-_F1, _F2, _C1, _C2, _K11, _K12, _K21, _K22, _H0, _H1, _DELTA, _L0, _X0, _TAUF, _TAUE, _PMAX, _UMAX = range(17)
-_NPAR = 17
+_F1, _F2, _C1, _C2, _K11, _K12, _K21, _K22, _H0, _H1, _DELTA, _L0, _X0, _TAUF, _TAUE, _PMAX, _UMAX, _VOL, _NPOLY = range(19)
+_NPAR = 19
+P_ATM_MPA = 0.101325
 # state row layout
 _P, _Z, _XPREV, _INIT, _FORCE, _ARM, _X = range(7)
 _NSTATE = 7
@@ -272,10 +299,18 @@ def _pam_step(par, geo, st, ring, idx, u, q, qdot, dt, fscale, hscale, tau):  # 
         p = s[_P]
         tau_v = pr[_TAUF] if p_in > p else pr[_TAUE]
         p = p + (p_in - p) * (1.0 - math.exp(-dt / tau_v))
-        s[_P] = p
         length, arm = _geometry(geo[i], q[i])
         x = pr[_L0] - length + pr[_X0]
         xdot = arm * qdot[i]
+        if pr[_NPOLY] > 0.0:     # air compressibility: dp = -n (p + p_atm) dV / V, dV = A(x) dx (A in m^2)
+            area = (pr[_F2] - pr[_K12] * x - pr[_K22] * x * x) * 1e-6
+            vol = pr[_VOL] + (pr[_F2] * x - 0.5 * pr[_K12] * x * x - pr[_K22] * x * x * x / 3.0) * 1e-6
+            p = p - pr[_NPOLY] * (p + P_ATM_MPA) * area * xdot * dt / vol
+            if p < 0.0:
+                p = 0.0
+            elif p > pr[_PMAX]:
+                p = pr[_PMAX]
+        s[_P] = p
         z = s[_Z]
         if s[_INIT] == 0.0:
             s[_INIT] = 1.0
@@ -370,6 +405,10 @@ class PamActuation:
             self._par[i, _TAUE] = v.tau_exhaust_s
             self._par[i, _PMAX] = v.p_max_mpa
             self._par[i, _UMAX] = v.u_max_v
+            self._par[i, _VOL] = m.volume_m3 + v.line_volume_m3
+            self._par[i, _NPOLY] = v.polytropic_n
+            if v.polytropic_n > 0.0 and self._par[i, _VOL] <= 0.0:
+                raise ValueError(f"joint {i}: air compressibility (polytropic_n > 0) needs a muscle or line volume > 0")
         delays = {round(v.delay_s / self.dt) for v in self.valves}
         nd = max(delays)
         # one ring for all joints: per-joint delays differing by less than a step are not distinguished

@@ -65,7 +65,14 @@ OVERRIDE_KEYS = {
     "payload_kg": (0.0, 5.0),
     "valve_delay_s": (0.0, 0.2),
     "valve_tau_scale": (0.2, 5.0),
+    # damping studies (README "Damping"): scale the joint viscosity and the muscles' viscous element (c1, c2),
+    # and turn on the air's compressibility in muscle and line (polytropic index; 0 = off, the default)
+    "joint_damping_scale": (0.0, 5.0),
+    "muscle_damping_scale": (0.0, 50.0),
+    "air_polytropic_n": (0.0, 1.4),
 }
+# tubing from each valve to its muscle [ours]: 1 m of 4 mm bore hose (Festo PUN-6), 12.6 cm^3
+LINE_VOLUME_M3 = math.pi * 0.002**2 * 1.0
 
 
 def triangle_from_lengths(phi_rad: float, length_long_m: float, length_short_m: float,
@@ -215,20 +222,24 @@ class Pam3Kinematics:
 
 
 def pam_actuation(dt: float = 0.001, *, force_scale: float = 1.0, hysteresis_scale: float = 1.0,
-                  valve_delay_s: float = 0.02, valve_tau_scale: float = 1.0) -> PamActuation:
-    """The three muscles, their geometry and valves (README "PAM1", "PAM2 and PAM3", "Valves")."""
+                  valve_delay_s: float = 0.02, valve_tau_scale: float = 1.0, muscle_damping_scale: float = 1.0,
+                  air_polytropic_n: float = 0.0) -> PamActuation:
+    """The three muscles, their geometry and valves (README "PAM1", "PAM2 and PAM3", "Valves", "Damping")."""
     a2, b2 = triangle_from_lengths(PHI2_RAD, *PAM2_LENGTHS_M, math.radians(Q_MAX_DEG[1]))
     a3, b3 = triangle_from_lengths(PHI3_RAD, *PAM3_LENGTHS_M, math.radians(Q_MAX_DEG[2]))
     geoms = (PulleyGeometry(_pulley_anchor_radius(), PULLEY_B_M, PULLEY_R_M, PULLEY_PSI0_RAD),
              TriangleGeometry(a2, b2, PHI2_RAD),
              TriangleGeometry(a3, b3, PHI3_RAD))
-    muscles = (DMSP20(0.200), DMSP20(0.150), DMSP10(0.200))
+    ms = muscle_damping_scale
+    muscles = (DMSP20(0.200, c1=150.0 * ms, c2=400.0 * ms), DMSP20(0.150, c1=150.0 * ms, c2=400.0 * ms),
+               DMSP10(0.200, c1=60.0 * ms, c2=160.0 * ms))
     ts = valve_tau_scale
     # fill / exhaust time constants: the volume ordering is physical (PAM1 > PAM2 > PAM3), the common scale
     # is calibrated against seed 000 Table 3 (README "Valves and lines")
-    valves = (ValveParams(valve_delay_s, 0.084 * ts, 0.120 * ts),
-              ValveParams(valve_delay_s, 0.072 * ts, 0.102 * ts),
-              ValveParams(valve_delay_s, 0.048 * ts, 0.072 * ts))
+    air = dict(line_volume_m3=LINE_VOLUME_M3, polytropic_n=air_polytropic_n)
+    valves = (ValveParams(valve_delay_s, 0.084 * ts, 0.120 * ts, **air),
+              ValveParams(valve_delay_s, 0.072 * ts, 0.102 * ts, **air),
+              ValveParams(valve_delay_s, 0.048 * ts, 0.072 * ts, **air))
     return PamActuation(muscles, geoms, valves, dt=dt, force_scale=force_scale,
                         hysteresis_scale=hysteresis_scale)
 
@@ -248,11 +259,14 @@ def _check_overrides(overrides: dict) -> dict:
             raise ValueError(f"pam3 plant override {k!r} must be a number in [{lo}, {hi}], got {v!r}")
         if not (lo <= v <= hi):
             raise ValueError(f"pam3 plant override {k!r} must be in [{lo}, {hi}], got {v}")
+        if k == "air_polytropic_n" and 0.0 < v < 1.0:
+            raise ValueError(f"pam3 plant override 'air_polytropic_n' must be 0 (off) or in [1, 1.4], got {v}")
         out[k] = float(v)
     return out
 
 
-def build_spec(sizing: Sizing, payload_kg: float = 0.0) -> tuple[mujoco.MjSpec, Pam3Dimensions]:
+def build_spec(sizing: Sizing, payload_kg: float = 0.0,
+               joint_damping_scale: float = 1.0) -> tuple[mujoco.MjSpec, Pam3Dimensions]:
     """The pam3 MjSpec resized for `sizing` (not compiled)."""
     dims = dimensions(sizing)
     spec = mujoco.MjSpec.from_file(str(MODEL_DIR / "scene.xml"))
@@ -305,7 +319,7 @@ def build_spec(sizing: Sizing, payload_kg: float = 0.0) -> tuple[mujoco.MjSpec, 
 
     spec.site("hand").pos = [0.0, 0.0, -L3]
     for name, damping in zip(JOINT_NAMES, JOINT_DAMPING_NMS):
-        spec.joint(name).damping = [damping, 0.0, 0.0]
+        spec.joint(name).damping = [damping * joint_damping_scale, 0.0, 0.0]
     if payload_kg > 0:
         pl = link3.add_body(name="payload", pos=[0.0, 0.0, -L3])
         pl.explicitinertial = True
@@ -319,13 +333,15 @@ def build_spec(sizing: Sizing, payload_kg: float = 0.0) -> tuple[mujoco.MjSpec, 
 def build(sizing: Sizing, overrides: dict | None = None):
     """Registry builder: `(MjModel, PamActuation, PlantDescription)` for `sizing` and `[plant]` overrides."""
     ov = _check_overrides(dict(overrides or {}))
-    spec, dims = build_spec(sizing, ov.get("payload_kg", 0.0))
+    spec, dims = build_spec(sizing, ov.get("payload_kg", 0.0), ov.get("joint_damping_scale", 1.0))
     model = spec.compile()
     dt = float(model.opt.timestep)
     act = pam_actuation(dt, force_scale=ov.get("force_scale", 1.0),
                         hysteresis_scale=ov.get("hysteresis_scale", 1.0),
                         valve_delay_s=ov.get("valve_delay_s", 0.02),
-                        valve_tau_scale=ov.get("valve_tau_scale", 1.0))
+                        valve_tau_scale=ov.get("valve_tau_scale", 1.0),
+                        muscle_damping_scale=ov.get("muscle_damping_scale", 1.0),
+                        air_polytropic_n=ov.get("air_polytropic_n", 0.0))
     desc = PlantDescription(
         device="pam3",
         joint_names=JOINT_NAMES,

@@ -212,3 +212,46 @@ def test_valve_is_first_order_plus_dead_time_and_exhausts_slower():
     for _ in range(3000):
         act.torque(np.array([12.0, 10.0, np.nan]), q, q, 0.001)
     np.testing.assert_allclose(act.state(), [0.6, 0.6, 0.0], atol=1e-6)
+
+
+def test_damping_overrides_scale_the_joint_and_muscle_viscosity_and_default_to_the_plant_as_it_is():
+    base = make_plant("pam3").model.dof_damping.copy()
+    model = make_plant("pam3", plant_overrides={"joint_damping_scale": 2.5}).model
+    assert np.allclose(model.dof_damping, 2.5 * base) and np.allclose(base, pam3.JOINT_DAMPING_NMS)
+    act = pam3.pam_actuation(muscle_damping_scale=3.0)
+    for m, ref in zip(act.muscles, pam3.pam_actuation().muscles):
+        assert (m.c1, m.c2) == pytest.approx((3.0 * ref.c1, 3.0 * ref.c2))
+        assert (m.f2, m.k12, m.h1) == (ref.f2, ref.k12, ref.h1)          # only the viscous element
+    for key, bad in (("joint_damping_scale", 6.0), ("muscle_damping_scale", -1.0), ("air_polytropic_n", 0.5),
+                     ("air_polytropic_n", 1.6)):
+        with pytest.raises(ValueError, match=key):
+            make_plant("pam3", plant_overrides={key: bad})
+
+
+def _pressure_after_a_stretch(n: float) -> tuple[float, float]:
+    """Muscle pressure of PAM3 held at 5 V, then stretched (the elbow extended by 20 deg in 0.1 s), MPa."""
+    act = pam3.pam_actuation(0.001, air_polytropic_n=n)
+    q, qd = np.array([0.0, 0.0, 0.6]), np.zeros(3)
+    for _ in range(1500):
+        act.torque(np.full(3, 5.0), q, qd, 0.001)
+    p0 = float(act.state()[2])
+    qd = np.array([0.0, 0.0, -math.radians(200.0)])
+    for _ in range(100):
+        act.torque(np.full(3, 5.0), q, qd, 0.001)
+        q = q + qd * 0.001
+    return p0, float(act.state()[2])
+
+
+def test_air_compressibility_raises_the_pressure_of_a_stretched_muscle_and_is_off_by_default():
+    p0, p_off = _pressure_after_a_stretch(0.0)
+    assert p0 == pytest.approx(0.3, abs=1e-6) and p_off == pytest.approx(p0, abs=1e-9)
+    p0, p_iso = _pressure_after_a_stretch(1.0)
+    _, p_adi = _pressure_after_a_stretch(1.4)
+    # the volume shrinks by A dx: with the valve relaxing it, the rise is below the closed-volume n (p + p_atm) dV / V
+    assert p0 < p_iso < p_adi < 0.6
+    act = pam3.pam_actuation(air_polytropic_n=1.0)
+    m, g = act.muscles[2], act.geometries[2]
+    dx = g.length(0.6 - math.radians(20.0)) - g.length(0.6)                  # lengthening, m
+    x = g.length(0.0) - g.length(0.6)
+    vol = m.volume_m3 + pam3.LINE_VOLUME_M3 + m.f2 * 1e-6 * x
+    assert p_iso - p0 < (p0 + 0.101325) * m.f2 * 1e-6 * dx / vol
