@@ -33,8 +33,13 @@ def test_pacer_skips_ahead_after_a_stall_and_counts_the_missed_periods():
     time.sleep(0.02)                       # a 20 ms stall
     late = p.wait()
     assert late > 0.0 and p.overruns >= 15 and p.skips == 1
-    lates = [p.wait() for _ in range(5)]
-    assert max(lates) < 5.0                # back on schedule, no burst of catch-up steps
+    # back on schedule, no burst of catch-up steps: a pacer that ran the missed periods back to back would
+    # return from these five waits at once; one on schedule spends about a period in each (a busy machine
+    # only makes that longer, so this cannot pass by accident of load)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        p.wait()
+    assert time.perf_counter() - t0 >= 4 * 0.001 * 0.9
 
 
 def test_lateness_histogram_percentiles_and_merge():
