@@ -17,8 +17,16 @@ import time
 
 import numpy as np
 
-from benchmarks.seed000_common import (JOINT_LABELS, RESULTS, fmt, mpl, open_loop_widths, passive_run,
-                                       peak_rss_mb, rmse_deg)
+from benchmarks.seed000_common import (
+    JOINT_LABELS,
+    RESULTS,
+    fmt,
+    mpl,
+    open_loop_widths,
+    passive_run,
+    peak_rss_mb,
+    rmse_deg,
+)
 
 NAME = "seed000_table3"
 SEED_PID = (1.4834, 1.1826, 1.4951)

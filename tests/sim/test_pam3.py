@@ -8,8 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.devices import Sizing, kinematics, make_plant
-from sim.devices import pam3
+from sim.devices import Sizing, kinematics, make_plant, pam3
 from sim.pam import DMSP10, DMSP20, PulleyGeometry, TriangleGeometry, hysteresis_loop, loop_metrics
 
 Q_MAX = np.radians(pam3.Q_MAX_DEG)
