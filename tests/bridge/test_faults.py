@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from backend.bridge.plant import BridgeLinkError, BridgePlant
-from tests.bridge.conftest import LENIENT, LENIENT_LINK, TINY_PAM, drive, machine_is_quiet
+from tests.bridge.conftest import LENIENT, LENIENT_LINK, TINY_PAM, OtherLoad, drive, quiet_during
 from tests.bridge.udp_proxy import Faults, UdpProxy
 
 
@@ -42,17 +42,17 @@ def _armed_plant(proxy: UdpProxy, **kw) -> BridgePlant:
 
 
 def test_5_percent_loss_each_way_the_loop_runs_on(link):
-    _, make = link
+    emu, make = link
     proxy = make(Faults(loss=0.05), Faults(loss=0.05))
-    with _armed_plant(proxy) as plant:
+    with _armed_plant(proxy) as plant, OtherLoad(emu.proc.pid) as load:
         run = drive(plant, 2.0, command=[4.0, 4.0])
         c = plant.counters()
     ticks = c["states_received"] + c["states_lost"]
     assert 0.02 < c["states_lost"] / ticks < 0.09, c
     assert c["states_lost"] <= proxy.stats["to_server"]["lost"]
     np.testing.assert_allclose(run["obs"][-1].actuator, [0.24, 0.24], atol=0.01)   # 4 V commands act
-    if machine_is_quiet():
-        assert run["rate_hz"] >= 950, run["rate_hz"]                              # the loop kept its rate
+    if quiet_during(load):         # the rate is the machine's as much as ours: only when it had a core to spare
+        assert run["rate_hz"] >= 950, (run["rate_hz"], load.cores)                # the loop kept its rate
 
 
 def test_20_percent_loss_faults_cleanly_within_a_second_with_the_counts(link):
@@ -124,7 +124,8 @@ def test_jitter_keeps_the_rate_or_faults_cleanly_and_no_stale_state_reaches_the_
     proxy = make(Faults(jitter_s=jitter_s), Faults(jitter_s=jitter_s), seed=5)
     plant = _armed_plant(proxy)
     t0 = time.perf_counter()
-    obs, fault = _run_until_done_or_fault(plant, 2.0, [3.0, 3.0])
+    with OtherLoad(emu.proc.pid) as load:
+        obs, fault = _run_until_done_or_fault(plant, 2.0, [3.0, 3.0])
     elapsed = time.perf_counter() - t0
     c = plant.counters()
     t = np.array([o.t_s for o in obs])
@@ -134,7 +135,7 @@ def test_jitter_keeps_the_rate_or_faults_cleanly_and_no_stale_state_reaches_the_
         assert c["rx_drop_stale"] > 0
     else:
         assert c["states_lost"] / (c["states_received"] + c["states_lost"]) <= 0.10
-        if machine_is_quiet():
+        if quiet_during(load):
             assert len(obs) / elapsed >= 950
     if jitter_s > 0.001:
         assert c["rx_drop_stale"] > 10                       # reordered STATEs were dropped, not used
@@ -142,7 +143,7 @@ def test_jitter_keeps_the_rate_or_faults_cleanly_and_no_stale_state_reaches_the_
     if jitter_s > 0.001:
         _freeze(proxy)
         assert emu.stop()["drop_stale"] > 10                 # and reordered COMMANDs at the device
-    if machine_is_quiet() and jitter_s < 0.001:
+    if quiet_during(load) and jitter_s < 0.001:
         assert fault is None
 
 

@@ -69,7 +69,9 @@ def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_recor
         assert r.status_code == 200, r.text
         assert r.json()["params"]["kp"] == 4.5 and r.json()["params_version"] == 1
         tuned = next_frame(ws, lambda f: f["params_version"] >= 1)
-        applied = [e for e in events(c, h, sid, "params.") if e["kind"] == "params.changed"][0]
+        # the session process writes its events beside the loop: the row may follow the frame by a commit
+        applied = wait_for(lambda: next((e for e in events(c, h, sid, "params.") if e["kind"] == "params.changed"),
+                                        None), 5.0, what="the params.changed event in the log")
         first_new_frame_after_apply_s = tuned["t_s"] - applied["t_s"]
         assert tuned["params"]["kp"] == 4.5
         assert rtt + first_new_frame_after_apply_s < 0.1, (rtt, first_new_frame_after_apply_s)
