@@ -266,6 +266,7 @@ class Mode:
             self._ref_p = None
             self._ref_into = None
             self._dt_cached_p = -1.0
+            self._tb_cached_p = -1.0
             self._dec_p = 0.0
             return
         self._fp, self._ap, self._sp, extra = law
@@ -348,9 +349,9 @@ class Mode:
         else:
             pending = self._offset           # not read
         tb = self._params["bumpless_s"]
-        if dt != self._dt_cached_p:
+        if dt != self._dt_cached_p or tb != self._tb_cached_p:     # the decay of the (dt, bumpless_s) in force
             self._dec_p = math.exp(-dt / tb) if tb > 0 else 0.0
-            self._dt_cached_p = dt
+            self._dt_cached_p, self._tb_cached_p = dt, tb
         self._offset_on = _passive_out(u, self._offset, pending, hold, tb > 0, self._offset_on, self._dec_p,
                                        self.u_min, self.u_max, self._command)
         return self._command.copy(), tel

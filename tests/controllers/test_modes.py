@@ -428,3 +428,25 @@ def test_hand_over_from_a_lost_command_gives_finite_commands(setup, mode):
     for _ in range(50):
         u, _ = m.step(obs, ref, 0.001)
         assert np.all(np.isfinite(u))
+
+
+def test_changing_bumpless_s_mid_run_takes_effect_without_a_torque_step(setup):
+    """A gain change together with a new bumpless_s: the hand-over offset decays with the new time constant
+    (the decay factor is not kept from the old one), so the command moves smoothly once the hold ends."""
+    plant, desc, kin, path = setup
+    plant.set_patient(None)
+    obs = plant.reset(path.q_start())
+    mode = make_mode("passive", "pid", desc, {"bumpless_s": 0.0})
+    ref = make_trajectory({"kind": "hold", "angles_deg": (np.degrees(path.q_start()) + 5.0).tolist()}, desc, kin)
+    us = []
+    for k in range(1500):
+        if k == 500:
+            kp = np.asarray(mode.params_dict()["kp"], float)
+            mode.update_params({"bumpless_s": 0.5, "kp": (3.0 * kp).tolist()})
+        u, _ = mode.step(obs, ref, 0.001)
+        us.append(u)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+    du = np.abs(np.diff(np.array(us)[495:], axis=0)).max()
+    assert du < 1.0, du          # N m per 1 ms step: no jump when the hold ends
