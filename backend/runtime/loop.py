@@ -20,7 +20,8 @@ stands still; samples are logged throughout (the `state` column tells paused row
 
 Start pose: a motor arm is reset to the reference's first point, a PAM arm rests on its stops. A device that
 cannot be placed (`describe().extra["supports_reset"]` False: hardware behind the bridge) starts where it is,
-and the joint reference fades in from the measured pose (`SessionReference.start_from`). A device that does
+and a passive mode's joint reference first moves from the measured pose to the trajectory's start
+(`SessionReference.start_from`). A device that does
 not answer its set-up is a `SpecError` on "device" (a refusal naming it, never a server error). A plant the
 device clocks (`device_clocked`) is paced by its own `step()`; the session process then adds no wall clock.
 
@@ -152,11 +153,13 @@ class SessionReference:
             self.s_of_t = self._s_of_t
 
     def start_from(self, q_measured: np.ndarray) -> np.ndarray | None:
-        """Start the (joint) reference at `q_measured` instead of the trajectory's first point: the offset
-        q_measured - q_ref(0) fades out along a minimum-jerk curve over `approach_s` (at least
-        APPROACH_MIN_S, long enough that the fade alone moves no joint faster than APPROACH_SPEED_RAD_S), then
-        the reference is the trajectory's own. For a device that starts where it is (no RESET to q0).
-        Returns the offset (rad), None if there is none to fade."""
+        """Start the (joint) reference at `q_measured` instead of the trajectory's first point: the reference
+        first moves from `q_measured` to the trajectory's start q_ref(0) along a minimum-jerk curve over
+        `approach_s` (at least APPROACH_MIN_S, long enough that no joint moves faster than
+        APPROACH_SPEED_RAD_S), the trajectory's clock held meanwhile, then it is the trajectory's own, delayed
+        by approach_s. Every point of the approach lies between two in-range poses, so the reference never
+        leaves the range the plan was checked against. For a device that starts where it is (no RESET to
+        q0). Returns the offset q_measured - q_ref(0) (rad), None if there is none to cover."""
         delta = np.asarray(q_measured, float) - np.asarray(self._traj.q_ref(0.0), float)
         if not np.all(np.isfinite(delta)) or float(np.max(np.abs(delta), initial=0.0)) < 1e-6:
             return None
@@ -174,33 +177,37 @@ class SessionReference:
         ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
         return 1.0 - s, -ds
 
+    def _tau(self, t_s: float) -> float:
+        """The trajectory's own time at plant time t_s: less the time paused, and the approach (if any)."""
+        return t_s - self.offset_s - (self.approach_s if self._delta is not None else 0.0)
+
     def q_ref(self, t_s: float) -> np.ndarray:
         tau = t_s - self.offset_s
-        q = self._traj.q_ref(tau)
         if self._delta is not None and tau < self.approach_s:
-            q = q + self._fade(tau)[0] * self._delta
-        return q
+            return self._traj.q_ref(0.0) + self._fade(tau)[0] * self._delta
+        return self._traj.q_ref(self._tau(t_s))
 
     def qdot_ref(self, t_s: float) -> np.ndarray:
         tau = t_s - self.offset_s
-        qd = self._traj.qdot_ref(tau)
         if self._delta is not None and tau < self.approach_s:
-            qd = qd + self._fade(tau)[1] * self._delta
-        return qd
+            return self._fade(tau)[1] * self._delta
+        return self._traj.qdot_ref(self._tau(t_s))
 
     def _ref_into(self, t_s: float, q_out: np.ndarray, qdot_out: np.ndarray) -> None:
         tau = t_s - self.offset_s
-        self._traj.ref_into(tau, q_out, qdot_out)
         if self._delta is not None and tau < self.approach_s:
             w, dw = self._fade(tau)
+            self._traj.ref_into(0.0, q_out, qdot_out)
             q_out += w * self._delta
-            qdot_out += dw * self._delta
+            qdot_out[:] = dw * self._delta
+            return
+        self._traj.ref_into(self._tau(t_s), q_out, qdot_out)
 
     def _x_ref(self, t_s: float) -> np.ndarray:
-        return self._traj.x_ref(t_s - self.offset_s)
+        return self._traj.x_ref(max(self._tau(t_s), 0.0))
 
     def _s_of_t(self, t_s: float):
-        return self._traj.s_of_t(t_s - self.offset_s)
+        return self._traj.s_of_t(max(self._tau(t_s), 0.0))
 
 
 class SessionLoop:
@@ -373,10 +380,12 @@ class SessionLoop:
             except Exception as exc:  # noqa: BLE001 - as in step(): a plant failure faults the session
                 self._plant_failed(exc)
                 return
-        if (self.desc.actuator_kind != "valve_voltage" and not self.supports_reset and not self.cartesian):
-            # the arm is where it is (now, not at set-up: it may have moved since): the joint reference starts
-            # from the measured pose and blends into the trajectory (a Cartesian mode follows the nearest
-            # point of its path from wherever the hand is)
+        if (self.desc.actuator_kind != "valve_voltage" and not self.supports_reset
+                and self.mode_name == "passive"):
+            # the arm is where it is (now, not at set-up: it may have moved since): a mode that tracks the
+            # joint reference (passive, on a joint trajectory or a Cartesian path's joint path) starts from the
+            # measured pose and moves to the trajectory's start first; the active modes follow the nearest
+            # point of the path from wherever the hand is
             self.start_offset = self.ref.start_from(np.asarray(self.obs.q, float))
         self.state = "running"
         # the reference clock starts now, at the plant's time (a device's clock does not start at 0)
@@ -587,7 +596,7 @@ class SessionLoop:
         if qr is not None:
             self.q_d = np.array(qr, float)
         elif self.mode_name == "passive":
-            self.q_d = self.ref.q_ref(t)
+            self.q_d = self.ref.q_ref(obs.t_s)     # the reference is asked at plant time, as the modes do
         else:
             self.q_d = self._nan_dof          # active modes follow the patient, not a joint target
         qd = tel.get("qdot_d")
@@ -606,7 +615,7 @@ class SessionLoop:
             self.s_m = float(s)
         else:
             # a joint trajectory: the reference point now (the joint path traced in space)
-            self.x0 = np.asarray(self.kin.fk(self.ref.q_ref(t)), float)
+            self.x0 = np.asarray(self.kin.fk(self.ref.q_ref(obs.t_s)), float)
         d = obs.x_ee - self.x0
         self.deviation_m = math.sqrt(float(d @ d))
 

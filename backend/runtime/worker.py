@@ -206,7 +206,16 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
         pacer = Pacer(loop.dt * spw, max_behind_s=2 * loop.dt * spw)
     clock = "device" if loop.device_clocked else "wall"
     loop.start(options.get("who"))
-    writer.put_session(state="running", started_at=_utcnow())
+    if loop.state == "running":
+        writer.put_session(state="running", started_at=_utcnow())
+    else:
+        # the device failed on its first STATE (start() syncs on it): the session faulted before its first
+        # step, so the loop below never runs to write its events and its state
+        evs = loop.take_events()
+        writer.put_events(evs)
+        uplink.send(("events", evs))
+        now = _utcnow()
+        writer.put_session(state=loop.state, started_at=now, ended_at=now, fault_reason=loop.end_cause)
     uplink.send(("ready", {"state": loop.state, "columns": loop.columns, "pid": os.getpid(),
                            "dt_s": loop.dt, "dof": loop.dof, "priority": options.get("priority"),
                            "steps_per_wake": spw, "clock": clock}))

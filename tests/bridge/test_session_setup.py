@@ -54,13 +54,15 @@ def test_a_motor_device_without_reset_starts_where_it_is_and_the_reference_fades
         np.testing.assert_allclose(ref(0.0), q_meas, atol=1e-12)   # the reference starts there ...
         T = loop.ref.approach_s
         assert T >= 1.0
-        for t in (T, T + 0.37, T + 3.0):                          # ... and is the trajectory's own after T
-            np.testing.assert_allclose(ref(t), loop.trajectory.q_ref(t), atol=1e-12)
-            np.testing.assert_allclose(loop.ref.qdot_ref(t0 + t), loop.trajectory.qdot_ref(t), atol=1e-12)
+        for t in (T, T + 0.37, T + 3.0):     # ... moves to the trajectory's start, then is the trajectory, delayed
+            np.testing.assert_allclose(ref(t), loop.trajectory.q_ref(t - T), atol=1e-12)
+            np.testing.assert_allclose(loop.ref.qdot_ref(t0 + t), loop.trajectory.qdot_ref(t - T), atol=1e-12)
         ts = np.linspace(0.0, T, 2001)                            # continuous, and no faster than its bound
         q = np.array([ref(t) for t in ts])
-        fade_speed = np.abs(np.diff(q - np.array([loop.trajectory.q_ref(t) for t in ts]), axis=0)) / np.diff(ts)[:, None]
-        assert fade_speed.max() <= 0.2 + 1e-6
+        approach_speed = np.abs(np.diff(q, axis=0)) / np.diff(ts)[:, None]
+        assert approach_speed.max() <= 0.2 + 1e-6
+        lo, hi = np.minimum(q_meas, traj_q0), np.maximum(q_meas, traj_q0)   # never outside the two poses
+        assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
         i_qd, i_q = loop.columns.index("q_d_0"), loop.columns.index("q_0")
         q_d, q = rows[:, i_qd:i_qd + 5], rows[:, i_q:i_q + 5]
         # the passive mode's target starts at the measured pose and stays near the arm: no step toward the
@@ -69,13 +71,13 @@ def test_a_motor_device_without_reset_starts_where_it_is_and_the_reference_fades
         np.testing.assert_allclose(q[0], q_meas, atol=1e-9)
         # a smooth target, no jump: it is the reference on the device's clock (which the loop's reference time
         # follows: a period the device ran without the loop, on a busy machine, makes one step span two, and
-        # a late STATE none), so its speed stays near the trajectory's 0.11 rad/s plus the fade's
+        # a late STATE none), so its speed stays within the approach's 0.2 rad/s
         t_ref = rows[:, loop.columns.index("ref_t_s")]
         np.testing.assert_allclose(q_d, [ref(t) for t in t_ref], atol=1e-9)
         dt_ref, dq_d = np.diff(t_ref), np.abs(np.diff(q_d, axis=0))
         assert t_ref[0] == 0.0 and np.all(dt_ref >= 0) and t_ref[-1] >= 0.045
         assert np.all(dq_d[dt_ref == 0] == 0)
-        assert np.max(dq_d[dt_ref > 0] / dt_ref[dt_ref > 0, None]) < 0.35
+        assert np.max(dq_d[dt_ref > 0] / dt_ref[dt_ref > 0, None]) <= 0.2 + 1e-6
     finally:
         loop.close()
     names = emu.names()
@@ -136,3 +138,44 @@ def test_a_session_whose_device_does_not_acknowledge_its_reset_is_a_422_naming_i
     assert "device pam3 at" in detail["msg"] and "did not acknowledge RESET" in detail["msg"], detail
     sessions = client.get(f"{API}/patients/{patient['id']}/sessions", headers=therapist_headers)
     assert sessions.status_code == 200 and sessions.json()["items"] == []      # nothing was stored
+
+
+def test_a_passive_session_on_a_cartesian_path_also_starts_from_where_the_arm_is(emulator_process, bridge_env):
+    """Passive mode tracks the path's joint path in time: without RESET it, too, starts at the measured pose."""
+    emu = emulator_process("--device", "motor5", "--no-reset", *LENIENT)
+    bridge_env(emu.address)
+    spec = {**_spec("motor5", PD), "trajectory": {"kind": "line"}}
+    loop = SessionLoop(spec, BRIDGE)
+    try:
+        assert loop.cartesian
+        loop.start()
+        q_meas = np.asarray(loop.obs.q)
+        assert loop.start_offset is not None          # the path starts elsewhere than the arm rests
+        np.testing.assert_allclose(loop.ref.q_ref(loop.ref.offset_s), q_meas, atol=1e-12)
+        for _ in range(20):
+            loop.step()
+        assert loop.state == "running" and loop.supervisor.state == "ok", loop.take_events()
+    finally:
+        loop.close()
+
+
+def test_the_approach_never_leaves_the_range_between_the_pose_and_the_trajectorys_start():
+    """A trajectory that moves fast from its start, an arm resting near the top of the range: adding a fading
+    offset to the moving trajectory would overshoot the range; the approach holds the trajectory's clock."""
+    from backend.runtime.loop import SessionReference
+
+    class Sine:
+        def q_ref(self, t):
+            return np.array([1.0 + 0.9 * np.sin(2 * np.pi * 0.5 * t)])
+
+        def qdot_ref(self, t):
+            return np.array([0.9 * np.pi * np.cos(2 * np.pi * 0.5 * t)])
+
+    ref = SessionReference(Sine())
+    ref.start_from(np.array([1.95]))                 # range [0, 2]; the sine stays in [0.1, 1.9]
+    ts = np.linspace(0.0, ref.approach_s + 4.0, 8001)
+    q = np.array([ref.q_ref(t)[0] for t in ts])
+    assert q.min() >= 0.1 - 1e-9 and q.max() <= 1.95 + 1e-9
+    a = ts < ref.approach_s
+    assert np.max(np.abs(np.diff(q[a])) / np.diff(ts[a])) <= 0.2 + 1e-6
+    assert np.max(np.abs(np.diff(q))) / (ts[1] - ts[0]) < 0.9 * np.pi + 0.01     # continuous throughout

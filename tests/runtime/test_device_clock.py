@@ -74,7 +74,7 @@ class _Writer:
         self.sessions.append(fields)
 
     def put_events(self, evs) -> None:
-        pass
+        self.events = [*getattr(self, "events", []), *evs]
 
     def put_chunk(self, t0, rows) -> None:
         self.samples_written += len(rows)
@@ -136,3 +136,28 @@ def test_a_device_clocked_session_runs_at_the_devices_rate_without_the_wall_cloc
     assert stats["lateness"]["p50_ms"] < 1.0
     assert 0.0 < stats["busy_fraction"] < 0.5          # the loop's work, not its waiting on the device
     assert np.isfinite(loop.obs.q).all()
+
+
+def test_a_device_that_fails_on_its_first_state_faults_the_session_before_its_first_step(monkeypatch):
+    """start() syncs on the device's current STATE; a device that fails there leaves a faulted session on
+    record with its reason and events, never a row that says running."""
+    from sim.plant import PlantError
+
+    factories = {**FACTORIES, "make_plant": "tests.runtime.device_clock_plant:make_plant"}
+    spec = {"device": "pam3", "mode": "passive", "trajectory": TRAJ, "params": {}, "duration_s": 0.6,
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}}
+    loop = SessionLoop(spec, factories)
+
+    def dead(*a, **k):
+        raise PlantError("no STATE from the device")
+    monkeypatch.setattr(loop.plant, "step", dead)
+    writer, uplink = _Writer(), _Uplink()
+    worker._serve(1, loop, writer, uplink, _NoCommands(), {"stream_hz": 50.0}, threading.Event())
+    loop.close()
+    assert loop.state == "faulted" and loop.steps == 0
+    assert all(f.get("state") != "running" for f in writer.sessions), writer.sessions
+    final = writer.sessions[-1]
+    assert final["state"] == "faulted" and "no STATE from the device" in final["fault_reason"]
+    assert final["ended_at"] is not None
+    kinds = [e["kind"] for e in writer.events]
+    assert "safety.plant_error" in kinds and "state.faulted" in kinds, kinds
