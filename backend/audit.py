@@ -22,7 +22,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
-from concurrent.futures import Future
+from concurrent.futures import Future, InvalidStateError
 from typing import Any
 
 from sqlalchemy import Engine, insert
@@ -58,11 +58,14 @@ class AuditUnavailable(Exception):
 class AuditWriter:
     """Group commit of audit entries into `audit_log` through `engine` (see the module docstring).
 
-    `max_batch` bounds one INSERT. The thread starts at the first entry."""
+    `max_batch` bounds one INSERT; `write_timeout_s` bounds how long a request waits for its entry (then
+    `AuditUnavailable`: the request answers 503, the entry is still written). The thread starts at the first
+    entry."""
 
-    def __init__(self, engine: Engine, *, max_batch: int = 500):
+    def __init__(self, engine: Engine, *, max_batch: int = 500, write_timeout_s: float = 30.0):
         self._engine = engine
         self._max_batch = max_batch
+        self.write_timeout_s = float(write_timeout_s)
         self._cond = threading.Condition()
         self._pending: list[tuple[dict[str, Any], Future]] = []
         self._thread: threading.Thread | None = None
@@ -99,7 +102,10 @@ class AuditWriter:
 
             await run_in_threadpool(self.write_sync, row)
             return
-        await asyncio.wrap_future(self.submit(row))
+        try:
+            await asyncio.wait_for(asyncio.wrap_future(self.submit(row)), self.write_timeout_s)
+        except TimeoutError:
+            raise AuditUnavailable(f"audit entry not written within {self.write_timeout_s:g} s") from None
 
     def write_sync(self, row: dict[str, Any], timeout_s: float = 30.0) -> None:
         """Hand in `row` and block until it is committed."""
@@ -116,7 +122,16 @@ class AuditWriter:
                     return  # closed and drained
                 batch = self._pending[:self._max_batch]
                 del self._pending[:self._max_batch]
-            self._write_batch(batch)
+            try:
+                self._write_batch(batch)
+            except Exception:  # noqa: BLE001 - the writer must outlive any one batch, or every read would hang
+                log.exception("audit writer: a batch of %d entries failed unexpectedly", len(batch))
+                for _, fut in batch:
+                    if not fut.done():
+                        try:
+                            fut.set_exception(AuditUnavailable("audit entry not written: writer error"))
+                        except InvalidStateError:
+                            pass
 
     def _write_batch(self, batch: list[tuple[dict[str, Any], Future]]) -> None:
         rows = [row for row, _ in batch]
@@ -134,11 +149,16 @@ class AuditWriter:
         if error is None:
             self.batches += 1
             self.written += len(rows)
-            for _, fut in batch:
-                fut.set_result(None)
-        else:
-            for _, fut in batch:
-                fut.set_exception(AuditUnavailable(f"audit entry not written: {type(error).__name__}"))
+        for _, fut in batch:
+            if fut.done():     # its request was cancelled meanwhile (the entry is written all the same)
+                continue
+            try:
+                if error is None:
+                    fut.set_result(None)
+                else:
+                    fut.set_exception(AuditUnavailable(f"audit entry not written: {type(error).__name__}"))
+            except InvalidStateError:  # cancelled between the check and the set
+                pass
 
     # -- shutdown --------------------------------------------------------------------------------------
 

@@ -320,3 +320,29 @@ def test_start_up_objects_are_frozen_out_of_the_gc_once_the_warm_up_thread_ends(
     finally:
         thread.join()
         gc.unfreeze()
+
+
+def test_a_cancelled_wait_does_not_kill_the_writer_and_a_slow_commit_is_a_503_not_a_hang(app, therapist):
+    """A request cancelled while its entry waits (client gone, a timeout) must not take the writer thread
+    down with it: the entry is still written and later entries still are; a wait past write_timeout_s is
+    AuditUnavailable (the request answers 503), never an endless wait."""
+    writer = _HeldWriter(app.state.engine)
+    writer.write_timeout_s = 0.3
+
+    async def scenario():
+        blocker = writer.submit(audit.entry(therapist, "patient.read", "patient", 1))
+        assert await asyncio.to_thread(writer.first_started.wait, 10)
+        waiting = asyncio.create_task(writer.write(audit.entry(therapist, "patient.read", "patient", 2)))
+        await asyncio.sleep(0.05)
+        waiting.cancel()                                   # its future is cancelled while queued
+        with pytest.raises(AuditUnavailable, match="within 0.3 s"):
+            await writer.write(audit.entry(therapist, "patient.read", "patient", 3))
+        writer.release.set()
+        await asyncio.wrap_future(blocker)
+        await writer.write(audit.entry(therapist, "patient.read", "patient", 4))   # the writer is alive
+
+    asyncio.run(scenario())
+    writer.close()
+    with app.state.sessionmaker() as s:
+        ids = set(s.scalars(select(AuditLog.entity_id).where(AuditLog.action == "patient.read")).all())
+    assert ids == {1, 2, 3, 4}                             # cancelled or timed out, every entry is on record
