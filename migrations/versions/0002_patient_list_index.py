@@ -1,8 +1,8 @@
 """patient list index: (owner_id, archived, name, id)
 
 The patient list filters on the owner and the archived flag and pages in (name, id) order. With this index the
-database reads a page in order instead of sorting the therapist's whole list for every page; it replaces the
-(owner_id, archived) index, which is its prefix.
+database reads the therapist's list in order instead of sorting it (the list's total, a window count, still
+reads the whole of it); it replaces the (owner_id, archived) index, which is its prefix.
 
 Revision ID: 0002
 Revises: 0001
