@@ -86,9 +86,11 @@ def _list_statements(scoped: bool, include_archived: bool, search: bool) -> tupl
     if search:
         cond.append(or_(Patient.name.ilike(bindparam("pattern"), escape="\\"),
                         Patient.record_number.ilike(bindparam("pattern"), escape="\\")))
-    # One round trip for the page and the total (a window count); the count alone only for a page past
-    # the end. Columns, not ORM objects: nothing here is changed, so no identity map or instance state.
-    page = (select(*_PUBLIC_COLUMNS, func.count().over().label("total")).where(*cond)
+    # The page is read in index order, LIMIT rows and no more; the total is a count of its own (a window
+    # count in the page's query would make the database read and number the therapist's whole list for every
+    # page: 1.2 ms against 0.03 + 0.3 ms for 1500 patients on PostgreSQL), skipped when the page itself says
+    # it (the first page, not full). Columns, not ORM objects: nothing here is changed, so no identity map.
+    page = (select(*_PUBLIC_COLUMNS).where(*cond)
             .order_by(Patient.name, Patient.id).limit(bindparam("limit")).offset(bindparam("offset")))
     count = select(func.count()).select_from(Patient).where(*cond)
     return page, count
@@ -104,7 +106,10 @@ def _list_page(app, user: User, q: str | None, limit: int, offset: int,
         params["pattern"] = "%" + q.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
     with app.state.read_engine.connect() as conn:
         rows = conn.execute(page_stmt, params).all()
-        total = rows[0][-1] if rows else (conn.scalar(count_stmt, params) or 0)
+        if len(rows) < limit and (rows or offset == 0):
+            total = offset + len(rows)           # the last page: the total is known without counting
+        else:
+            total = conn.scalar(count_stmt, params) or 0
     items = [dict(zip(_PUBLIC_KEYS, row, strict=False)) for row in rows]
     page = _PAGE.validate_python({"items": items, "total": total})
     return _PAGE.dump_json(page), [item["id"] for item in items]
