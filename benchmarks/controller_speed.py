@@ -15,16 +15,15 @@ Results: benchmarks/results/controller_speed.{json,md}.
 """
 from __future__ import annotations
 
-import json
 import os
 import resource
 import time
-from pathlib import Path
 
 import numpy as np
 
+from benchmarks.seed000_common import write_results
+
 NAME = "controller_speed"
-RESULTS = Path(__file__).resolve().parent / "results"
 CHUNK = 2000
 ROUNDS = 15
 TARGET_US = 20.0
@@ -166,9 +165,7 @@ def run(write: bool = True) -> dict:
     text = _table(out)
     print(text)
     if write:
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n")
+        write_results(NAME, out, text)
     return out
 
 

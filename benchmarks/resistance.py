@@ -14,17 +14,15 @@ printed too. Results: benchmarks/results/resistance.{json,md}.
 """
 from __future__ import annotations
 
-import json
 import resource
 import time
-from pathlib import Path
 
 import numpy as np
 
+from benchmarks.seed000_common import write_results
 from benchmarks.seed001_fig11_12 import DT, simulate
 
 NAME = "resistance"
-RESULTS = Path(__file__).resolve().parent / "results"
 DURATION_S = 6.0
 PATIENT = {"pause_rate_hz": 0.0, "jump_rate_hz": 0.0}       # steady effort: a clean comparison
 CASES = {   # device: (resistance_n, patient force_n, sizing or None for the seed arm)
@@ -91,9 +89,7 @@ def run(write: bool = True) -> dict:
     text = _table(out)
     print(text)
     if write:
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n")
+        write_results(NAME, out, text)
     return out
 
 

@@ -31,6 +31,16 @@ def rmse_deg(result) -> np.ndarray:
     return np.sqrt(np.mean(e**2, axis=0))
 
 
+def write_results(name: str, out: dict, text: str) -> None:
+    """A benchmark's results under benchmarks/results: `name`.json (out) and `name`.md (the printed table,
+    then links to the plots listed in out["plots"], if any)."""
+    import json
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=2))
+    (RESULTS / f"{name}.md").write_text(text + "\n" + "".join(f"\n![{p}]({p})\n" for p in out.get("plots", [])))
+
+
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 

@@ -33,12 +33,11 @@ Results: benchmarks/results/seed000_fig15.{json,md}, seed000_fig15_push.png.
 """
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
 
-from benchmarks.seed000_common import DT, JOINT_LABELS, RESULTS, mpl, passive_run, peak_rss_mb
+from benchmarks.seed000_common import DT, JOINT_LABELS, RESULTS, mpl, passive_run, peak_rss_mb, write_results
 
 NAME = "seed000_fig15"
 TRAJECTORY = {"kind": "triangle", "frequency_hz": 0.05, "amplitude_deg": 15.0, "offset_deg": 16.0}
@@ -216,8 +215,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
         RESULTS.mkdir(parents=True, exist_ok=True)
         if plots:
             out["plots"] = _plots(free, {c: pushed_runs[(PRIMARY, c)] for c in CONTROLLERS})
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n" + "".join(f"\n![{p}]({p})\n" for p in out.get("plots", [])))
+        write_results(NAME, out, text)
     return out
 
 

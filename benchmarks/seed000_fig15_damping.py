@@ -20,14 +20,13 @@ No must-hold checks: a diagnosis. Results: benchmarks/results/seed000_fig15_damp
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 
 import numpy as np
 
 from benchmarks import seed000_fig15 as F
-from benchmarks.seed000_common import RESULTS, passive_run, peak_rss_mb
+from benchmarks.seed000_common import passive_run, peak_rss_mb, write_results
 
 NAME = "seed000_fig15_damping"
 T_PUSH = F.PUSH_T_S
@@ -144,9 +143,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
     text = _table(out)
     print(text)
     if write:
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n")
+        write_results(NAME, out, text)
     return out
 
 

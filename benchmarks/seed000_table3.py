@@ -12,7 +12,6 @@ Must hold: DIM+AP below PID on every joint, ratio <= 0.8 on each. Goal: at or be
 """
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
@@ -26,6 +25,7 @@ from benchmarks.seed000_common import (
     passive_run,
     peak_rss_mb,
     rmse_deg,
+    write_results,
 )
 
 NAME = "seed000_table3"
@@ -67,8 +67,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
         RESULTS.mkdir(parents=True, exist_ok=True)
         if plots:
             out["plots"] = _plots(runs, widths)
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n" + "".join(f"\n![{p}]({p})\n" for p in out.get("plots", [])))
+        write_results(NAME, out, text)
     return out
 
 

@@ -21,7 +21,6 @@ Results: benchmarks/results/seed001_fig11_12.{json,md} and seed001_fig10/11/12/1
 """
 from __future__ import annotations
 
-import json
 import math
 import resource
 import time
@@ -29,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.seed000_common import RESULTS, write_results
+
 NAME = "seed001_fig11_12"
-RESULTS = Path(__file__).resolve().parent / "results"
 
 DURATION_S = 6.0
 STOP_S = 4.5
@@ -310,8 +310,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
         RESULTS.mkdir(parents=True, exist_ok=True)
         if plots:
             out["plots"] = _plots(runs, RESULTS)
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n" + "".join(f"\n![{p}]({p})\n" for p in out.get("plots", [])))
+        write_results(NAME, out, text)
     return out
 
 

@@ -15,7 +15,6 @@ Peak RSS of the process is printed beside. Results: benchmarks/results/sim_speed
 """
 from __future__ import annotations
 
-import json
 import resource
 import time
 
@@ -109,11 +108,9 @@ def run(write: bool = True) -> dict:
     text = _table(out)
     print(text)
     if write:
-        from benchmarks.seed000_common import RESULTS
+        from benchmarks.seed000_common import write_results
 
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        (RESULTS / f"{NAME}.json").write_text(json.dumps(out, indent=2))
-        (RESULTS / f"{NAME}.md").write_text(text + "\n")
+        write_results(NAME, out, text)
     return out
 
 

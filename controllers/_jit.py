@@ -12,10 +12,17 @@ try:  # pragma: no cover - exercised by whichever branch the environment has
     def jit(f):
         return _njit(cache=True, nogil=True)(f)
 
+    def jit_inline(f):
+        """`jit` for a small helper of other kernels: inlined into each caller (numba IR) rather than
+        called, so that sharing it costs the 1 kHz step nothing."""
+        return _njit(cache=True, nogil=True, inline="always")(f)
+
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     def jit(f):
         return f
+
+    jit_inline = jit
 
     HAVE_NUMBA = False
 

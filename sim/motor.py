@@ -33,6 +33,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers._jit import drop_stale_cache
+from sim import _torque_sum
+from sim._torque_sum import interaction_torque, torque_sum
+
+drop_stale_cache(__file__, _torque_sum.__file__)  # the step kernel inlines the torque sum's kernels
+
 try:  # pragma: no cover - numba is a declared dependency; the fallback keeps imports working without it
     from numba import njit
 except ModuleNotFoundError:  # pragma: no cover
@@ -130,20 +136,9 @@ def _motor_step_apply(par, u, qdot, braking, tau, applied, tp, jac, f, ext, tau_
     With ext > 0 the interaction torque first: tau_ext = tp + (J^T f if ext == 2), a non-finite tp entry
     counted as 0; then qfrc = tau + tau_ext + tau_dist, tau_h = tau_ext + noise[k]. Returns False if tp was
     not finite (the plant raises)."""
-    ok = True
-    if ext > 0:
-        for i in range(tau_ext.shape[0]):
-            v = tp[i]
-            if not math.isfinite(v):
-                ok = False
-                v = 0.0
-            if ext == 2:
-                v += jac[0, i] * f[0] + jac[1, i] * f[1] + jac[2, i] * f[2]
-            tau_ext[i] = v
+    ok = interaction_torque(tp, jac, f, ext, tau_ext)
     _motor_kernel(par, u, qdot, braking, tau, applied)
-    for i in range(qfrc.shape[0]):
-        qfrc[i] = tau[i] + tau_ext[i] + tau_dist[i]
-        tau_h[i] = tau_ext[i] + noise[k, i]
+    torque_sum(tau, tau_ext, tau_dist, noise, k, qfrc, tau_h)
     return ok
 
 

@@ -344,8 +344,7 @@ except ImportError:  # pragma: no cover
 
 @_jit
 def _segment_d2(P, i, x):  # pragma: no cover - compiled
-    """Squared distance from x to segment i of P and the clamped parameter u of the nearest point on it
-    (the arithmetic of `_nearest_polyline`'s loop)."""
+    """Squared distance from x to segment i of P and the clamped parameter u of the nearest point on it."""
     ax = P[i, 0]
     ay = P[i, 1]
     az = P[i, 2]
@@ -389,48 +388,16 @@ def _nearest_polyline(P, S, x, x0_out, t_out):  # pragma: no cover - compiled
 
     Writes x0_out (3,) and the unit tangent t_out (3,); returns the arc length s of x0 (m).
     """
-    n = P.shape[0]
     best = 1e300
-    bs = 0.0
     bi = 0
     bu = 0.0
-    for i in range(n - 1):
-        ax = P[i, 0]
-        ay = P[i, 1]
-        az = P[i, 2]
-        dx = P[i + 1, 0] - ax
-        dy = P[i + 1, 1] - ay
-        dz = P[i + 1, 2] - az
-        L2 = dx * dx + dy * dy + dz * dz
-        u = 0.0
-        if L2 > 0.0:
-            u = ((x[0] - ax) * dx + (x[1] - ay) * dy + (x[2] - az) * dz) / L2
-            if u < 0.0:
-                u = 0.0
-            elif u > 1.0:
-                u = 1.0
-        ex = ax + u * dx - x[0]
-        ey = ay + u * dy - x[1]
-        ez = az + u * dz - x[2]
-        d2 = ex * ex + ey * ey + ez * ez
+    for i in range(P.shape[0] - 1):
+        d2, u = _segment_d2(P, i, x)
         if d2 < best:
             best = d2
             bi = i
             bu = u
-    i = bi
-    dx = P[i + 1, 0] - P[i, 0]
-    dy = P[i + 1, 1] - P[i, 1]
-    dz = P[i + 1, 2] - P[i, 2]
-    L = math.sqrt(dx * dx + dy * dy + dz * dz)
-    x0_out[0] = P[i, 0] + bu * dx
-    x0_out[1] = P[i, 1] + bu * dy
-    x0_out[2] = P[i, 2] + bu * dz
-    if L > 0.0:
-        t_out[0] = dx / L
-        t_out[1] = dy / L
-        t_out[2] = dz / L
-    bs = S[i] + bu * (S[i + 1] - S[i])
-    return bs
+    return _polyline_point(P, S, bi, bu, x0_out, t_out)
 
 
 SPHERE_CHUNK = 8     # segments per bounding sphere of the pruned nearest-point query
@@ -453,6 +420,15 @@ def polyline_spheres(P: np.ndarray, chunk: int = SPHERE_CHUNK) -> np.ndarray:
 
 
 @_jit
+def _sphere_gap(B, c, x):  # pragma: no cover - compiled
+    """Distance from x to the surface of bounding sphere c of B (negative inside it)."""
+    ex = x[0] - B[c, 0]
+    ey = x[1] - B[c, 1]
+    ez = x[2] - B[c, 2]
+    return math.sqrt(ex * ex + ey * ey + ez * ez) - B[c, 3]
+
+
+@_jit
 def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compiled
     """`_nearest_polyline` with the bounding spheres B of `polyline_spheres`: the same answer (the first
     segment at the least distance, the same arithmetic), but runs of segments whose sphere is farther than
@@ -465,10 +441,7 @@ def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compil
     bc = 0
     blb = 1e300
     for c in range(nc):
-        ex = x[0] - B[c, 0]
-        ey = x[1] - B[c, 1]
-        ez = x[2] - B[c, 2]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez) - B[c, 3]
+        d = _sphere_gap(B, c, x)
         if d < blb:
             blb = d
             bc = c
@@ -480,10 +453,7 @@ def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compil
     bi = 0
     bu = 0.0
     for c in range(nc):
-        ex = x[0] - B[c, 0]
-        ey = x[1] - B[c, 1]
-        ez = x[2] - B[c, 2]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez) - B[c, 3]
+        d = _sphere_gap(B, c, x)
         if d > 0.0 and d * d > ub:
             continue
         for i in range(int(B[c, 4]), int(B[c, 5])):

@@ -65,21 +65,26 @@ def crash_db(db_kind, tmp_path, sqlite_url, create_pg_database):
     return url
 
 
-def test_kill_9_of_the_server_mid_session_loses_at_most_one_second(crash_db, tmp_path):
+def _therapist_token(db_url: str, username: str) -> str:
+    """A therapist in the database at db_url, and a bearer token for them (the server runs elsewhere)."""
     from backend.config import Settings
     from backend.db import make_engine, make_sessionmaker
     from backend.models import User
     from backend.security import create_access_token, hash_password
 
-    settings = Settings(environment="test", database_url=crash_db, secret_key=TEST_SECRET_KEY, _env_file=None)
-    engine = make_engine(crash_db)
+    settings = Settings(environment="test", database_url=db_url, secret_key=TEST_SECRET_KEY, _env_file=None)
+    engine = make_engine(db_url)
     with make_sessionmaker(engine)() as db:
-        user = User(username="crash_t", role="therapist", password_hash=hash_password("correct-horse-battery"))
+        user = User(username=username, role="therapist", password_hash=hash_password("correct-horse-battery"))
         db.add(user)
         db.commit()
         db.refresh(user)
     engine.dispose()
-    h = {"Authorization": f"Bearer {create_access_token(user, settings)}"}
+    return create_access_token(user, settings)
+
+
+def test_kill_9_of_the_server_mid_session_loses_at_most_one_second(crash_db, tmp_path):
+    h = {"Authorization": f"Bearer {_therapist_token(crash_db, 'crash_t')}"}
     port = free_port()
     base = f"http://127.0.0.1:{port}/api/v1"
     log_path = tmp_path / "server.log"
@@ -140,20 +145,7 @@ def test_kill_9_of_the_server_mid_session_loses_at_most_one_second(crash_db, tmp
 def test_kill_9_of_server_and_session_process_loses_at_most_one_second(crash_db, tmp_path):
     from websockets.sync.client import connect
 
-    from backend.config import Settings
-    from backend.db import make_engine, make_sessionmaker
-    from backend.models import User
-    from backend.security import create_access_token, hash_password
-
-    settings = Settings(environment="test", database_url=crash_db, secret_key=TEST_SECRET_KEY, _env_file=None)
-    engine = make_engine(crash_db)
-    with make_sessionmaker(engine)() as db:
-        user = User(username="crash_t2", role="therapist", password_hash=hash_password("correct-horse-battery"))
-        db.add(user)
-        db.commit()
-        db.refresh(user)
-    engine.dispose()
-    token = create_access_token(user, settings)
+    token = _therapist_token(crash_db, "crash_t2")
     h = {"Authorization": f"Bearer {token}"}
     port = free_port()
     base = f"http://127.0.0.1:{port}/api/v1"
