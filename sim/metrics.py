@@ -612,7 +612,8 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
         # moved (a PAM arm lowers in its safe state), and joining the stretches would read that as a jump
         stretches = _stretches(starts, n)
         parts = [_hand_kinematics(x[lo:hi], dt, fs, step) for lo, hi in stretches]
-        t_slow = np.concatenate([t[lo:hi:step] for lo, hi in stretches])
+        t_parts = [t[lo:hi:step] for lo, hi in stretches]
+        t_slow = np.concatenate(t_parts)
         x_slow = np.concatenate([p[0] for p in parts])
         vel_slow = np.concatenate([p[1] for p in parts])
         speed_slow = np.linalg.norm(vel_slow, axis=1)
@@ -631,8 +632,7 @@ def compute_session_metrics(samples: Mapping[str, Any], events: Sequence[Mapping
                 missing(("path_length_ratio",), "the hand ended where it started (no straight distance)")
             else:
                 m["path_length_ratio"] = m["hand_path_length_m"] / straight
-        seg = _stretch_smoothness([(t_slow_part, p[1]) for t_slow_part, p in
-                                   zip([t[lo:hi:step] for lo, hi in stretches], parts)], fs_slow)
+        seg = _stretch_smoothness([(tp, p[1]) for tp, p in zip(t_parts, parts, strict=True)], fs_slow)
         for k, v in seg.items():
             if v is None:
                 missing((k,), "the hand did not move (peak speed below 5 mm/s)")
