@@ -3,7 +3,7 @@ patients. Prints p50/p99 latency and throughput per request kind, and the peak R
 
     .venv/bin/python -m benchmarks.api_load [--duration-s 20] [--clients 50] [--rate-rps 300]
                                             [--workers 2] [--create-share 0.2] [--http-client raw|httpx]
-                                            [--json] [--save]
+                                            [--probe patients|me|floor] [--repeat N] [--json] [--save]
 
 Each client is a loop of requests over its own keep-alive connection (asyncio; by default a minimal
 HTTP/1.1 client, `--http-client httpx` for httpx, which costs the shared cores ~10x more CPU per request).
@@ -14,6 +14,11 @@ reading the whole response, measured in the load generator, which shares the mac
 server and PostgreSQL.
 
 Target (issue 2): p99 under 50 ms at 300 requests/s or more on a 2-core machine.
+
+`--probe` measures what lies under that figure with the same load generator and schedule: `me` sends only
+`GET /api/v1/users/me` (routing, authentication, a response; no database), `floor` a bare asyncio HTTP
+server answering a fixed body (the machine and the load generator alone). `--repeat N` keeps the run with
+the median p99 and lists the others beside it.
 
 Not a test: it needs PostgreSQL on 127.0.0.1:5432 (`EXO_BENCH_PG_URL` overrides the server) and creates and
 drops its own database.
@@ -302,8 +307,10 @@ class _RawHttp:
 
 
 async def _raw_client(idx: int, base: str, token: str, t_start: float, t_end: float, period_s: float,
-                      offset_s: float, create_share: float, results: list, errors: list) -> None:
-    """The same schedule and mix as `_client`, over `_RawHttp`."""
+                      offset_s: float, create_share: float, results: list, errors: list,
+                      fixed_target: str | None = None) -> None:
+    """The same schedule and mix as `_client`, over `_RawHttp`; with `fixed_target`, every request is
+    `GET fixed_target` instead (the probes)."""
     from urllib.parse import urlencode, urlsplit
 
     rng = random.Random(idx)
@@ -335,7 +342,8 @@ async def _raw_client(idx: int, base: str, token: str, t_start: float, t_end: fl
                         params = {"limit": 20, "offset": rng.randrange(0, 180)}
                         if rng.random() < 0.25:
                             params = {"q": rng.choice(["wang", "li", "00", "zhao 01"]), "limit": 20}
-                        status, data = await http.request("GET", "/api/v1/patients?" + urlencode(params))
+                        status, data = await http.request(
+                            "GET", fixed_target or ("/api/v1/patients?" + urlencode(params)))
                         ok = status == 200
                         json.loads(data)
                 err = str(status)
@@ -360,35 +368,99 @@ def _summary(lat_ms: list[float], duration_s: float) -> dict:
             "max_ms": round(float(a.max()), 2)}
 
 
+PROBES = {
+    "patients": "the list/create mix on the API and PostgreSQL (the issue's target)",
+    "me": "GET /api/v1/users/me only: routing, authentication (cached) and a response, no database",
+    "floor": "a minimal asyncio HTTP server answering a fixed body: the machine and the load generator alone",
+}
+PROBE_TARGETS = {"patients": None, "me": "/api/v1/users/me", "floor": "/floor"}
+_FLOOR_BODY = b'{"items": [], "total": 0}'
+
+
+async def _floor_serve(port: int) -> None:
+    """The `floor` probe's server: HTTP/1.1 keep-alive, every request answered with `_FLOOR_BODY`."""
+    response = (b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: "
+                + str(len(_FLOOR_BODY)).encode() + b"\r\n\r\n" + _FLOOR_BODY)
+
+    async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        try:
+            while True:
+                head = await reader.readuntil(b"\r\n\r\n")
+                for line in head.split(b"\r\n"):
+                    if line.lower().startswith(b"content-length:"):
+                        await reader.readexactly(int(line.split(b":", 1)[1]))
+                writer.write(response)
+        except (asyncio.IncompleteReadError, asyncio.LimitOverrunError, ConnectionError):
+            pass
+        finally:
+            writer.close()
+
+    server = await asyncio.start_server(handle, "127.0.0.1", port)
+    async with server:
+        await server.serve_forever()
+
+
+def _start_floor_server(port: int) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "benchmarks.api_load", "--serve-floor", str(port)], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise SystemExit(f"floor server exited: {proc.stderr.read().decode()[-2000:]}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return
+        except OSError:
+            time.sleep(0.05)
+    raise SystemExit("floor server did not start listening")
+
+
 def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_share: float,
-        warmup_s: float = 2.0, http_client: str = "raw", server_env: dict[str, str] | None = None) -> dict:
+        warmup_s: float = 2.0, http_client: str = "raw", server_env: dict[str, str] | None = None,
+        probe: str = "patients") -> dict:
+    if probe not in PROBES:
+        raise ValueError(f"probe must be one of {sorted(PROBES)}, got {probe!r}")
+    if probe != "patients":
+        create_share, http_client = 0.0, "raw"
     name = f"exo_bench_{os.getpid()}_{uuid.uuid4().hex[:6]}"
-    _admin(f'CREATE DATABASE "{name}"')
+    if probe != "floor":
+        _admin(f'CREATE DATABASE "{name}"')
     url = make_url(PG_ADMIN_URL).set(database=name).render_as_string(hide_password=False)
     proc = None
     try:
-        _setup_database(url, n_patients=200)
         port = _free_port()
         base = f"http://127.0.0.1:{port}"
-        proc = _start_server(url, port, workers, server_env)
-        _wait_healthy(base, proc)
-        settle_s = _wait_settled(proc.pid)
-        token = httpx.post(base + "/api/v1/auth/token",
-                           data={"username": USERNAME, "password": PASSWORD}).json()["access_token"]
+        if probe == "floor":
+            proc = _start_floor_server(port)
+            _wait_listening(port, proc)
+            settle_s, token = 0.0, "-"
+        else:
+            _setup_database(url, n_patients=200)
+            proc = _start_server(url, port, workers, server_env)
+            _wait_healthy(base, proc)
+            settle_s = _wait_settled(proc.pid)
+            token = httpx.post(base + "/api/v1/auth/token",
+                               data={"username": USERNAME, "password": PASSWORD}).json()["access_token"]
         sampler = RssSampler(proc.pid)
         sampler.start()
         period_s = clients / rate_rps if rate_rps > 0 else 0.0
         results: list = []
         errors: list = []
-
-        client = _raw_client if http_client == "raw" else _client
+        fixed_target = PROBE_TARGETS[probe]
 
         async def main():
             t_start = time.perf_counter() + 0.2
             t_end = t_start + warmup_s + duration_s
-            await asyncio.gather(*[
-                client(i, base, token, t_start, t_end, period_s, period_s * i / clients, create_share,
-                       results, errors) for i in range(clients)])
+            if http_client == "raw":
+                clients_ = [_raw_client(i, base, token, t_start, t_end, period_s, period_s * i / clients,
+                                        create_share, results, errors, fixed_target) for i in range(clients)]
+            else:
+                clients_ = [_client(i, base, token, t_start, t_end, period_s, period_s * i / clients,
+                                    create_share, results, errors) for i in range(clients)]
+            await asyncio.gather(*clients_)
 
         cpu0, wall0, gen0 = _process_tree_cpu_s(proc.pid), time.perf_counter(), time.process_time()
         pg0, machine0 = _postgres_cpu_s(), _machine_cpu_s()
@@ -400,7 +472,8 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
         measured = [r for r in results if r[1] >= warmup_s]
         out = {
             "config": {"duration_s": duration_s, "clients": clients, "rate_rps": rate_rps or "max",
-                       "workers": workers, "create_share": create_share, "database": "postgresql",
+                       "workers": 1 if probe == "floor" else workers, "create_share": create_share,
+                       "probe": probe, "database": None if probe == "floor" else "postgresql",
                        "http_client": http_client, "server_env": server_env or {},
                        "cpus": os.cpu_count()},
             "all": _summary([r[2] for r in measured], duration_s),
@@ -421,7 +494,8 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
         }
         p99 = out["all"].get("p99_ms", float("inf"))
         rps = out["all"].get("rps", 0)
-        out["target_met"] = bool(p99 < 50.0 and rps >= 300.0)
+        # The target is the patient records' (the probes measure what lies under it).
+        out["target_met"] = bool(p99 < 50.0 and rps >= 300.0) if probe == "patients" else None
         return out
     finally:
         if proc is not None and proc.poll() is None:
@@ -430,17 +504,21 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
                 proc.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
-        _admin(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        if probe != "floor":
+            _admin(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 def _print(out: dict) -> None:
     c = out["config"]
-    print(f"API load: {c['clients']} clients, {c['duration_s']:g} s, rate {c['rate_rps']} req/s, "
-          f"{c['workers']} worker(s), {int(c['create_share'] * 100)}% creates, PostgreSQL, {c['cpus']} CPUs")
+    probe = c.get("probe", "patients")
+    where = "no database" if probe == "floor" else "PostgreSQL"
+    print(f"API load, probe {probe} ({PROBES[probe]}): {c['clients']} clients, {c['duration_s']:g} s, rate "
+          f"{c['rate_rps']} req/s, {c['workers']} worker(s), {int(c['create_share'] * 100)}% creates, {where}, "
+          f"{c['cpus']} CPUs")
     print(f"{'kind':8} {'n':>7} {'req/s':>8} {'p50 ms':>8} {'p90 ms':>8} {'p99 ms':>8} {'max ms':>8}")
     for kind in ("all", "list", "create"):
         s = out[kind]
-        if s.get("n"):
+        if s.get("n") and not (kind == "list" and probe != "patients"):
             print(f"{kind:8} {s['n']:>7} {s['rps']:>8} {s['p50_ms']:>8} {s['p90_ms']:>8} {s['p99_ms']:>8} "
                   f"{s['max_ms']:>8}")
     print(f"errors: {out['errors']} {out['error_kinds'] or ''}")
@@ -451,7 +529,8 @@ def _print(out: dict) -> None:
           f"cores busy; everything else on the machine {out['other_cpu_share']} cores")
     print(f"server peak RSS: {out['server_peak_rss_mb']} MB total, {out['server_peak_rss_per_process_mb']} MB "
           f"largest process")
-    print(f"target p99 < 50 ms at >= 300 req/s: {'met' if out['target_met'] else 'NOT met'}")
+    if out["target_met"] is not None:
+        print(f"target p99 < 50 ms at >= 300 req/s: {'met' if out['target_met'] else 'NOT met'}")
 
 
 RESULTS = REPO / "benchmarks" / "results"
@@ -479,12 +558,15 @@ def save(out: dict) -> None:
     # A run saved again (to rewrite the markdown) keeps when and on which commit it was measured.
     out = {"measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "commit": _git_commit(), **out}
     def key(cfg: dict) -> tuple:
-        return (cfg["workers"], cfg["rate_rps"], cfg["clients"], cfg["duration_s"], cfg["create_share"],
-                cfg.get("http_client", "httpx"), json.dumps(cfg.get("server_env", {}), sort_keys=True))
+        return (cfg.get("probe", "patients"), cfg["workers"], cfg["rate_rps"], cfg["clients"], cfg["duration_s"],
+                cfg["create_share"], cfg.get("http_client", "httpx"),
+                json.dumps(cfg.get("server_env", {}), sort_keys=True))
 
     runs = [r for r in runs if key(r["config"]) != key(c)]
     runs.append(out)
-    runs.sort(key=lambda r: (str(r["config"]["rate_rps"]), r["config"]["workers"]))
+    order = list(PROBES)
+    runs.sort(key=lambda r: (order.index(r["config"].get("probe", "patients")), str(r["config"]["rate_rps"]),
+                             r["config"]["workers"]))
     path.write_text(json.dumps({"name": "api_load", "target": "p99 < 50 ms at >= 300 req/s (issue 2)",
                                 "notes": notes, "runs": runs}, indent=2) + "\n")
     lines = [
@@ -497,25 +579,28 @@ def save(out: dict) -> None:
         "generator, which shares the 2 cores with the server and PostgreSQL. Target (issue 2): p99 < 50 ms "
         "at >= 300 req/s."),
         "",
-        ("| workers | offered req/s | achieved req/s | list p50 / p99 ms | create p50 / p99 ms | all p99 ms | "
+        ("| probe | workers | offered req/s | achieved req/s | list p50 / p99 ms | create p50 / p99 ms | all p99 ms | "
         "errors | server CPU ms/req | server cores | PostgreSQL CPU ms/req | load gen cores | other cores | RSS MB | "
          "target | commit |"),
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         rc, lst, cre, a = r["config"], r["list"], r["create"], r["all"]
         lines.append(
-            f"| {rc['workers']} | {rc['rate_rps']} | {a.get('rps', 0)} | {lst.get('p50_ms', '-')} / "
+            f"| {rc.get('probe', 'patients')} | {rc['workers']} | {rc['rate_rps']} | {a.get('rps', 0)} | "
+            f"{lst.get('p50_ms', '-')} / "
             f"{lst.get('p99_ms', '-')} | {cre.get('p50_ms', '-')} / {cre.get('p99_ms', '-')} | "
             f"{a.get('p99_ms', '-')} | {r['errors']} | {r['server_cpu_ms_per_request']} | "
             f"{r['server_cpu_share']} | {r.get('postgres_cpu_ms_per_request', '-')} | "
             f"{r['load_generator_cpu_share']} | {r.get('other_cpu_share', '-')} | {r['server_peak_rss_mb']} | "
-            f"{'met' if r['target_met'] else 'NOT met'} | {r.get('commit') or '-'} |")
+            f"{'-' if r['target_met'] is None else 'met' if r['target_met'] else 'NOT met'} | "
+            f"{r.get('commit') or '-'} |")
     lines += ["", (f"Machine load average (1 min) at the end of each run: "
               f"{', '.join(str(r['machine_load_avg_1min']) for r in runs)}.")]
     for r in runs:
         if r.get("repeats"):
-            lines.append(f"- {r['config']['workers']} worker(s), rate {r['config']['rate_rps']}: the median (by p99) "
+            lines.append(f"- {r['config'].get('probe', 'patients')}, {r['config']['workers']} worker(s), rate "
+                         f"{r['config']['rate_rps']}: the median (by p99) "
                          f"of {len(r['repeats'])} runs; all of them: " + "; ".join(
                              f"{x['rps']} req/s, p50 {x['p50_ms']} ms, p99 {x['p99_ms']} ms, "
                              f"{x['server_cpu_ms_per_request']} ms CPU/req, other load {x['other_cpu_share']} cores"
@@ -536,18 +621,40 @@ def main(argv: list[str] | None = None) -> int:
                     help="load generator's HTTP client: a minimal keep-alive client (default) or httpx")
     ap.add_argument("--server-env", action="append", default=[], metavar="EXO_NAME=VALUE",
                     help="an extra setting for the server (repeatable), e.g. EXO_DB_POOL_SIZE=8")
+    ap.add_argument("--probe", choices=list(PROBES), default="patients",
+                    help="; ".join(f"{k}: {v}" for k, v in PROBES.items()))
+    ap.add_argument("--serve-floor", type=int, metavar="PORT", help=argparse.SUPPRESS)
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="run N times; the result is the run with the median p99, the others listed beside it")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--save", action="store_true", help="merge the result into benchmarks/results/api_load.*")
     args = ap.parse_args(argv)
+    if args.serve_floor:
+        asyncio.run(_floor_serve(args.serve_floor))
+        return 0
     server_env = {}
     for item in args.server_env:
         name, sep, value = item.partition("=")
         if not sep or not name.startswith("EXO_"):
             ap.error(f"--server-env wants EXO_NAME=VALUE, got {item!r}")
         server_env[name] = value
-    out = run(args.duration_s, args.clients, args.rate_rps, args.workers, args.create_share,
-              http_client=args.http_client, server_env=server_env)
-    print(json.dumps(out, indent=2)) if args.json else _print(out)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    outs = []
+    for _ in range(args.repeat):
+        outs.append(run(args.duration_s, args.clients, args.rate_rps, args.workers, args.create_share,
+                        http_client=args.http_client, server_env=server_env, probe=args.probe))
+        if not args.json:
+            _print(outs[-1])
+    out = sorted(outs, key=lambda o: o["all"].get("p99_ms", float("inf")))[(len(outs) - 1) // 2]
+    if len(outs) > 1:
+        out["repeats"] = [{**{k: o["all"].get(k) for k in ("rps", "p50_ms", "p99_ms")},
+                           **{k: o[k] for k in ("server_cpu_ms_per_request", "other_cpu_share")}} for o in outs]
+        if not args.json:
+            print(f"median by p99 of {len(outs)} runs: p99 {out['all'].get('p99_ms')} ms (all: "
+                  f"{', '.join(str(o['all'].get('p99_ms')) for o in outs)} ms)")
+    if args.json:
+        print(json.dumps(out, indent=2))
     if args.save:
         save(out)
     return 0
