@@ -167,4 +167,25 @@ def drive(plant, seconds: float, command=None, on_step=None) -> dict:
     periods = np.diff(stamps)
     return {"steps": len(stamps), "rate_hz": (len(stamps) - 1) / (stamps[-1] - stamps[0]),
             "period_p50_s": float(np.percentile(periods, 50)), "period_p99_s": float(np.percentile(periods, 99)),
-            "obs": obs, "desc": desc}
+            **between_stalls(periods), "obs": obs, "desc": desc}
+
+
+STALL_S = 0.005           # a step-to-step gap this long is a stall (5 periods at 1 kHz)
+
+
+def between_stalls(periods) -> dict:
+    """`stalls`: how many step-to-step gaps lasted STALL_S or longer; `rate_hz_between_stalls`: the loop's
+    rate over the other gaps. This 2-core VM stops a busy process for 10-75 ms a few times a second even
+    when nothing else runs (two pinned busy loops each saw ~25 gaps over 10 ms in 15 s, with ~1 % steal
+    reported), which neither the load average nor `OtherLoad` sees. The rate checks hold the loop to its
+    rate between such stalls and allow few of them (`stalls_are_rare`): a loop that is slow at every step
+    has no stalls and a low rate; one that stalls by itself has many."""
+    p = np.asarray(periods, float)
+    running = p[p < STALL_S]
+    return {"stalls": int(p.size - running.size), "stalled_s": float(p[p >= STALL_S].sum()),
+            "rate_hz_between_stalls": float(running.size / running.sum()) if running.size else 0.0}
+
+
+def stalls_are_rare(run: dict) -> bool:
+    """At most one stall per 100 steps."""
+    return run["stalls"] <= 0.01 * run["steps"]

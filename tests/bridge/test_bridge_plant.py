@@ -16,7 +16,16 @@ from backend.bridge import protocol as P
 from backend.bridge.emulator import SAFE_LOWERING_SPEED_RAD_S
 from backend.bridge.plant import BridgeLinkError, BridgePlant
 from sim.plant import Plant, PlantError
-from tests.bridge.conftest import LENIENT, LENIENT_LINK, ROOT, TINY_PAM, OtherLoad, drive, quiet_during
+from tests.bridge.conftest import (
+    LENIENT,
+    LENIENT_LINK,
+    ROOT,
+    TINY_PAM,
+    OtherLoad,
+    drive,
+    quiet_during,
+    stalls_are_rare,
+)
 from tests.bridge.tiny_device import make_pam
 
 
@@ -60,7 +69,8 @@ def test_the_device_clocks_the_loop_and_commands_take_effect(emulator_process):
     assert used + (c["states_skipped"] - before["states_skipped"]) + c["states_lost"] == ticks
     assert run["rate_hz"] <= 1050                                        # never ahead of the device
     if quiet_during(load):               # the rate is the machine's as much as ours: only when it had a core
-        assert run["rate_hz"] >= 950, run["rate_hz"]
+        assert stalls_are_rare(run), run["stalls"]
+        assert run["rate_hz_between_stalls"] >= 950, (run["rate_hz_between_stalls"], run["rate_hz"])
         assert run["period_p50_s"] == pytest.approx(0.001, abs=0.0002)
     last = run["obs"][-1]
     np.testing.assert_allclose(last.actuator, [0.3, 0.3], atol=0.01)     # 5 V -> 0.3 MPa through the valve

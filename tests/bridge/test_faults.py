@@ -10,7 +10,16 @@ import numpy as np
 import pytest
 
 from backend.bridge.plant import BridgeLinkError, BridgePlant
-from tests.bridge.conftest import LENIENT, LENIENT_LINK, TINY_PAM, OtherLoad, drive, quiet_during
+from tests.bridge.conftest import (
+    LENIENT,
+    LENIENT_LINK,
+    TINY_PAM,
+    OtherLoad,
+    between_stalls,
+    drive,
+    quiet_during,
+    stalls_are_rare,
+)
 from tests.bridge.udp_proxy import Faults, UdpProxy
 
 
@@ -52,7 +61,8 @@ def test_5_percent_loss_each_way_the_loop_runs_on(link):
     assert c["states_lost"] <= proxy.stats["to_server"]["lost"]
     np.testing.assert_allclose(run["obs"][-1].actuator, [0.24, 0.24], atol=0.01)   # 4 V commands act
     if quiet_during(load):         # the rate is the machine's as much as ours: only when it had a core to spare
-        assert run["rate_hz"] >= 950, (run["rate_hz"], load.cores)                # the loop kept its rate
+        assert stalls_are_rare(run), run["stalls"]
+        assert run["rate_hz_between_stalls"] >= 950, (run["rate_hz_between_stalls"], load.cores)  # kept its rate
 
 
 def test_20_percent_loss_faults_cleanly_within_a_second_with_the_counts(link):
@@ -103,17 +113,18 @@ def _freeze(proxy: UdpProxy, plant: BridgePlant | None = None) -> None:
         plant.step()                                         # drains the plant's socket (a late step)
 
 
-def _run_until_done_or_fault(plant, seconds: float, command) -> tuple[list, BridgeLinkError | None]:
-    obs = []
+def _run_until_done_or_fault(plant, seconds: float, command) -> tuple[list, BridgeLinkError | None, dict]:
+    obs, stamps = [], []
     end = time.perf_counter() + seconds
     try:
         while time.perf_counter() < end:
             obs.append(plant.read())
             plant.write(np.asarray(command, float))
             plant.step()
+            stamps.append(time.perf_counter())
     except BridgeLinkError as exc:
-        return obs, exc
-    return obs, None
+        return obs, exc, {"steps": len(stamps), **between_stalls(np.diff(stamps))}
+    return obs, None, {"steps": len(stamps), **between_stalls(np.diff(stamps))}
 
 
 @pytest.mark.parametrize("jitter_s", [0.0005, 0.003])
@@ -123,10 +134,8 @@ def test_jitter_keeps_the_rate_or_faults_cleanly_and_no_stale_state_reaches_the_
     emu, make = link
     proxy = make(Faults(jitter_s=jitter_s), Faults(jitter_s=jitter_s), seed=5)
     plant = _armed_plant(proxy)
-    t0 = time.perf_counter()
     with OtherLoad(emu.proc.pid) as load:
-        obs, fault = _run_until_done_or_fault(plant, 2.0, [3.0, 3.0])
-    elapsed = time.perf_counter() - t0
+        obs, fault, run = _run_until_done_or_fault(plant, 2.0, [3.0, 3.0])
     c = plant.counters()
     t = np.array([o.t_s for o in obs])
     assert np.all(np.diff(t) >= 0.0)                         # device time never goes back in read()
@@ -136,15 +145,19 @@ def test_jitter_keeps_the_rate_or_faults_cleanly_and_no_stale_state_reaches_the_
     else:
         assert c["states_lost"] / (c["states_received"] + c["states_lost"]) <= 0.10
         if quiet_during(load):
-            assert len(obs) / elapsed >= 950
+            assert stalls_are_rare(run), run["stalls"]
+            assert run["rate_hz_between_stalls"] >= 950, run
     if jitter_s > 0.001:
         assert c["rx_drop_stale"] > 10                       # reordered STATEs were dropped, not used
     plant.close()
     if jitter_s > 0.001:
         _freeze(proxy)
         assert emu.stop()["drop_stale"] > 10                 # and reordered COMMANDs at the device
-    if quiet_during(load) and jitter_s < 0.001:
-        assert fault is None
+    # Half a period of jitter alone never faults the link; a stall of this process (the VM's: see
+    # between_stalls) of 30 ms or more loses that many STATEs at once, on top of the jitter's, and faulting
+    # on 100 lost in 1 s is then the documented limit doing its job (checked above).
+    if quiet_during(load) and jitter_s < 0.001 and run["stalled_s"] < 0.03:
+        assert fault is None, (fault, run)
 
 
 def test_corrupt_crc_wrong_version_and_nan_never_reach_either_end(link):

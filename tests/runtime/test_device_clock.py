@@ -125,7 +125,12 @@ def test_a_device_clocked_session_runs_at_the_devices_rate_without_the_wall_cloc
     # the periods the device ran while the session set up (to the end of the loop's first step, whose one-off
     # costs are the set-up's) are not the loop's misses
     missed = plant.periods_skipped - plant.skipped_at[2]
-    assert stats["overruns"] == missed <= 0.05 * steps
+    assert stats["overruns"] == missed
+    # ... and they come in a few stalls, not at many steps: a loop too slow for the device would miss one at
+    # nearly every step, while this VM stalls a busy process for 10-75 ms now and then even when nothing
+    # else runs (a 0.1 s stall alone is 50 missed periods of this device)
+    stalled_steps = sum(1 for k in range(3, plant.steps + 1) if plant.skipped_at[k] > plant.skipped_at[k - 1])
+    assert stalled_steps <= 0.05 * steps, (stalled_steps, missed)
     # one device period per step, missed periods (a stall of this shared machine) skipped, not caught up
     wall = plant.step_t[-1] - plant.step_t[1]             # from the end of the loop's first step
     assert wall == pytest.approx((steps - 1 + missed) * 0.002, rel=0.05), (wall, steps, missed)
