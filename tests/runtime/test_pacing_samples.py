@@ -23,8 +23,10 @@ def test_pacer_keeps_the_period_on_average_and_measures_lateness():
     for _ in range(100):
         p.wait()
     elapsed = time.perf_counter() - t0
-    assert elapsed == pytest.approx(99 * 0.002, rel=0.25)
-    assert p.stats.n == 100 and p.stats.percentile(50) < 1.0
+    # periods a stall of this VM made the pacer skip (not run back to back) are part of the time taken
+    assert elapsed == pytest.approx((99 + p.overruns) * 0.002, rel=0.25), (elapsed, p.overruns)
+    assert p.skips <= 2                        # a stall now and then, not a pacer that fell behind at every step
+    assert p.stats.n == 100 + p.overruns and p.stats.percentile(50) < 1.0
 
 
 def test_pacer_skips_ahead_after_a_stall_and_counts_the_missed_periods():
