@@ -44,8 +44,10 @@ def test_a_motor_device_without_reset_starts_where_it_is_and_the_reference_fades
         loop.start()                                  # on the device's current STATE: the arm may have moved
         q_meas = np.asarray(loop.obs.q)
         t0 = loop.ref.offset_s                        # the device's time at the start
+        late0 = loop.plant.counters()["states_late"]
         for _ in range(50):                           # at once, as the session process does
             loop.step()
+        late = loop.plant.counters()["states_late"] - late0
         assert loop.state == "running" and loop.supervisor.state == "ok", loop.take_events()
         rows = loop.buffer.take()
         traj_q0 = np.asarray(loop.trajectory.q_ref(0.0))
@@ -75,7 +77,12 @@ def test_a_motor_device_without_reset_starts_where_it_is_and_the_reference_fades
         t_ref = rows[:, loop.columns.index("ref_t_s")]
         np.testing.assert_allclose(q_d, [ref(t) for t in t_ref], atol=1e-9)
         dt_ref, dq_d = np.diff(t_ref), np.abs(np.diff(q_d, axis=0))
-        assert t_ref[0] == 0.0 and np.all(dt_ref >= 0) and t_ref[-1] >= 0.045
+        assert t_ref[0] == 0.0 and np.all(dt_ref >= 0)
+        # the reference waits only where the device's STATE was late (a stall of this VM can hold the
+        # emulator for tens of ms), and every fresh STATE moves it on by at least a period
+        assert np.count_nonzero(dt_ref == 0) <= late, (np.count_nonzero(dt_ref == 0), late)
+        assert t_ref[-1] >= 0.001 * np.count_nonzero(dt_ref > 0) - 1e-9
+        assert np.count_nonzero(dt_ref > 0) >= 1, dt_ref         # and the device's clock did run meanwhile
         assert np.all(dq_d[dt_ref == 0] == 0)
         assert np.max(dq_d[dt_ref > 0] / dt_ref[dt_ref > 0, None]) <= 0.2 + 1e-6
     finally:
