@@ -287,6 +287,13 @@ class SessionLoop:
         self.start_offset = None      # set by start() for a device that starts where it is
 
         self.columns = columns_for(self.dof, self.desc.actuator_kind)
+        # PAM devices log the joint torque of their muscles (motor devices: the `actuator` column is it); a
+        # plant that cannot tell (the hardware bridge: the device reports pressures) logs NaN
+        self._tau_robot = None
+        self._tau_robot_nan: list[float] = []
+        if self.desc.actuator_kind == "valve_voltage":
+            self._tau_robot = getattr(self.plant, "actuator_torque", None)
+            self._tau_robot_nan = [math.nan] * self.dof
         self.buffer = SampleBuffer(self.columns, CHUNK_MAX_SAMPLES)
         self.chunks: list[tuple[float, np.ndarray]] = []
         self._chunk_t0 = 0.0
@@ -689,7 +696,8 @@ class SessionLoop:
                 + [self.s_m, self.deviation_m] + obs.tau_h.tolist() + self.tau_h_f.tolist()
                 + self.last_cmd.tolist() + self.last_applied.tolist() + obs.actuator.tolist()
                 + self.hand_force.tolist()
-                + [self.game.score if self.game is not None else 0, lateness_ms])
+                + [self.game.score if self.game is not None else 0, lateness_ms]
+                + (self._tau_robot().tolist() if self._tau_robot is not None else self._tau_robot_nan))
 
     # ------------------------------------------------------------------ the stream
     def frame(self) -> dict:

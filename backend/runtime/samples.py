@@ -24,7 +24,9 @@ SAFETY_CODES = {"ok": 0, "paused": 1, "stopped": 2, "fault": 3, "estop": 4}
 
 
 def columns_for(dof: int, actuator_kind: str) -> list[str]:
-    """Column names for a device with `dof` joints."""
+    """Column names for a device with `dof` joints. A valve-driven (PAM) device adds `tau_robot_i`, the
+    joint torque its muscles applied (N m; NaN where the plant cannot tell, as over the hardware bridge),
+    for the work metrics; on a motor device the `actuator` column is that torque."""
     def vec(name, n):
         return [f"{name}_{i}" for i in range(n)]
     return (["t_s", "ref_t_s", "state", "safety"]
@@ -32,7 +34,8 @@ def columns_for(dof: int, actuator_kind: str) -> list[str]:
             + vec("x_ee", 3) + vec("x0", 3) + ["s_m", "deviation_m"]
             + vec("tau_h", dof) + vec("tau_h_f", dof)
             + vec("u_cmd", dof) + vec("u_applied", dof) + vec("actuator", dof)
-            + ["hand_force_0", "hand_force_1", "hand_force_2", "game_score", "lateness_ms"])
+            + ["hand_force_0", "hand_force_1", "hand_force_2", "game_score", "lateness_ms"]
+            + (vec("tau_robot", dof) if actuator_kind == "valve_voltage" else []))
 
 
 def units_for(columns: list[str], actuator_kind: str) -> dict[str, str]:
@@ -42,7 +45,7 @@ def units_for(columns: list[str], actuator_kind: str) -> dict[str, str]:
     table = {"t_s": "s", "ref_t_s": "s", "state": "code", "safety": "code", "q": "rad", "qdot": "rad/s",
              "q_d": "rad", "qdot_d": "rad/s", "x_ee": "m", "x0": "m", "s_m": "m", "deviation_m": "m", "tau_h": "N m",
              "tau_h_f": "N m", "u_cmd": u_unit, "u_applied": u_unit, "actuator": a_unit, "hand_force": "N",
-             "game_score": "count", "lateness_ms": "ms"}
+             "game_score": "count", "lateness_ms": "ms", "tau_robot": "N m"}
     out = {}
     for c in columns:
         base = c.rsplit("_", 1)[0] if c.rsplit("_", 1)[-1].isdigit() else c

@@ -292,3 +292,45 @@ def test_pause_freezes_the_reference_of_the_real_passive_mode():
     loop.step()
     assert np.allclose(loop.q_d, q_d_before, atol=np.radians(0.2)), np.degrees(loop.q_d - q_d_before)
     assert loop.ref_t_s == pytest.approx(0.401) and loop.t_s == pytest.approx(1.101)
+
+
+def test_pam_sessions_log_the_muscles_joint_torque_for_the_work_metrics():
+    """A PAM device's log carries the joint torque its muscles applied (the `actuator` column is pressure),
+    so the session's robot work and the patient's share of it can be computed; a plant that cannot tell
+    (the hardware bridge reports pressures) logs NaN there and the metric says why it is missing."""
+    from sim.metrics import compute_session_metrics
+
+    loop = make()
+    loop.start(7)
+    applied = []
+    for _ in range(1500):
+        loop.step()
+        applied.append(loop.plant.actuator_torque())
+    loop.flush()
+    rows = np.concatenate([r for _, r in loop.take_chunks()])
+    cols = [loop.columns.index(f"tau_robot_{j}") for j in range(loop.dof)]
+    np.testing.assert_allclose(rows[:, cols], np.array(applied))        # each row: that step's torque
+    assert np.abs(rows[:, cols]).max() > 0.1                           # the muscles hold the arm up
+    samples = {c: rows[:, i] for i, c in enumerate(loop.columns)}
+    m = compute_session_metrics(samples, [], loop.dt, actuator_kind="valve_voltage")
+    assert m["robot_work_pos_j"] is not None and m["robot_work_pos_j"] > 0, m["unavailable"]
+    assert m["patient_work_share_pct"] is not None or "patient_work_share_pct" in m["unavailable"]
+    assert "mean_abs_tau_robot_nm" not in m["unavailable"]
+    loop.close()
+
+    factories = {**FACTORIES, "make_plant": "tests.runtime.device_clock_plant:make_plant"}
+    spec = {"device": "pam3", "mode": "passive", "trajectory": TRAJ, "params": {},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}}
+    blind = SessionLoop(spec, factories)                # a plant without actuator_torque()
+    try:
+        assert not hasattr(blind.plant, "actuator_torque")
+        blind.start(7)
+        run(blind, 50)
+        blind.flush()
+        rows = np.concatenate([r for _, r in blind.take_chunks()])
+        assert np.all(np.isnan(rows[:, [blind.columns.index(f"tau_robot_{j}") for j in range(blind.dof)]]))
+        m = compute_session_metrics({c: rows[:, i] for i, c in enumerate(blind.columns)}, [], blind.dt,
+                                    actuator_kind="valve_voltage")
+        assert m["robot_work_pos_j"] is None and "tau_robot" in m["unavailable"]["robot_work_pos_j"]
+    finally:
+        blind.close()
