@@ -215,6 +215,34 @@ def _wait_healthy(base: str, proc: subprocess.Popen, timeout_s: float = 60) -> N
     raise SystemExit("server did not become healthy")
 
 
+async def _schedule(t_start: float, t_end: float, period_s: float, offset_s: float):
+    """Yield at each of a client's send times (every `period_s` from `t_start + offset_s`; at once when
+    `period_s` is 0 or the client is behind) until `t_end`."""
+    next_t = t_start + offset_s
+    while True:
+        if period_s > 0:
+            delay = next_t - time.perf_counter()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            next_t += period_s
+        if time.perf_counter() >= t_end:
+            return
+        yield
+
+
+def _new_patient(idx: int, k: int) -> dict:
+    """The body of client `idx`'s `k`-th create (a record number no other request uses)."""
+    return {"name": f"Load {idx}-{k}", "record_number": f"L-{idx}-{k}-{uuid.uuid4().hex[:6]}",
+            "upper_arm_length_mm": 310.0, "forearm_length_mm": 260.0, "body_mass_kg": 70.0}
+
+
+def _list_params(rng: random.Random) -> dict:
+    """A page of 20 at a random offset, or (a quarter of them) a search."""
+    if rng.random() < 0.25:
+        return {"q": rng.choice(["wang", "li", "00", "zhao 01"]), "limit": 20}
+    return {"limit": 20, "offset": rng.randrange(0, 180)}
+
+
 async def _client(idx: int, base: str, token: str, t_start: float, t_end: float, period_s: float,
                   offset_s: float, create_share: float, results: list, errors: list) -> None:
     rng = random.Random(idx)
@@ -222,29 +250,15 @@ async def _client(idx: int, base: str, token: str, t_start: float, t_end: float,
     limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
     async with httpx.AsyncClient(base_url=base, headers=headers, limits=limits, timeout=10) as http:
         k = 0
-        next_t = t_start + offset_s
-        while True:
-            if period_s > 0:
-                delay = next_t - time.perf_counter()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                next_t += period_s
-            now = time.perf_counter()
-            if now >= t_end:
-                return
+        async for _ in _schedule(t_start, t_end, period_s, offset_s):
             create = rng.random() < create_share
             t0 = time.perf_counter()
             try:
                 if create:
-                    r = await http.post("/api/v1/patients", json={
-                        "name": f"Load {idx}-{k}", "record_number": f"L-{idx}-{k}-{uuid.uuid4().hex[:6]}",
-                        "upper_arm_length_mm": 310.0, "forearm_length_mm": 260.0, "body_mass_kg": 70.0})
+                    r = await http.post("/api/v1/patients", json=_new_patient(idx, k))
                     ok = r.status_code == 201
                 else:
-                    params = {"limit": 20, "offset": rng.randrange(0, 180)}
-                    if rng.random() < 0.25:
-                        params = {"q": rng.choice(["wang", "li", "00", "zhao 01"]), "limit": 20}
-                    r = await http.get("/api/v1/patients", params=params)
+                    r = await http.get("/api/v1/patients", params=_list_params(rng))
                     ok = r.status_code == 200
                     r.json()
             except httpx.HTTPError as exc:
@@ -317,31 +331,18 @@ async def _raw_client(idx: int, base: str, token: str, t_start: float, t_end: fl
     url = urlsplit(base)
     http = _RawHttp(url.hostname, url.port, token)
     k = 0
-    next_t = t_start + offset_s
     try:
-        while True:
-            if period_s > 0:
-                delay = next_t - time.perf_counter()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                next_t += period_s
-            if time.perf_counter() >= t_end:
-                return
+        async for _ in _schedule(t_start, t_end, period_s, offset_s):
             create = rng.random() < create_share
             t0 = time.perf_counter()
             try:
                 async with asyncio.timeout(10):
                     if create:
-                        body = json.dumps({
-                            "name": f"Load {idx}-{k}", "record_number": f"L-{idx}-{k}-{uuid.uuid4().hex[:6]}",
-                            "upper_arm_length_mm": 310.0, "forearm_length_mm": 260.0,
-                            "body_mass_kg": 70.0}).encode()
+                        body = json.dumps(_new_patient(idx, k)).encode()
                         status, data = await http.request("POST", "/api/v1/patients", body)
                         ok = status == 201
                     else:
-                        params = {"limit": 20, "offset": rng.randrange(0, 180)}
-                        if rng.random() < 0.25:
-                            params = {"q": rng.choice(["wang", "li", "00", "zhao 01"]), "limit": 20}
+                        params = _list_params(rng)
                         status, data = await http.request(
                             "GET", fixed_target or ("/api/v1/patients?" + urlencode(params)))
                         ok = status == 200
