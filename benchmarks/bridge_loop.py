@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import signal
 import subprocess
 import sys
@@ -43,6 +42,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.seed000_common import peak_rss_mb
 
 NAME = "bridge_loop"
 DURATION_S = 30.0
@@ -191,7 +192,7 @@ def run() -> dict:
         "emulator_overruns": emu.get("overruns"), "emulator_ticks": emu.get("ticks"),
         "fault": fault, "load_avg_1m": load[0], "cpus": os.cpu_count(),
         "server_priority": server_priority, "emulator_priority": events[0].get("priority"),
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb": peak_rss_mb(),
         "emulator_peak_rss_mb": emu_rss,
     }
     result["checks"] = {"30 s at 1 kHz without a link fault": fault is None and k == n,

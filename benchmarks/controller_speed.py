@@ -16,12 +16,11 @@ Results: benchmarks/results/controller_speed.{json,md}.
 from __future__ import annotations
 
 import os
-import resource
 import time
 
 import numpy as np
 
-from benchmarks.seed000_common import write_results
+from benchmarks.seed000_common import peak_rss_mb, write_results
 
 NAME = "controller_speed"
 CHUNK = 2000
@@ -160,7 +159,7 @@ def run(write: bool = True) -> dict:
            # a target, not a must-hold: absolute speed depends on what else the machine runs
            "goals": {f"{name}: 50x real time (<= {TARGET_US:g} us per closed-loop step)": r["meets_50x"]
                      for name, r in rows.items()},
-           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           "peak_rss_mb": peak_rss_mb(),
            "bench_wall_s": time.perf_counter() - t_start}
     text = _table(out)
     print(text)

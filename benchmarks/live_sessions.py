@@ -25,7 +25,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import resource
 import signal
 import socket
 import statistics
@@ -34,6 +33,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from benchmarks.seed000_common import peak_rss_mb
 
 NAME = "live_sessions"
 RUN_S = 8.0
@@ -291,7 +292,7 @@ def run() -> dict:
         },
         "cpu_count": os.cpu_count(),
         "load_average_at_end": os.getloadavg(),
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb": peak_rss_mb(),
         "bench_wall_s": round(time.perf_counter() - t_bench, 1),
     }
     result["all_checks_pass"] = all(result["checks"].values())

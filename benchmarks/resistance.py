@@ -14,12 +14,11 @@ printed too. Results: benchmarks/results/resistance.{json,md}.
 """
 from __future__ import annotations
 
-import resource
 import time
 
 import numpy as np
 
-from benchmarks.seed000_common import write_results
+from benchmarks.seed000_common import peak_rss_mb, write_results
 from benchmarks.seed001_fig11_12 import DT, simulate
 
 NAME = "resistance"
@@ -84,7 +83,7 @@ def run(write: bool = True) -> dict:
             same["progress_m"] < act["progress_m"])
     out = {"name": NAME, "duration_s": DURATION_S, "results": results, "checks": checks,
            "all_checks_pass": all(checks.values()),
-           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           "peak_rss_mb": peak_rss_mb(),
            "bench_wall_s": time.perf_counter() - t0}
     text = _table(out)
     print(text)

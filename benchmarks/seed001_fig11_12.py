@@ -22,13 +22,12 @@ Results: benchmarks/results/seed001_fig11_12.{json,md} and seed001_fig10/11/12/1
 from __future__ import annotations
 
 import math
-import resource
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.seed000_common import RESULTS, write_results
+from benchmarks.seed000_common import RESULTS, peak_rss_mb, write_results
 
 NAME = "seed001_fig11_12"
 
@@ -302,7 +301,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
            "params": {"sigma": 0.05, "K2": 2.0, "mu": 2, "eta": 1, "lambda": 2, "rho": 0.3, "q": 900, "epsilon": 10,
                       "Gamma": {"motor5": [85, 25, 3, 1, 2], "motor3": [85, 25, 3]}},
            "results": table, "checks": checks, "all_checks_pass": all(checks.values()),
-           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           "peak_rss_mb": peak_rss_mb(),
            "bench_wall_s": time.perf_counter() - t_start}
     text = _table(out)
     print(text)

@@ -15,11 +15,12 @@ Peak RSS of the process is printed beside. Results: benchmarks/results/sim_speed
 """
 from __future__ import annotations
 
-import resource
 import time
 
 import mujoco
 import numpy as np
+
+from benchmarks.seed000_common import peak_rss_mb
 
 NAME = "sim_speed"
 STEPS = 20000
@@ -102,7 +103,7 @@ def run(write: bool = True) -> dict:
     rows = [_device(name) for name in registered_devices()]
     out = {"name": NAME, "steps": STEPS, "repeats": REPEATS, "target_us": TARGET_US, "devices": rows,
            "checks": {f"{r['device']}: plant + patient <= {TARGET_US:g} us/step": r["meets_target"] for r in rows},
-           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           "peak_rss_mb": peak_rss_mb(),
            "load_average": list(_loadavg()), "bench_wall_s": time.perf_counter() - t0}
     out["all_checks_pass"] = all(out["checks"].values())
     text = _table(out)

@@ -24,7 +24,6 @@ import gzip
 import json
 import os
 import re
-import resource
 import signal
 import socket
 import statistics
@@ -33,6 +32,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from benchmarks.seed000_common import peak_rss_mb
 
 NAME = "web_app"
 LOADS = 7
@@ -275,7 +276,7 @@ def run() -> dict:
     }
     result = {"name": NAME, "bundle": bundle, "dashboard_load": load, "live_plots": plots_alone,
               "live_plots_with_3d": plots_3d, "checks": checks, "all_checks_pass": all(checks.values()),
-              "goals": goals, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+              "goals": goals, "peak_rss_mb": peak_rss_mb(),
               "bench_wall_s": time.monotonic() - t0}
     md = _table(result)
     print(md)
