@@ -388,16 +388,21 @@ def _nearest_polyline(P, S, x, x0_out, t_out):  # pragma: no cover - compiled
 
     Writes x0_out (3,) and the unit tangent t_out (3,); returns the arc length s of x0 (m).
     """
-    best = 1e300
-    bi = 0
-    bu = 0.0
-    for i in range(P.shape[0] - 1):
+    _, bi, bu = _scan_segments(P, x, 0, P.shape[0] - 1, 1e300, 0, 0.0)
+    return _polyline_point(P, S, bi, bu, x0_out, t_out)
+
+
+@_jit
+def _scan_segments(P, x, i0, i1, best, bi, bu):  # pragma: no cover - compiled
+    """Segments i0..i1-1 of P against the best so far (squared distance, segment, parameter): the first
+    segment at a strictly smaller squared distance from x replaces it. Returns (best, bi, bu)."""
+    for i in range(i0, i1):
         d2, u = _segment_d2(P, i, x)
         if d2 < best:
             best = d2
             bi = i
             bu = u
-    return _polyline_point(P, S, bi, bu, x0_out, t_out)
+    return best, bi, bu
 
 
 SPHERE_CHUNK = 8     # segments per bounding sphere of the pruned nearest-point query
@@ -445,10 +450,7 @@ def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compil
         if d < blb:
             blb = d
             bc = c
-    ub = 1e300
-    for i in range(int(B[bc, 4]), int(B[bc, 5])):
-        d2, _ = _segment_d2(P, i, x)
-        ub = min(ub, d2)
+    ub, _, _ = _scan_segments(P, x, int(B[bc, 4]), int(B[bc, 5]), 1e300, 0, 0.0)
     best = 1e300
     bi = 0
     bu = 0.0
@@ -456,12 +458,7 @@ def _nearest_polyline_b(P, S, B, x, x0_out, t_out):  # pragma: no cover - compil
         d = _sphere_gap(B, c, x)
         if d > 0.0 and d * d > ub:
             continue
-        for i in range(int(B[c, 4]), int(B[c, 5])):
-            d2, u = _segment_d2(P, i, x)
-            if d2 < best:
-                best = d2
-                bi = i
-                bu = u
+        best, bi, bu = _scan_segments(P, x, int(B[c, 4]), int(B[c, 5]), best, bi, bu)
     return _polyline_point(P, S, bi, bu, x0_out, t_out)
 
 
