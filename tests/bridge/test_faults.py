@@ -114,7 +114,7 @@ def _freeze(proxy: UdpProxy, plant: BridgePlant | None = None) -> None:
 
 
 def _run_until_done_or_fault(plant, seconds: float, command) -> tuple[list, BridgeLinkError | None, dict]:
-    obs, stamps = [], []
+    obs, stamps, fault = [], [], None
     end = time.perf_counter() + seconds
     try:
         while time.perf_counter() < end:
@@ -123,8 +123,8 @@ def _run_until_done_or_fault(plant, seconds: float, command) -> tuple[list, Brid
             plant.step()
             stamps.append(time.perf_counter())
     except BridgeLinkError as exc:
-        return obs, exc, {"steps": len(stamps), **between_stalls(np.diff(stamps))}
-    return obs, None, {"steps": len(stamps), **between_stalls(np.diff(stamps))}
+        fault = exc
+    return obs, fault, {"steps": len(stamps), **between_stalls(np.diff(stamps))}
 
 
 @pytest.mark.parametrize("jitter_s", [0.0005, 0.003])
