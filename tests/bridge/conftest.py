@@ -187,5 +187,6 @@ def between_stalls(periods) -> dict:
 
 
 def stalls_are_rare(run: dict) -> bool:
-    """At most one stall per 100 steps."""
-    return run["stalls"] <= 0.01 * run["steps"]
+    """At most 3 stalls per 100 steps (this VM has given 16 in 1352 steps, 1.2 %, to a loop that kept its
+    rate between them; a loop that stalls by itself every few steps has far more)."""
+    return run["stalls"] <= 0.03 * run["steps"]

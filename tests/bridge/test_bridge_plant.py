@@ -22,6 +22,7 @@ from tests.bridge.conftest import (
     ROOT,
     TINY_PAM,
     OtherLoad,
+    between_stalls,
     drive,
     quiet_during,
     stalls_are_rare,
@@ -114,20 +115,25 @@ def test_emulator_killed_mid_session_faults_the_plant_with_the_counts(emulator_p
     drive(plant, 0.3, command=[3.0, 3.0])
     emu.proc.send_signal(signal.SIGKILL)
     t_kill = time.perf_counter()
-    steps = 0
+    steps, stamps = 0, [t_kill]
     with pytest.raises(BridgeLinkError) as err:
         while time.perf_counter() - t_kill < 2.0:
             plant.write(np.array([3.0, 3.0]))
             plant.step()
             steps += 1
-    elapsed = time.perf_counter() - t_kill
+            stamps.append(time.perf_counter())
+    stamps.append(time.perf_counter())
+    elapsed = stamps[-1] - t_kill
     assert elapsed < 0.5, elapsed
     silent_ms = float(re.search(r"no STATE from \S+ for (\d+) ms", str(err.value)).group(1))
     assert 50 <= silent_ms < 100                               # the 50 ms link timeout
     assert "lost" in str(err.value) and "late" in str(err.value)
     counts = err.value.counters
-    assert counts["states_late"] >= 10 and counts["states_received"] > 200
-    assert steps >= 10                                         # the loop kept stepping meanwhile
+    assert counts["states_received"] > 200
+    # the loop kept stepping meanwhile, one late step a period, unless this VM stalled the process for much
+    # of the 50 ms silence (tests/bridge/conftest.py: between_stalls); a stall of 45 ms once left 7 steps
+    if between_stalls(np.diff(stamps))["stalled_s"] < 0.03:
+        assert counts["states_late"] >= 10 and steps >= 10, (counts["states_late"], steps, np.diff(stamps).max())
     with pytest.raises(BridgeLinkError):                       # it stays failed
         plant.step()
     plant.close()
