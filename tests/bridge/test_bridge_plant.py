@@ -110,9 +110,18 @@ def test_a_wrong_or_absent_device_is_a_plant_error(emulator_process):
 
 def test_emulator_killed_mid_session_faults_the_plant_with_the_counts(emulator_process):
     emu = emulator_process(*TINY_PAM)
-    plant = BridgePlant(emu.address)
-    plant.reset()
-    drive(plant, 0.3, command=[3.0, 3.0])
+    # a running link first (the strict 50 ms timeout, which the kill is judged by: a stall of this VM can trip
+    # it during the set-up as well, and the set-up then starts over on a new link, as SERVER below does)
+    for attempt in itertools.count():
+        plant = BridgePlant(emu.address)
+        try:
+            plant.reset()
+            drive(plant, 0.3, command=[3.0, 3.0])
+            break
+        except BridgeLinkError:
+            plant.close()
+            if attempt == 2:
+                raise
     emu.proc.send_signal(signal.SIGKILL)
     t_kill = time.perf_counter()
     steps, stamps = 0, [t_kill]
