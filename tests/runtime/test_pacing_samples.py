@@ -34,14 +34,16 @@ def test_pacer_skips_ahead_after_a_stall_and_counts_the_missed_periods():
     p.wait()
     time.sleep(0.02)                       # a 20 ms stall
     late = p.wait()
-    assert late > 0.0 and p.overruns >= 15 and p.skips == 1
-    # back on schedule, no burst of catch-up steps: a pacer that ran the missed periods back to back would
-    # return from these five waits at once; one on schedule spends about a period in each (a busy machine
-    # only makes that longer, so this cannot pass by accident of load)
-    t0 = time.perf_counter()
+    assert p.overruns >= 15 and p.skips == 1
+    # back on schedule, no burst of catch-up steps: the period now starting is late by less than a period
+    # (a pacer that kept the missed deadlines would start it ~19 ms late and run them back to back), and
+    # the next five waits end no sooner than five periods after the deadline it set. Both are measured on
+    # the pacer's own deadlines: a stall of the machine between the waits (this VM's) only moves the end later.
+    assert 0.0 < late < 1.0 + 0.5, late
+    d0 = p.deadline
     for _ in range(5):
         p.wait()
-    assert time.perf_counter() - t0 >= 4 * 0.001 * 0.9
+    assert time.perf_counter() - d0 >= 5 * 0.001 * 0.9
 
 
 def test_lateness_histogram_percentiles_and_merge():
