@@ -47,9 +47,14 @@ def test_handshake_describes_the_device_and_reset_arms_it(emulator_process):
         assert emu.names()[-2:] == ["connected", "reset"]
         time.sleep(0.1)                                  # an idle plant: disarmed, no watchdog to trip
         plant.write(np.array([1.0, 1.0]))
-        for _ in range(5):
+        # armed within 5 fresh STATEs: a step whose STATE came late (the VM stalled the emulator)
+        # does not count, and the whole wait is bounded by the plant's own arm timeout
+        fresh, t0 = 0, time.perf_counter()
+        while plant.read().status != 0 and fresh < 5 and time.perf_counter() - t0 < plant.arm_timeout_s:
+            late = plant.counters()["states_late"]
             plant.step()
-        assert plant.read().status == 0
+            fresh += plant.counters()["states_late"] == late
+        assert plant.read().status == 0, f"not armed after {fresh} fresh STATEs: {P.Status(plant.read().status)!r}"
         emu.wait_for("armed")
         assert emu.names()[-3:] == ["connected", "reset", "armed"]
     emu.wait_for("disarmed")                             # close() disarms
