@@ -15,6 +15,11 @@ server and PostgreSQL.
 
 Target (issue 2): p99 under 50 ms at 300 requests/s or more on a 2-core machine.
 
+Before each run it checks the machine itself (`stall_probe`): one busy loop pinned to each core for 2 s,
+counting the gaps over 5 ms between its iterations. On this VM that count is 0 in some spells and ~15 per
+core per 2 s in others (the VM pausing busy processes for 10-75 ms), and the API's p99 follows it (205 ms
+against 35 ms at 300 req/s, same code): each result says which kind of spell it was measured in.
+
 `--probe` measures what lies under that figure with the same load generator and schedule: `me` sends only
 `GET /api/v1/users/me` (routing, authentication, a response; no database), `floor` a bare asyncio HTTP
 server answering a fixed body (the machine and the load generator alone). `--repeat N` keeps the run with
@@ -419,6 +424,53 @@ def _wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 10.0) 
     raise SystemExit("floor server did not start listening")
 
 
+STALL_GAP_S = 0.005
+
+_STALL_LOOP = """
+import os, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+gap_s, end = float(sys.argv[3]), time.perf_counter() + float(sys.argv[2])
+last, gaps, worst = time.perf_counter(), 0, 0.0
+print("ready", flush=True)
+while True:
+    now = time.perf_counter()
+    d = now - last
+    if d > gap_s:
+        gaps += 1
+        worst = max(worst, d)
+    last = now
+    if now > end:
+        break
+print(gaps, worst, flush=True)
+"""
+
+
+def _start_stall_loops(duration_s: float) -> list[subprocess.Popen]:
+    cpus = sorted(os.sched_getaffinity(0))
+    procs = [subprocess.Popen([sys.executable, "-c", _STALL_LOOP, str(c), str(duration_s), str(STALL_GAP_S)],
+                              stdout=subprocess.PIPE, text=True) for c in cpus]
+    for p in procs:
+        p.stdout.readline()          # "ready": the loop runs from here
+    return procs
+
+
+def _stall_result(procs: list[subprocess.Popen]) -> dict:
+    per_cpu = []
+    for p in procs:
+        out, _ = p.communicate(timeout=60)
+        gaps, worst = out.split()
+        per_cpu.append((int(gaps), float(worst)))
+    return {"gaps_over_5ms": sum(g for g, _ in per_cpu), "max_gap_ms": round(max(w for _, w in per_cpu) * 1e3, 1),
+            "cores": len(per_cpu)}
+
+
+def stall_probe(duration_s: float = 2.0) -> dict:
+    """The machine alone: one busy loop pinned to each core for `duration_s`; how many times a loop found
+    more than 5 ms between two of its iterations (all cores together) and the longest such gap (ms). Run
+    while nothing else is busy, it counts the pauses the machine itself imposes on a busy process."""
+    return _stall_result(_start_stall_loops(duration_s))
+
+
 def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_share: float,
         warmup_s: float = 2.0, http_client: str = "raw", server_env: dict[str, str] | None = None,
         probe: str = "patients") -> dict:
@@ -445,6 +497,7 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
             settle_s = _wait_settled(proc.pid)
             token = httpx.post(base + "/api/v1/auth/token",
                                data={"username": USERNAME, "password": PASSWORD}).json()["access_token"]
+        stalls = stall_probe(2.0)            # the machine, with the server idle, just before the load
         sampler = RssSampler(proc.pid)
         sampler.start()
         period_s = clients / rate_rps if rate_rps > 0 else 0.0
@@ -481,6 +534,7 @@ def run(duration_s: float, clients: int, rate_rps: float, workers: int, create_s
             "list": _summary([r[2] for r in measured if r[0] == "list"], duration_s),
             "create": _summary([r[2] for r in measured if r[0] == "create"], duration_s),
             "errors": len(errors), "error_kinds": sorted(set(errors))[:5],
+            "machine_stalls": stalls,
             "server_settle_s": settle_s,
             "server_cpu_ms_per_request": round(1000 * cpu_s / max(1, len(results)), 2),
             "server_cpu_share": round(cpu_s / wall_s, 2),
@@ -530,6 +584,10 @@ def _print(out: dict) -> None:
           f"cores busy; everything else on the machine {out['other_cpu_share']} cores")
     print(f"server peak RSS: {out['server_peak_rss_mb']} MB total, {out['server_peak_rss_per_process_mb']} MB "
           f"largest process")
+    st = out.get("machine_stalls")
+    if st:
+        print(f"machine before the run: {st['gaps_over_5ms']} pauses over 5 ms in busy loops on its "
+              f"{st['cores']} cores in 2 s (longest {st['max_gap_ms']} ms)")
     if out["target_met"] is not None:
         print(f"target p99 < 50 ms at >= 300 req/s: {'met' if out['target_met'] else 'NOT met'}")
 
@@ -543,6 +601,10 @@ def _git_commit() -> str | None:
                               capture_output=True, text=True, timeout=10).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def _stalls_text(st: dict | None) -> str:
+    return "-" if not st else f"{st['gaps_over_5ms']} ({st['max_gap_ms']})"
 
 
 def save(out: dict) -> None:
@@ -577,13 +639,15 @@ def save(out: dict) -> None:
         "50 keep-alive clients for 20 s (after 2 s of warm-up, once the server's start-up warm-up is over), "
         "80 % list (`GET /api/v1/patients`, a page of 20 of ~200+ records, a quarter of them searches), "
         "20 % create. Open loop: R requests per second on a fixed schedule. Latency is measured in the load "
-        "generator, which shares the 2 cores with the server and PostgreSQL. Target (issue 2): p99 < 50 ms "
-        "at >= 300 req/s."),
+        "generator, which shares the 2 cores with the server and PostgreSQL. Machine pauses: just before each "
+        "run, with the server idle, one busy loop pinned to each core for 2 s counts the gaps over 5 ms between "
+        "its iterations (`stall_probe`); 0 on a machine that does not pause busy processes. Target (issue 2): "
+        "p99 < 50 ms at >= 300 req/s."),
         "",
         ("| probe | workers | offered req/s | achieved req/s | list p50 / p99 ms | create p50 / p99 ms | all p99 ms | "
         "errors | server CPU ms/req | server cores | PostgreSQL CPU ms/req | load gen cores | other cores | RSS MB | "
-         "target | commit |"),
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+         "machine pauses > 5 ms in 2 s (longest ms) | target | commit |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         rc, lst, cre, a = r["config"], r["list"], r["create"], r["all"]
@@ -594,6 +658,7 @@ def save(out: dict) -> None:
             f"{a.get('p99_ms', '-')} | {r['errors']} | {r['server_cpu_ms_per_request']} | "
             f"{r['server_cpu_share']} | {r.get('postgres_cpu_ms_per_request', '-')} | "
             f"{r['load_generator_cpu_share']} | {r.get('other_cpu_share', '-')} | {r['server_peak_rss_mb']} | "
+            f"{_stalls_text(r.get('machine_stalls'))} | "
             f"{'-' if r['target_met'] is None else 'met' if r['target_met'] else 'NOT met'} | "
             f"{r.get('commit') or '-'} |")
     lines += ["", (f"Machine load average (1 min) at the end of each run: "
@@ -605,6 +670,8 @@ def save(out: dict) -> None:
                          f"of {len(r['repeats'])} runs; all of them: " + "; ".join(
                              f"{x['rps']} req/s, p50 {x['p50_ms']} ms, p99 {x['p99_ms']} ms, "
                              f"{x['server_cpu_ms_per_request']} ms CPU/req, other load {x['other_cpu_share']} cores"
+                             + (f", machine pauses {_stalls_text(x.get('machine_stalls'))}"
+                                if x.get("machine_stalls") else "")
                              for x in r["repeats"]))
     if notes:  # kept across runs (edit them in the JSON)
         lines += [""] + notes
@@ -650,7 +717,8 @@ def main(argv: list[str] | None = None) -> int:
     out = sorted(outs, key=lambda o: o["all"].get("p99_ms", float("inf")))[(len(outs) - 1) // 2]
     if len(outs) > 1:
         out["repeats"] = [{**{k: o["all"].get(k) for k in ("rps", "p50_ms", "p99_ms")},
-                           **{k: o[k] for k in ("server_cpu_ms_per_request", "other_cpu_share")}} for o in outs]
+                           **{k: o[k] for k in ("server_cpu_ms_per_request", "other_cpu_share")},
+                           "machine_stalls": o.get("machine_stalls")} for o in outs]
         if not args.json:
             print(f"median by p99 of {len(outs)} runs: p99 {out['all'].get('p99_ms')} ms (all: "
                   f"{', '.join(str(o['all'].get('p99_ms')) for o in outs)} ms)")
