@@ -16,9 +16,9 @@ server and PostgreSQL.
 Target (issue 2): p99 under 50 ms at 300 requests/s or more on a 2-core machine.
 
 Before each run it checks the machine itself (`stall_probe`): one busy loop pinned to each core for 2 s,
-counting the gaps over 5 ms between its iterations. On this VM that count is 0 in some spells and ~15 per
-core per 2 s in others (the VM pausing busy processes for 10-75 ms), and the API's p99 follows it (205 ms
-against 35 ms at 300 req/s, same code): each result says which kind of spell it was measured in.
+counting the gaps over 5 ms between its iterations. On this VM that count is 0 in some spells and a few
+per core every 2 s in others (the VM pausing busy processes for 10-75 ms), and the API's p99 follows it
+(205 ms against 23-35 ms at 300 req/s, same code): each result says which kind of spell it was measured in.
 
 `--probe` measures what lies under that figure with the same load generator and schedule: `me` sends only
 `GET /api/v1/users/me` (routing, authentication, a response; no database), `floor` a bare asyncio HTTP

@@ -21,7 +21,8 @@ def test_floor_probe_answers_every_request_on_schedule():
     assert 0 < out["all"]["p50_ms"] <= out["all"]["p99_ms"] <= out["all"]["max_ms"]
     assert out["target_met"] is None                     # the target is the API's, not the probe's
     st = out["machine_stalls"]                           # the machine checked before the run, every core
-    assert st["cores"] == len(os.sched_getaffinity(0)) and st["gaps_over_5ms"] >= 0
+    assert st["cores"] == len(os.sched_getaffinity(0))
+    assert (st["max_gap_ms"] > 5.0) if st["gaps_over_5ms"] else (st["max_gap_ms"] == 0.0)
 
 
 def test_stall_probe_sees_a_pause_of_the_busy_loop():
