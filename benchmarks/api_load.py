@@ -206,18 +206,25 @@ def _wait_settled(pid: int, timeout_s: float = 30.0, period_s: float = 0.5, idle
     return round(time.monotonic() - t0, 1)
 
 
-def _wait_healthy(base: str, proc: subprocess.Popen, timeout_s: float = 60) -> None:
+def _wait_ready(proc: subprocess.Popen, ready, what: str, timeout_s: float, poll_s: float) -> None:
+    """Poll `ready()` (True once `what` answers; its connection errors count as not yet) every `poll_s`
+    until `timeout_s`; SystemExit with the process's last stderr if it exits meanwhile."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
-            raise SystemExit(f"server exited: {proc.stderr.read().decode()[-2000:]}")
+            raise SystemExit(f"{what} exited: {proc.stderr.read().decode()[-2000:]}")
         try:
-            if httpx.get(base + "/healthz", timeout=1).status_code == 200:
+            if ready():
                 return
-        except httpx.HTTPError:
+        except (OSError, httpx.HTTPError):
             pass
-        time.sleep(0.2)
-    raise SystemExit("server did not become healthy")
+        time.sleep(poll_s)
+    raise SystemExit(f"{what} did not become ready within {timeout_s:g} s")
+
+
+def _wait_healthy(base: str, proc: subprocess.Popen, timeout_s: float = 60) -> None:
+    _wait_ready(proc, lambda: httpx.get(base + "/healthz", timeout=1).status_code == 200, "server", timeout_s,
+                0.2)
 
 
 async def _schedule(t_start: float, t_end: float, period_s: float, offset_s: float):
@@ -412,16 +419,11 @@ def _start_floor_server(port: int) -> subprocess.Popen:
 
 
 def _wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise SystemExit(f"floor server exited: {proc.stderr.read().decode()[-2000:]}")
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=1).close()
-            return
-        except OSError:
-            time.sleep(0.05)
-    raise SystemExit("floor server did not start listening")
+    def listening() -> bool:
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+        return True
+
+    _wait_ready(proc, listening, "floor server", timeout_s, 0.05)
 
 
 STALL_GAP_S = 0.005
