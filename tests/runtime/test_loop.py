@@ -314,7 +314,12 @@ def test_pam_sessions_log_the_muscles_joint_torque_for_the_work_metrics():
     samples = {c: rows[:, i] for i, c in enumerate(loop.columns)}
     m = compute_session_metrics(samples, [], loop.dt, actuator_kind="valve_voltage")
     assert m["robot_work_pos_j"] is not None and m["robot_work_pos_j"] > 0, m["unavailable"]
-    assert m["patient_work_share_pct"] is not None or "patient_work_share_pct" in m["unavailable"]
+    # passive mode carries the arm: the robot does nearly all the positive work, and the share is the
+    # patient's part of the sum of both
+    share = m["patient_work_share_pct"]
+    assert share is not None, m["unavailable"]
+    assert share == pytest.approx(100.0 * m["human_work_pos_j"] / (m["human_work_pos_j"] + m["robot_work_pos_j"]))
+    assert 0.0 <= share < 5.0, share
     assert "mean_abs_tau_robot_nm" not in m["unavailable"]
     loop.close()
 
