@@ -29,6 +29,10 @@ gamma e ||u_r||^2 / (||u_r||^2 + eps) ~ gamma e per period, an integrator of gam
 beside PID's kI = 0.2 V/(deg s) (kP = 0.001 V/deg is negligible), so the two meet a push alike. Seed: PID
 about 1.5 s and 3 deg on the elbow, visible swing on the shoulder; DIM+AP about 1.2 s and 1.4 deg, no visible
 swing on the shoulder. Must hold: DIM+AP settles faster and swings less on the elbow (primary case).
+(4) Sweeps (`sweeps`) of the primary case over the push time (22-30 s) and size (2-20 N, 0.1 and 0.3 s) show
+whether the outcome of the swing check belongs to the laws or to the instant of the push: on the rising flank
+DIM+AP's swing is 0.99-1.17 of PID's (1.05 at 25 s), and 0.97-1.10 over the sizes; only at the peak does it
+swing clearly less (0.64; the seed's ratio is about 0.47).
 Results: benchmarks/results/seed000_fig15.{json,md}, seed000_fig15_push.png.
 """
 from __future__ import annotations
@@ -58,6 +62,10 @@ PUSHES = [(PRIMARY, PUSH_T_S, "down", "joint"), ("down, hand force", PUSH_T_S, "
           ("up, hand force", PUSH_T_S, "up", "hand"), ("backward, hand force", PUSH_T_S, "backward", "hand"),
           ("forward, hand force", PUSH_T_S, "forward", "hand"), (PEAK, 30.0, "down", "joint")]
 BAND_DEG = 0.5
+# Sweeps of the primary case (the fixed joint pulse, down), for how much the elbow checks depend on the push's
+# time and size: push times along the rising flank to the peak, and 2-20 N for 0.1 s and 0.3 s at 25 s.
+SWEEP_T_S = tuple(float(t) for t in np.arange(22.0, 30.01, 1.0))
+SWEEP_SIZE = tuple((n, d) for n in (2.0, 5.0, 10.0, 20.0) for d in (0.1, 0.3))
 SEED = {"pid": {"settle_s": 1.5, "elbow_swing_deg": 3.0}, "dim_ap": {"settle_s": 1.2, "elbow_swing_deg": 1.4}}
 CONTROLLERS = ("pid", "dim_ap")
 
@@ -82,11 +90,12 @@ def joint_pulse_nm(t_push: float, direction: str) -> np.ndarray:
     return _kin().jacobian(_q_ref(t_push)).T @ f
 
 
-def _disturbances(t_push: float, direction: str, kind: str) -> list[dict]:
+def _disturbances(t_push: float, direction: str, kind: str, force_n: float = PUSH_N,
+                  duration_s: float = PUSH_S) -> list[dict]:
     if kind == "hand":
-        return [{"t_s": t_push, "duration_s": PUSH_S, "force_n": [PUSH_N * v for v in DIRECTIONS[direction]]}]
-    tau = joint_pulse_nm(t_push, direction)
-    return [{"t_s": t_push, "duration_s": PUSH_S, "joint": j, "torque_nm": float(tau[j])} for j in range(3)]
+        return [{"t_s": t_push, "duration_s": duration_s, "force_n": [force_n * v for v in DIRECTIONS[direction]]}]
+    tau = joint_pulse_nm(t_push, direction) * (force_n / PUSH_N)
+    return [{"t_s": t_push, "duration_s": duration_s, "joint": j, "torque_nm": float(tau[j])} for j in range(3)]
 
 
 def _deviation(free, pushed, t_push: float) -> tuple[np.ndarray, float]:
@@ -147,6 +156,22 @@ def _open_loop_swing(free, t_push: float, tau_nm) -> list[float]:
     return np.degrees(np.abs(qs[1][k0:k1] - qs[0][k0:k1])).max(axis=0).tolist()
 
 
+def _sweeps(free: dict) -> dict:
+    """The primary case's elbow swing and settle for each controller over push times (SWEEP_T_S) and push
+    sizes (SWEEP_SIZE, at PUSH_T_S): is the primary check's outcome a property of the laws or of the instant?"""
+    def one(t_push: float, force_n: float, duration_s: float) -> dict:
+        row = {"t_s": t_push, "force_n": force_n, "duration_s": duration_s}
+        for c in CONTROLLERS:
+            r = passive_run(c, TRAJECTORY, DURATION_S,
+                            disturbances=_disturbances(t_push, "down", "joint", force_n, duration_s))
+            x = _response(free[c], r, t_push)
+            row[c] = {"elbow_swing_deg": x["swing_deg"][2], "elbow_settle_s": x["settle_s"][2]}
+        return row
+
+    return {"time": [one(t, PUSH_N, PUSH_S) for t in SWEEP_T_S],
+            "size": [one(PUSH_T_S, n, d) for n, d in SWEEP_SIZE]}
+
+
 def run(plots: bool = True, write: bool = True) -> dict:
     t0 = time.perf_counter()
     free = {c: passive_run(c, TRAJECTORY, DURATION_S) for c in CONTROLLERS}
@@ -188,6 +213,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
                         "closed_over_open_loop": (np.array(cl) / np.array(ol)).tolist(),
                         "no_friction_swing_first_1p5s_deg": nf_first.tolist(),
                         "no_friction_dev_6_to_7s_deg": nf_last.tolist()}
+    sweeps = _sweeps(free)
     prim = res[PRIMARY]
     checks = {
         "elbow (fixed joint pulse, down): DIM+AP settles faster than PID":
@@ -206,7 +232,7 @@ def run(plots: bool = True, write: bool = True) -> dict:
            "secondary": secondary,
            "push": {"t_s": PUSH_T_S, "duration_s": PUSH_S, "force_n": PUSH_N, "band_deg": BAND_DEG,
                     "joint_pulse_nm": tau0.tolist(), "residual_s": RESIDUAL_S},
-           "seed": SEED, "results": res, "diagnosis": diagnosis, "checks": checks,
+           "seed": SEED, "results": res, "diagnosis": diagnosis, "sweeps": sweeps, "checks": checks,
            "all_checks_pass": all(checks.values()),
            "peak_rss_mb": peak_rss_mb(), "bench_wall_s": time.perf_counter() - t0}
     text = _table(out)
@@ -264,6 +290,24 @@ def _table(out: dict) -> str:
     for c, d in out["diagnosis"].items():
         lines.append(f"| {_lab(c)} | {d['elbow_dip_deg']:+.2f} | {d['elbow_rebound_deg']:+.2f} | "
                      f"{d['elbow_command_reaction_v']:+.3f} | {d['elbow_command_at_rebound_v']:+.3f} |")
+    lines += ["", "Elbow over push times and sizes (the primary case's fixed joint pulse, down): swing (deg) and "
+              "settle (s) per controller, and the swing ratio DIM+AP / PID", "",
+              "| push | PID swing | DIM+AP swing | DIM+AP / PID | PID settle | DIM+AP settle |",
+              "|---|---|---|---|---|---|"]
+    sw = out["sweeps"]
+    for row in sw["time"] + sw["size"]:
+        a, b = row["pid"], row["dim_ap"]
+        lines.append(f"| {row['force_n']:g} N for {row['duration_s']:g} s at {row['t_s']:g} s | "
+                     f"{a['elbow_swing_deg']:.2f} | {b['elbow_swing_deg']:.2f} | "
+                     f"{b['elbow_swing_deg'] / a['elbow_swing_deg']:.3f} | {a['elbow_settle_s']:.2f} | "
+                     f"{b['elbow_settle_s']:.2f} |")
+    rt = [r["dim_ap"]["elbow_swing_deg"] / r["pid"]["elbow_swing_deg"] for r in sw["time"][:-1]]
+    rs = [r["dim_ap"]["elbow_swing_deg"] / r["pid"]["elbow_swing_deg"] for r in sw["size"]]
+    lines += ["", f"Swing ratio DIM+AP / PID on the flank ({sw['time'][0]['t_s']:g}-{sw['time'][-2]['t_s']:g} s): "
+              f"{min(rt):.3f}-{max(rt):.3f}; over the sizes at {PUSH_T_S:g} s: {min(rs):.3f}-{max(rs):.3f}; at the "
+              f"peak ({sw['time'][-1]['t_s']:g} s): "
+              f"{sw['time'][-1]['dim_ap']['elbow_swing_deg'] / sw['time'][-1]['pid']['elbow_swing_deg']:.3f} "
+              "(seed: about 0.47)."]
     lines += ["", "| check | holds |", "|---|---|"]
     lines += [f"| {k} | {'yes' if v else 'NO'} |" for k, v in out["checks"].items()]
     lines += [f"| (secondary) {k} | {'yes' if v else 'no'} |" for k, v in out["secondary"].items()]
