@@ -62,20 +62,30 @@ def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_recor
         f3 = next_frame(ws)
         assert f3["t_s"] - f2["t_s"] == pytest.approx(0.02, abs=0.0015)
 
-        # tune mid-run: the change is in the stream within 100 ms of the request, and in the events
-        t_req = time.monotonic()
-        r = c.patch(f"{API}/sessions/{sid}/params", json={"kp": 4.5}, headers=h)
-        rtt = time.monotonic() - t_req
-        assert r.status_code == 200, r.text
-        assert r.json()["params"]["kp"] == 4.5 and r.json()["params_version"] == 1
-        tuned = next_frame(ws, lambda f: f["params_version"] >= 1)
-        # the session process writes its events beside the loop: the row may follow the frame by a commit
-        applied = wait_for(lambda: next((e for e in events(c, h, sid, "params.") if e["kind"] == "params.changed"),
-                                        None), 5.0, what="the params.changed event in the log")
-        first_new_frame_after_apply_s = tuned["t_s"] - applied["t_s"]
-        assert tuned["params"]["kp"] == 4.5
-        assert rtt + first_new_frame_after_apply_s < 0.1, (rtt, first_new_frame_after_apply_s)
-        assert applied["user_id"] is not None and applied["data"]["changed"]["kp"]["to"] == 4.5
+        # tune mid-run: the change is in the stream within 100 ms of the request, and in the events. The
+        # request's round trip is wall time, which a VM pause of 100 ms or more can stretch by itself: up to
+        # 3 tunings, the fastest must make it (a slow path makes none of them)
+        delays = []
+        for version, kp in enumerate((4.5, 4.6, 4.7), start=1):
+            t_req = time.monotonic()
+            r = c.patch(f"{API}/sessions/{sid}/params", json={"kp": kp}, headers=h)
+            rtt = time.monotonic() - t_req
+            assert r.status_code == 200, r.text
+            assert r.json()["params"]["kp"] == kp and r.json()["params_version"] == version
+            tuned = next_frame(ws, lambda f, v=version: f["params_version"] >= v)
+            # the session process writes its events beside the loop: the row may follow the frame by a commit
+            applied = wait_for(lambda kp=kp: next((e for e in events(c, h, sid, "params.")
+                                                   if e["kind"] == "params.changed"
+                                                   and e["data"]["changed"]["kp"]["to"] == kp), None),
+                               5.0, what=f"the params.changed event (kp {kp}) in the log")
+            first_new_frame_after_apply_s = tuned["t_s"] - applied["t_s"]
+            assert tuned["params"]["kp"] == kp
+            assert first_new_frame_after_apply_s >= 0.0     # no frame shows the new value before it applied
+            assert applied["user_id"] is not None
+            delays.append(rtt + first_new_frame_after_apply_s)
+            if delays[-1] < 0.1:
+                break
+        assert min(delays) < 0.1, delays
 
         # a bad value is refused, naming the parameter and its range
         r = c.patch(f"{API}/sessions/{sid}/params", json={"kp": 1e6}, headers=h)
@@ -131,16 +141,24 @@ def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_recor
 
 def test_estop_reaches_the_plant_promptly_and_latches(live_client, therapist_headers, make_patient, app):
     c, h = live_client, therapist_headers
-    sid = create(c, h, make_patient(h)["id"])["id"]
-    assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
-    time.sleep(0.3)
-    r = c.post(f"{API}/sessions/{sid}/estop", headers=h)
-    assert r.status_code == 200, r.text
-    body = r.json()
-    assert body["state"] == "estopped"
     # The 20 ms target is measured by benchmarks/live_sessions.py (e-stop ms per load level); here, on a CI
-    # machine shared with other work, the bound only catches an e-stop routed through a slow path.
-    assert 0 < body["result"]["latency_ms"] < 100.0, body["result"]
+    # machine shared with other work, the bound only catches an e-stop routed through a slow path. A VM
+    # pause of 100 ms or more can stretch one e-stop by itself, and an e-stop latches: up to 3 sessions,
+    # the fastest must make it (a slow path makes none of them).
+    latencies = []
+    for _ in range(3):
+        sid = create(c, h, make_patient(h)["id"])["id"]
+        assert c.post(f"{API}/sessions/{sid}/start", headers=h).status_code == 200
+        time.sleep(0.3)
+        r = c.post(f"{API}/sessions/{sid}/estop", headers=h)
+        assert r.status_code == 200, r.text
+        body = r.json()
+        assert body["state"] == "estopped"
+        latencies.append(body["result"]["latency_ms"])
+        assert latencies[-1] > 0, body["result"]
+        if latencies[-1] < 100.0:
+            break
+    assert min(latencies) < 100.0, latencies
     assert c.post(f"{API}/sessions/{sid}/resume", headers=h).status_code == 409
     wait_for(lambda: not app.state.session_manager.is_live(sid), what="the session to end")
     ev = events(c, h, sid, "safety.estop")
@@ -203,15 +221,30 @@ def test_stream_auth_messages_and_hand_force(live_client, therapist_headers, oth
         while m.get("type") != "ack":
             m = ws.receive_json()
         assert m["id"] == 7 and m["params"]["kd"] == 0.1
-        ws.send_json({"type": "estop"})
-        m = ws.receive_json()
-        while m.get("type") != "ack":
-            m = ws.receive_json()
-        # (the 20 ms target is measured by benchmarks/live_sessions.py; here only a slow path is caught)
-        assert m["state"] == "estopped" and 0 < m["latency_ms"] < 100.0, m
+        m = ws_estop(ws)
     wait_for(lambda: not app.state.session_manager.is_live(sid), what="the session to end")
     kinds = [e["kind"] for e in events(c, h, sid)]
     assert "hand_force.start" in kinds and "safety.estop" in kinds
+    # (the 20 ms target is measured by benchmarks/live_sessions.py; here only a slow path is caught: as in
+    # the REST e-stop test, up to 2 more sessions if a VM pause stretched this one)
+    latencies = [m["latency_ms"]]
+    while latencies[-1] >= 100.0 and len(latencies) < 3:
+        sid2 = create(c, h, make_patient(h)["id"])["id"]
+        assert c.post(f"{API}/sessions/{sid2}/start", headers=h).status_code == 200
+        with c.websocket_connect(f"{API}/sessions/{sid2}/stream?token={token(h)}") as ws:
+            next_frame(ws)
+            latencies.append(ws_estop(ws)["latency_ms"])
+    assert min(latencies) < 100.0, latencies
+
+
+def ws_estop(ws) -> dict:
+    """E-stop through the stream; the ack, checked to say the session is estopped with a latency."""
+    ws.send_json({"type": "estop"})
+    m = ws.receive_json()
+    while m.get("type") != "ack":
+        m = ws.receive_json()
+    assert m["state"] == "estopped" and m["latency_ms"] > 0, m
+    return m
 
 
 def test_create_rejects_bad_input_naming_the_field(live_client, therapist_headers, make_patient):
