@@ -11,6 +11,10 @@ Law, per joint (e in the unit `error_unit`, "deg" for the seed's gains; q, q_ref
     filtered with time constant `d_filter_s`, so a step of the reference gives no derivative kick)
     u = clip(u_bias + P + I + D, u_min, u_max)
 
+A lost sample (q or q_ref not finite on a joint) holds that joint's loop: P uses the last error, the
+integral does not move, D holds; the derivative needs two valid measurements in a row, so a lost first
+sample gives no kick.
+
 Anti-windup (clamping): the integral grows only until the output reaches its limit in the direction the
 error pushes, never beyond it, and the integral term itself stays within [u_min - u_bias, u_max - u_bias]
 (simple-pid's clamp). Telemetry: the P, I, D components, the unsaturated and saturated outputs.
@@ -97,8 +101,9 @@ class PidParams:
 @dataclass
 class PidState:
     """integral: (dof,) integral term ([u]); y_prev: (dof,) last measurement in error units;
-    d_filt: (dof,) filtered derivative term; started: whether y_prev is valid. The other arrays are the
-    step's outputs (u, components), overwritten in place each step."""
+    d_filt: (dof,) filtered derivative term; started: whether a step has run. y_prev is NaN for a joint
+    with no valid measurement yet (the derivative of that joint starts from its first valid one). The other
+    arrays are the step's outputs (u, components), overwritten in place each step."""
 
     integral: np.ndarray
     y_prev: np.ndarray
@@ -133,6 +138,7 @@ def init_state(params: PidParams, dof: int, u0: np.ndarray | None = None) -> Pid
         integral = np.asarray(u0, dtype=float).reshape(dof) - np.broadcast_to(params.u_bias, (dof,))
     buf = np.zeros((7, dof))          # one block: fewer arguments to the compiled step
     buf[0] = integral
+    buf[1] = np.nan                   # no measurement yet (the derivative starts from the first valid one)
     st = PidState(integral=buf[0], y_prev=buf[1], d_filt=buf[2], u=buf[3], u_unsat=buf[4], p=buf[5], e=buf[6])
     st._buf = buf
     st._par = _par_table(params, dof)
@@ -158,20 +164,27 @@ def _kernel(par, scale, d_filter_s, dt, started, q_ref, q, buf):  # pragma: no c
         bias = par[i, 5]
         y = q[i] * scale
         e = q_ref[i] * scale - y
-        if not math.isfinite(e):           # a lost sample holds the loop, never poisons it
-            e = 0.0
-        if not math.isfinite(y):
+        # a lost sample (q or q_ref not finite) holds the loop, never poisons it: the last error stands in
+        # for P, the integral does not move, and D holds its last value
+        lost = not math.isfinite(e)
+        if lost:
+            e = e_out[i]
+        y_ok = math.isfinite(y)
+        if not y_ok:
             y = y_prev[i]
         p = kp * e
         d = 0.0
         if kd != 0.0 and started:
-            raw = -kd * (y - y_prev[i]) / dt
-            a = dt / (d_filter_s + dt)
-            d = d_filt[i] + a * (raw - d_filt[i])
+            if y_ok and math.isfinite(y_prev[i]):
+                raw = -kd * (y - y_prev[i]) / dt
+                a = dt / (d_filter_s + dt)
+                d = d_filt[i] + a * (raw - d_filt[i])
+            else:                          # no two valid measurements in a row yet: no derivative kick
+                d = d_filt[i]
         lo = umin - bias
         hi = umax - bias
         i_old = integral[i]
-        i_new = i_old + ki * e * dt
+        i_new = i_old if lost else i_old + ki * e * dt
         # anti-windup: grow only until the output reaches its limit in the error's direction
         head_hi = umax - bias - p - d
         head_lo = umin - bias - p - d
@@ -206,13 +219,16 @@ def step(params: PidParams, state: PidState, q_ref: np.ndarray, q: np.ndarray, d
 
     The state is updated in place and returned; `u` and the telemetry arrays are its buffers (copy them to
     keep them past the next step)."""
-    if not (dt > 0.0):
-        raise ValueError(f"dt must be > 0 s, got {dt}")
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be finite and > 0 s, got {dt}")
     if state._par_of is not params:
         state._par = _par_table(params, state.integral.shape[0])
         state._par_of = params
     qr = q_ref if isinstance(q_ref, np.ndarray) and q_ref.dtype == np.float64 else np.asarray(q_ref, float)
     qq = q if isinstance(q, np.ndarray) and q.dtype == np.float64 else np.asarray(q, float)
+    n = state.integral.shape[0]
+    if qq.shape != (n,) or qr.shape != (n,):
+        raise ValueError(f"q and q_ref must have shape ({n},), got {qq.shape} and {qr.shape}")
     if state._buf is None:          # a state built by hand: gather its arrays into one block
         state._buf = np.stack([state.integral, state.y_prev, state.d_filt, np.zeros_like(state.integral),
                                np.zeros_like(state.integral), np.zeros_like(state.integral),

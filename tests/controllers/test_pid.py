@@ -60,6 +60,45 @@ def test_bumpless_start_from_the_current_command():
     np.testing.assert_allclose(u, [1.0, 2.5, 4.0])
 
 
+def test_a_lost_first_sample_gives_no_derivative_kick():
+    """The motor default gains (kd > 0): a NaN first measurement, then the arm at rest on the reference;
+    the derivative must not see a jump from an invalid 0 to q."""
+    p = pid.PidParams(kp=150.0, ki=0.0, kd=15.0, u_min=-30.0, u_max=30.0, error_unit="rad", d_filter_s=0.002)
+    s = pid.init_state(p, 2)
+    q = np.array([0.5, 1.2])
+    s, u, _ = pid.step(p, s, q, np.array([np.nan, 1.2]), DT)
+    for _ in range(10):
+        s, u, tel = pid.step(p, s, q, q, DT)
+        np.testing.assert_allclose(u, 0.0, atol=1e-12)
+        np.testing.assert_allclose(tel["d"], 0.0, atol=1e-12)
+
+
+def test_a_lost_sample_mid_run_holds_the_output():
+    p = pid.PidParams(kp=50.0, ki=20.0, kd=2.0, u_min=-30.0, u_max=30.0, error_unit="rad")
+    s = pid.init_state(p, 1)
+    for k in range(200):
+        s, u, _ = pid.step(p, s, np.array([0.3]), np.array([0.1 + 0.0005 * k]), DT)
+    held, integral = u.copy(), s.integral.copy()
+    for lost in (np.array([np.nan]), np.array([np.inf])):
+        s, u, tel = pid.step(p, s, np.array([0.3]), lost, DT)
+        assert u[0] == pytest.approx(held[0], rel=1e-3), (u, held)       # no dip to the I term alone
+        np.testing.assert_array_equal(s.integral, integral)              # the integral does not move
+    s, u, _ = pid.step(p, s, np.array([np.nan]), np.array([0.2]), DT)   # a lost reference: held too
+    assert u[0] == pytest.approx(held[0], rel=1e-2)
+
+
+def test_bad_period_and_shapes_are_refused():
+    p = pid.PidParams()
+    s = pid.init_state(p, 3)
+    for dt in (0.0, -0.001, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="dt"):
+            pid.step(p, s, np.zeros(3), np.zeros(3), dt)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        pid.step(p, s, np.zeros(3), np.zeros(5), DT)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        pid.step(p, s, np.zeros(2), np.zeros(3), DT)
+
+
 @pytest.mark.parametrize("kwargs,name", [
     ({"kp": -1.0}, "kp"), ({"ki": float("nan")}, "ki"), ({"kd": [0.1, 0.2]}, "kd"),
     ({"u_min": 5.0, "u_max": 1.0}, "u_min"), ({"error_unit": "grad"}, "error_unit"),
