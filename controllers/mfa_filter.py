@@ -7,7 +7,7 @@ The patient's torque signal y_s(k) is modelled as y_s(k) = y_s(k-1) + d(k) (eq. 
     y_f(k)   = y_f(k-1) + d_hat(k)
 
 A lost (non-finite) sample holds the signal; a channel whose state is not valid (the filter was started on a
-lost sample) starts on its next valid sample.
+lost sample) outputs 0 until its next valid sample and starts there.
 
 sigma in (0, 1] sets the smoothing (smaller is smoother; seed 001 3.2 uses 0.05). From rest
 (y_s(-1) = y_f(-1) = d_hat(-1) = 0) eq. 33 equals the first-order low-pass
@@ -38,8 +38,11 @@ class MfaFilterParams:
 
     def __post_init__(self) -> None:
         s = self.sigma
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or not (0.0 < s <= 1.0):
+        if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, float, np.integer, np.floating)):
+            raise ValueError(f"sigma must be a number in (0, 1], got {s!r}")
+        if not (math.isfinite(s) and 0.0 < s <= 1.0):
             raise ValueError(f"sigma = {s!r} is outside (0, 1]")
+        object.__setattr__(self, "sigma", float(s))
 
 
 @dataclass
@@ -71,9 +74,13 @@ def _kernel(sigma, d_hat, y_prev, y_f, y_s):  # pragma: no cover - compiled
         if not math.isfinite(x):            # a lost sample: hold the signal (no change)
             x = y_prev[i]
         if not (math.isfinite(y_prev[i]) and math.isfinite(y_f[i]) and math.isfinite(d_hat[i])):
-            # the state was never valid (started on a lost sample): start the channel on this one
+            # the state was never valid (started on a lost sample): start the channel on this one, or, if
+            # this one is lost too, output 0 and wait for the next valid sample
             if not math.isfinite(x):
-                x = 0.0
+                y_prev[i] = math.nan
+                y_f[i] = 0.0
+                d_hat[i] = 0.0
+                continue
             y_prev[i] = x
             y_f[i] = x
             d_hat[i] = 0.0
@@ -85,5 +92,10 @@ def _kernel(sigma, d_hat, y_prev, y_f, y_s):  # pragma: no cover - compiled
 
 def step(params: MfaFilterParams, state: MfaFilterState, y_s: np.ndarray, dt: float = 0.001):
     """One sample of eq. 33. y_s: (n,) raw signal (N m). Returns (state, y_f (n,), telemetry)."""
+    n = state.y_f.shape[0]
+    if not (isinstance(y_s, np.ndarray) and y_s.dtype == np.float64):
+        y_s = np.asarray(y_s, dtype=float)
+    if y_s.shape != (n,):
+        raise ValueError(f"y_s must have shape ({n},), got {y_s.shape}")
     _kernel(params.sigma, state.d_hat, state.y_prev, state.y_f, y_s)
     return state, state.y_f, {"tau_h_filtered": state.y_f, "d_hat": state.d_hat}

@@ -63,6 +63,26 @@ def test_start_on_a_lost_sample_does_not_kill_the_channel():
     assert np.allclose(y, [0.5, 0.5], atol=1e-3)
 
 
+def test_a_channel_started_lost_restarts_on_its_first_valid_sample_however_many_are_lost():
+    """Started on a lost sample, then more lost samples: the channel outputs 0 meanwhile and starts at
+    the first valid value (bumpless), not from 0 toward it."""
+    p, s = MfaFilterParams(0.05), init_state(1, y0=np.array([np.nan]))
+    for _ in range(3):
+        _, y, _ = step(p, s, np.array([np.nan]))
+        assert y[0] == 0.0
+    _, y, _ = step(p, s, np.array([5.0]))
+    assert y[0] == 5.0
+
+
+def test_numpy_scalars_are_valid_sigma_and_shapes_are_checked():
+    assert MfaFilterParams(np.float32(0.05)).sigma == pytest.approx(0.05)
+    assert MfaFilterParams(np.int64(1)).sigma == 1.0
+    with pytest.raises(ValueError, match="sigma must be a number"):
+        MfaFilterParams("0.05")
+    with pytest.raises(ValueError, match=r"shape \(2,\)"):
+        step(MfaFilterParams(), init_state(2), np.zeros(3))
+
+
 def test_active_mode_started_on_a_lost_tau_h_sample_still_follows_the_patient():
     from controllers.modes import make_mode
     from sim.devices import kinematics, make_plant
