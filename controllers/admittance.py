@@ -97,10 +97,11 @@ class AdmittanceState:
     f_g: np.ndarray
     qmax: np.ndarray
     scal: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    _of: object = None       # the params whose F_g and qdot_max are loaded (step reloads on a change)
 
     def copy(self) -> AdmittanceState:
         return AdmittanceState(self.qdot_d.copy(), self.components.copy(), self.f_g.copy(), self.qmax.copy(),
-                               self.scal.copy())
+                               self.scal.copy(), self._of)
 
 
 def _check_n(params: AdmittanceParams, n: int) -> None:
@@ -114,6 +115,7 @@ def init_state(params: AdmittanceParams, n: int) -> AdmittanceState:
     _check_n(params, n)
     st = AdmittanceState(np.zeros(n), np.zeros((3, n)), np.asarray(params.F_g, float).copy(), np.zeros(n))
     st.qmax[:] = params.qdot_max
+    st._of = params
     return st
 
 
@@ -122,6 +124,7 @@ def apply_params(params: AdmittanceParams, state: AdmittanceState) -> None:
     _check_n(params, state.qmax.shape[0])
     state.f_g[:] = params.F_g
     state.qmax[:] = params.qdot_max
+    state._of = params
 
 
 @jit
@@ -183,7 +186,14 @@ def limit_speed(qd, qmax):  # pragma: no cover - compiled
 def step(params: AdmittanceParams, state: AdmittanceState, tau_h: np.ndarray, J: np.ndarray, x: np.ndarray,
          x0: np.ndarray, dt: float = 0.001):
     """Eq. 29 (corrected), after the noise floor. tau_h (n,) N m filtered interaction torque, J (3, n) m/rad,
-    x, x0 (3,) m -> (state, qdot_d (n,) rad/s, telemetry)."""
+    x, x0 (3,) m -> (state, qdot_d (n,) rad/s, telemetry). New `params` (another object than the state's)
+    are loaded first, F_g and qdot_max included."""
+    if state._of is not params:
+        apply_params(params, state)
+    n = state.qdot_d.shape[0]
+    if np.shape(tau_h) != (n,) or np.shape(J) != (3, n) or np.shape(x) != (3,) or np.shape(x0) != (3,):
+        raise ValueError(f"tau_h must have shape ({n},), J (3, {n}), x and x0 (3,); got {np.shape(tau_h)}, "
+                         f"{np.shape(J)}, {np.shape(x)}, {np.shape(x0)}")
     _kernel(params.K1, params.K2, params.jnorm2_min, params.tau_deadband_nm, state.f_g, state.qmax, tau_h, J, x,
             x0, state.qdot_d, state.components, state.scal)
     return state, state.qdot_d, {"qdot_d": state.qdot_d, "qdot_from_tau_h": state.components[0],

@@ -1,7 +1,7 @@
 """DIM+AP: direct inverse Prandtl-Ishlinskii feedforward with adaptive-projection weights (seed 000 eq. 31-36).
 
     params = DimApParams.pam3_seed(theta_max_deg=(47.7, 78.6, 105.6))
-    state = init_state(params, dof=3, q_ref0=q_ref(0))
+    state = init_state(params, dof=3)
     state, u, telemetry = step(params, state, q_ref, q, dt)
 
 Per joint, with the desired angle theta_d = q_ref in degrees (the seed's unit):
@@ -159,9 +159,9 @@ class DimApState:
     _tel: dict | None = None
 
 
-def init_state(params: DimApParams, dof: int | None = None, q_ref0: np.ndarray | None = None,
-               w: np.ndarray | None = None) -> DimApState:
-    """Fresh state (weights `w` or `params.w0`). Operators are initialised by eq. 32 at the first step."""
+def init_state(params: DimApParams, dof: int | None = None, w: np.ndarray | None = None) -> DimApState:
+    """Fresh state (weights `w` or `params.w0`). The operators are initialised by eq. 32 from the first
+    step's reference."""
     dof = params.dof if dof is None else dof
     if dof != params.dof:
         raise ValueError(f"dof {dof} does not match theta_max_deg of {params.dof} joints")
@@ -231,8 +231,8 @@ def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarra
     """One control period. q_ref, q: (dof,) rad; dt: s (the seed's T; the law is per sample).
     Returns (state, u (dof,) V, telemetry). The state is updated in place and returned; `u` and the
     telemetry arrays are its buffers (copy them to keep them past the next step)."""
-    if not (dt > 0.0):
-        raise ValueError(f"dt must be > 0 s, got {dt}")
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be finite and > 0 s, got {dt}")
     if state._r_of is not params:
         if params.r.shape != state.w.shape:
             raise ValueError(f"params have {params.r.shape} operators, the state {state.w.shape}")
@@ -242,6 +242,9 @@ def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarra
         state._vec[4] = params.u_max
     qr = q_ref if isinstance(q_ref, np.ndarray) and q_ref.dtype == np.float64 else np.asarray(q_ref, float)
     qq = q if isinstance(q, np.ndarray) and q.dtype == np.float64 else np.asarray(q, float)
+    n = state.w.shape[0]
+    if qq.shape != (n,) or qr.shape != (n,):
+        raise ValueError(f"q and q_ref must have shape ({n},), got {qq.shape} and {qr.shape}")
     _kernel(state._r, state.w, state.ur, state._vec, params.gamma, params.eps, state.started, qr, qq)
     state.started = True
     tel = state._tel

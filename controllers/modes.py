@@ -371,7 +371,7 @@ class Mode:
             if self.controller == "pid":
                 self._pst = law.init_state(self._pp, self.dof, u0=getattr(self, "_u0_for_init", None))
             else:
-                self._pst = law.init_state(self._pp, self.dof, q_ref0=qr)
+                self._pst = law.init_state(self._pp, self.dof)
             self._ptel = None
         self._pst, u, tel = law.step(self._pp, self._pst, qr, q, dt)
         ptel = self._ptel

@@ -140,3 +140,28 @@ def test_speed_limit_keeps_the_hand_direction():
     v_free, v_lim = J @ free, J @ lim
     cos = v_free @ v_lim / (np.linalg.norm(v_free) * np.linalg.norm(v_lim))
     assert cos > 1 - 1e-12
+
+
+def test_new_params_are_loaded_by_step_compensation_force_and_speed_limit_included():
+    """`step` with another params object than the state was built with uses all of it: F_g and qdot_max
+    too (they live in the state's buffers)."""
+    q0 = PATH.Q[len(PATH.Q) // 2]
+    x, J = KIN.fk_jac(q0)
+    _, _, t = PATH.nearest(x)
+    st_ = init_state(AdmittanceParams(K1=0, K2=2), 5)
+    _, qd, _ = step(AdmittanceParams(K1=0, K2=2), st_, np.zeros(5), J, x, x, 0.001)
+    assert np.all(qd == 0.0)
+    _, qd, _ = step(AdmittanceParams(K1=0, K2=2, F_g=tuple(2.0 * t)), st_, np.zeros(5), J, x, x, 0.001)
+    np.testing.assert_allclose(qd, J.T @ (2.0 * t) / (2 * np.sum(J**2)), rtol=1e-12)
+    slow = AdmittanceParams(K1=0, K2=2, F_g=tuple(2.0 * t), qdot_max=1e-3)
+    _, qd, _ = step(slow, st_, np.zeros(5), J, x, x, 0.001)
+    assert np.abs(qd).max() == pytest.approx(1e-3)
+
+
+def test_shapes_are_checked():
+    x, J = KIN.fk_jac(PATH.Q[0])
+    st_ = init_state(AdmittanceParams(), 5)
+    with pytest.raises(ValueError, match="tau_h must have shape"):
+        step(AdmittanceParams(), st_, np.zeros(3), J, x, x, 0.001)
+    with pytest.raises(ValueError, match="tau_h must have shape"):
+        step(AdmittanceParams(), st_, np.zeros(5), J[:, :3], x, x, 0.001)

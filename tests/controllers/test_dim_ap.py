@@ -129,3 +129,15 @@ def test_update_is_eq36_exactly_previous_operators_and_previous_tracking_error()
         e = th_d - th
         np.testing.assert_allclose(state.w[0], w, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(u[0], w @ ur, rtol=1e-12)
+
+
+def test_bad_period_and_shapes_are_refused():
+    p = dim_ap.DimApParams.pam3_seed()
+    s = dim_ap.init_state(p, 3)
+    for dt in (0.0, -0.001, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="dt"):
+            dim_ap.step(p, s, np.zeros(3), np.zeros(3), dt)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        dim_ap.step(p, s, np.zeros(3), np.zeros(5), 0.001)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        dim_ap.step(p, s, np.zeros(2), np.zeros(3), 0.001)
