@@ -145,7 +145,7 @@ class PIModel:
 class DimApState:
     """w: (dof, n) weights; ur: (dof, n) operator outputs of the last step, deg; e: (dof,) last error, deg;
     u: (dof,) last output, V; u_model: (dof,) output before clipping; started: whether ur/e hold a previous
-    step. Updated in place by `step`."""
+    step; u0: (dof,) command to take over at the first step (None: none). Updated in place by `step`."""
 
     w: np.ndarray
     ur: np.ndarray
@@ -153,15 +153,24 @@ class DimApState:
     u: np.ndarray
     started: bool = False
     u_model: np.ndarray | None = None
+    u0: np.ndarray | None = None
     _r: np.ndarray | None = None
     _r_of: object = None
     _vec: np.ndarray | None = None
     _tel: dict | None = None
 
 
-def init_state(params: DimApParams, dof: int | None = None, w: np.ndarray | None = None) -> DimApState:
+def init_state(params: DimApParams, dof: int | None = None, w: np.ndarray | None = None,
+               u0: np.ndarray | None = None) -> DimApState:
     """Fresh state (weights `w` or `params.w0`). The operators are initialised by eq. 32 from the first
-    step's reference."""
+    step's reference.
+
+    `u0` ((dof,) V, the command applied when this law takes over a running device): at the first step the
+    weights are moved, per joint, to the nearest weights (least change) that give u0 at that step's
+    operators, w += u_r (u0 - w^T u_r) / (||u_r||^2 + eps) - one projection step of eq. 36's form onto
+    the output u0. Without it a fresh model starts from its initial weights (all zero by default) and
+    takes over a device holding the arm up by dropping the command to zero; with it the first output is
+    u0 (within the limits; a joint whose reference sits at 0, where every operator is 0, keeps w)."""
     dof = params.dof if dof is None else dof
     if dof != params.dof:
         raise ValueError(f"dof {dof} does not match theta_max_deg of {params.dof} joints")
@@ -171,6 +180,11 @@ def init_state(params: DimApParams, dof: int | None = None, w: np.ndarray | None
     vec[3] = params.u_min
     vec[4] = params.u_max
     st = DimApState(w=np.ascontiguousarray(w_init), ur=np.zeros((dof, n)), e=vec[0], u=vec[1], u_model=vec[2])
+    if u0 is not None:
+        u0 = np.asarray(u0, dtype=float).reshape(-1)
+        if u0.shape != (dof,) or not np.all(np.isfinite(u0)):
+            raise ValueError(f"u0 must be {dof} finite numbers (V), got {u0.tolist()}")
+        st.u0 = np.clip(u0, params.u_min, params.u_max)
     st._vec = vec
     st._r = np.ascontiguousarray(params.r)
     st._r_of = params
@@ -227,6 +241,19 @@ def _kernel(r, w, ur, vec, gamma, eps, started, q_ref, q):  # pragma: no cover -
         e_prev[i] = e if math.isfinite(e) else 0.0
 
 
+def _take_over(params: DimApParams, state: DimApState, qr: np.ndarray, qq: np.ndarray) -> None:
+    """After the first step: project each joint's weights onto the output u0 at its operators (see
+    init_state), then output, model output and error as the kernel would have given with those weights."""
+    ur, w = state.ur, state.w
+    fin = np.isfinite(qr)
+    gap = np.where(fin, state.u0 - np.einsum("ij,ij->i", w, ur), 0.0)
+    w += ur * (gap / (np.einsum("ij,ij->i", ur, ur) + params.eps))[:, None]
+    model = np.einsum("ij,ij->i", w, ur)
+    state.u_model[fin] = model[fin]
+    state.u[fin] = np.clip(model, params.u_min, params.u_max)[fin]
+    state.u0 = None
+
+
 def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarray, dt: float):
     """One control period. q_ref, q: (dof,) rad; dt: s (the seed's T; the law is per sample).
     Returns (state, u (dof,) V, telemetry). The state is updated in place and returned; `u` and the
@@ -245,8 +272,11 @@ def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarra
     n = state.w.shape[0]
     if qq.shape != (n,) or qr.shape != (n,):
         raise ValueError(f"q and q_ref must have shape ({n},), got {qq.shape} and {qr.shape}")
+    first = not state.started
     _kernel(state._r, state.w, state.ur, state._vec, params.gamma, params.eps, state.started, qr, qq)
     state.started = True
+    if first and state.u0 is not None:
+        _take_over(params, state, qr, qq)
     tel = state._tel
     if tel is None or tel["w"] is not state.w or tel["ur"] is not state.ur:   # one dict naming the buffers
         tel = state._tel = {"error": state.e, "u_model": state.u_model, "u": state.u, "w": state.w,

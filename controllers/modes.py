@@ -94,6 +94,14 @@ _PID_KEYS = {"kp", "ki", "kd", "d_filter_s", "error_unit", "bumpless_s"}
 _DIMAP_KEYS = {"gamma", "n_operators", "eps", "w0", "bumpless_s"}
 
 
+def _same(a: Any, b: Any) -> bool:
+    """Whether two parameter values are equal (numbers, strings, lists or arrays of numbers)."""
+    if isinstance(a, str) or isinstance(b, str) or a is None or b is None:
+        return a == b
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return a.shape == b.shape and bool(np.all(a == b))
+
+
 def _float(name: str, v: Any, lo: float, hi: float) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v) \
             or not (lo <= float(v) <= hi):
@@ -222,9 +230,18 @@ class Mode:
         """Validate and apply new parameters at the next step, bumpless. Raises ValueError naming the key."""
         merged = self._validate(params)
         law = self._law_params(merged)
+        old = self._params
         self._params = merged
         if self.mode == "passive":
             self._pp = law
+            # a change of the law's structure (DIM+AP's operator count), of its initial model (w0), or of the
+            # unit its state is kept in (PID's previous measurement and derivative) cannot carry the state
+            # over: a fresh state takes over from the command in force, as on a mode switch
+            if self._pst is not None and any(not _same(merged.get(k), old.get(k))
+                                             for k in ("n_operators", "w0", "error_unit")):
+                self._pst = None
+                self._u0_for_init = self._command.copy()
+                self._u0_given = True
         else:
             fp, ap, sp, extra = law
             self._fp, self._ap = fp, ap
@@ -322,6 +339,7 @@ class Mode:
         if self.mode == "passive":
             self._pst = None
             self._u0_for_init = u0
+            self._u0_given = u_prev is not None
         else:
             self._W[_FD] = 0.0
             self._W[_FYP] = 0.0 if obs is None else np.asarray(obs.tau_h, float)
@@ -371,7 +389,11 @@ class Mode:
             if self.controller == "pid":
                 self._pst = law.init_state(self._pp, self.dof, u0=getattr(self, "_u0_for_init", None))
             else:
-                self._pst = law.init_state(self._pp, self.dof)
+                # taking over a running device, a model that starts from nothing (w0 = 0) starts out giving
+                # the command in force, not 0 V (the arm would drop while the weights adapt); a model given
+                # by its weights w0 is kept and handed over by the decaying offset
+                take_over = getattr(self, "_u0_given", False) and not np.any(self._pp.w0)
+                self._pst = law.init_state(self._pp, self.dof, u0=self._u0_for_init if take_over else None)
             self._ptel = None
         self._pst, u, tel = law.step(self._pp, self._pst, qr, q, dt)
         ptel = self._ptel
