@@ -25,7 +25,8 @@
 
 `ref` is the reference trajectory object (duck-typed, `sim.trajectories`): passive uses `q_ref(t)`; active
 and resistance use `nearest_into(x, x0_out, tangent_out)` of a Cartesian path (or, for a joint-space
-reference, the hand point of `q_ref(t)` as X0). Active modes need the device kinematics
+reference, the hand point of `q_ref(t)` as X0 and the direction that point moves in, J qdot_ref, as the
+tangent: resistance opposes progress along the reference's motion). Active modes need the device kinematics
 (`fk_jac_into(q, x_out, J_out)` or `fk(q)`/`jacobian(q)`), passed as `kinematics=` or in
 `device_desc.extra["kinematics"]`.
 
@@ -430,9 +431,8 @@ class Mode:
             x0[:] = p0
             tan[:] = t
             P[_SM] = sm
-        else:   # joint-space reference: the hand point of q_ref(t) (no tangent)
-            x0[:] = self.kin.fk(np.asarray(ref.q_ref(obs.t_s), float))
-            tan[:] = 0.0
+        else:   # joint-space reference: the hand point of q_ref(t), and the direction it moves in as the tangent
+            self._joint_ref_point(ref, obs.t_s, x0, tan)
         if dt != self._dt_cached:
             tb = self._params["bumpless_s"]
             P[_DEC] = math.exp(-dt / tb) if tb > 0 else 0.0
@@ -457,6 +457,23 @@ class Mode:
         else:
             _active_kernel(*self._kargs, q, tau_h, qdot, J, dt)
         return self._cmd_view.copy(), self._active_telemetry()
+
+    def _joint_ref_point(self, ref: Any, t_s: float, x0: np.ndarray, tan: np.ndarray) -> None:
+        """X0 = fk(q_ref(t)) and the tangent J(q_ref) qdot_ref / |J(q_ref) qdot_ref| (0 where the reference
+        stands still): the direction of progress along a joint-space reference, which resistance turns the
+        compensation force against."""
+        qr = np.asarray(ref.q_ref(t_s), float)
+        qdr = getattr(ref, "qdot_ref", None)
+        if self._fast_kin:
+            J = self._J_ref if hasattr(self, "_J_ref") else np.zeros((3, self.dof))
+            self._J_ref = J
+            self._fk_jac(qr, x0, J)
+        else:
+            x0[:] = self.kin.fk(qr)
+            J = np.asarray(self.kin.jacobian(qr), float)
+        v = J @ np.asarray(qdr(t_s), float) if qdr is not None else np.zeros(3)
+        nv = float(np.linalg.norm(v))
+        tan[:] = v / nv if nv > 1e-9 and math.isfinite(nv) else 0.0
 
     def _active_telemetry(self) -> dict:
         W, P, st, x, x0, tan = self._W, self._P, self._sst, self._x, self._x0, self._tan

@@ -58,8 +58,9 @@ def test_mfasmc_tracks_a_velocity_step_on_the_mujoco_plant(setup):
     assert err1[:, 1].mean() / abs(yd[1]) < 0.5 * lag
 
 
-def _run_active(setup, switch_at=None, update=None, n=1200, bumpless_s=0.2, mode="active", params=None):
+def _run_active(setup, switch_at=None, update=None, n=1200, bumpless_s=0.2, mode="active", params=None, ref=None):
     plant, desc, kin, path = setup
+    ref = path if ref is None else ref
     patient = VirtualPatient("moderate", 5, path, seed=3, tremor_nm=0.0, jump_nm=0.0, pause_rate_hz=0.0)
     plant.set_patient(patient)
     obs = plant.reset(path.q_start())
@@ -69,7 +70,7 @@ def _run_active(setup, switch_at=None, update=None, n=1200, bumpless_s=0.2, mode
     for k in range(n):
         if k == switch_at:
             m.update_params(update)
-        u, tel = m.step(obs, path, 0.001)
+        u, tel = m.step(obs, ref, 0.001)
         tels.append({key: np.array(v, copy=True) for key, v in tel.items()})
         plant.write(u)
         plant.step()
@@ -143,6 +144,24 @@ def test_resistance_opposes_the_motion_along_the_path(setup):
     assert moving.sum() > 100
     assert np.all(fg_t[moving] * vt[moving] < 0)
     assert np.abs(fg_t).max() <= 0.6 + 1e-9
+
+
+def test_resistance_on_a_joint_space_reference_opposes_progress_along_it(setup):
+    """A joint-space reference has no path tangent; the direction its hand point moves in takes that role.
+    Resistance used to see a zero tangent there and silently became active mode (F_g in force = 0)."""
+    _, desc, kin, path = setup
+    jref = make_trajectory({"kind": "sine", "frequency_hz": 0.2, "amplitude_deg": 10.0,
+                            "offset_deg": np.degrees(path.q_start()).tolist()}, desc, kin)
+    _, tels, _ = _run_active(setup, mode="resistance", params={"resistance_n": 5.0}, n=1000, ref=jref)
+    tan = np.array([t["tangent"] for t in tels[300:]])
+    fg = np.array([t["F_g"] for t in tels[300:]])
+    ft = np.array([t["f_t"][0] for t in tels[300:]])
+    np.testing.assert_allclose(np.linalg.norm(tan, axis=1), 1.0, atol=1e-9)     # the sine moves here
+    pushing = np.abs(ft) > 0.05
+    assert pushing.sum() > 100
+    fg_t = np.einsum("ij,ij->i", fg, tan)
+    assert np.all(fg_t[pushing] * ft[pushing] < 0)            # against the patient's intent along it
+    assert np.abs(fg_t).max() > 0.5 and np.all(np.abs(fg_t) <= np.abs(ft) + 1e-9)
 
 
 @pytest.mark.parametrize("mode, ctrl, params, msg", [
