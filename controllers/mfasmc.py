@@ -311,13 +311,23 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
     b = V[_B]
     if cnt[2] == 0:                          # first step: no history yet
         for i in range(n):
-            yp[i] = y[i]
+            yp[i] = y[i] if math.isfinite(y[i]) else 0.0
             dyp[i] = 0.0
             ydp[i] = yd[i]
             dumfa[i] = 0.0
         cnt[2] = 1
+    # a lost speed sample (not finite) is held at the joint's previous one for the law, and this step's
+    # observation does not update the estimates (its increment is unknown)
+    lost = False
     for i in range(n):
-        dy[i] = y[i] - yp[i]
+        if math.isfinite(y[i]):
+            dy[i] = y[i] - yp[i]
+        else:
+            dy[i] = 0.0
+            lost = True
+    if lost:
+        _law(par, V, M, y, yd, dt, cnt, norms, n)
+        return
     # ---- eq. 11: pseudo-Jacobian estimation (projection algorithm)
     den = par[_MU]
     for i in range(n):
@@ -364,11 +374,29 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
     if reset:
         _reset_phi(par, V, M)
         cnt[1] += 1
+    _law(par, V, M, y, yd, dt, cnt, norms, n)
+
+
+@jit
+def _law(par, V, M, y, yd, dt, cnt, norms, n):  # pragma: no cover - compiled
+    """Eq. 9, 15, 16 with the estimates in force; a non-finite y[i] stands for the previous one."""
+    Phi1 = M[0]
+    Phi2 = M[1]
+    Pinv = M[2]
+    yp = V[_YP]
+    dyp = V[_DYP]
+    ydp = V[_YDP]
+    umfa = V[_UMFA]
+    dumfa = V[_DUMFA]
+    dy = V[_DY]
+    pe = V[_PE]
+    b = V[_B]
     # ---- eq. 9: MFA law;  pe = y_d(k+1) - y(k) - Phi1 dy(k)
     nrm = 0.0
     nrm1 = 0.0
     for i in range(n):
-        acc = yd[i] - y[i]
+        yi = y[i] if math.isfinite(y[i]) else yp[i]
+        acc = yd[i] - yi
         for j in range(n):
             acc -= Phi1[i, j] * dy[j]
             nrm += Phi2[i, j] * Phi2[i, j]
@@ -395,7 +423,8 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
         dumfa[i] = un - umfa[i]
         umfa[i] = un
         # ---- eq. 15: sliding variable and reaching law (sat with boundary layer dl)
-        si = ydp[i] - y[i]
+        yi = y[i] if math.isfinite(y[i]) else yp[i]
+        si = ydp[i] - yi
         V[_S, i] = si
         z = si / dl
         if z > 1.0:
@@ -424,7 +453,8 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
             ui = V[_ULO, i]
         V[_USM, i] = us
         V[_U, i] = ui
-        yp[i] = y[i]
+        if math.isfinite(y[i]):
+            yp[i] = y[i]
         dyp[i] = dy[i]
         ydp[i] = yd[i]
     cnt[0] += 1

@@ -129,3 +129,32 @@ def test_blocked_joint_does_not_wind_u_mfa_up_to_the_limit():
         if u[0] < 5.0:
             break
     assert k < 5                                                # the command lets go within a few steps
+
+
+def test_a_lost_speed_sample_is_held_and_keeps_the_estimates():
+    """One NaN speed on one joint of a linear 5-joint plant: the law holds that joint's previous sample and
+    this step does not update the pseudo-Jacobian. It used to store the NaN as history, which reset every
+    joint's estimates on three steps in a row and froze the joint's command."""
+    from controllers.mfasmc import MfasmcParams, init_state, step
+
+    def run(lose_at):
+        p = MfasmcParams()
+        B = 0.001 * np.diag(1.0 / np.array([0.5, 0.5, 0.15, 0.01, 0.01]))     # rad/s per N m per step
+        s = init_state(p, np.zeros(5))
+        y, us = np.zeros(5), []
+        for k in range(2100):
+            yd = 0.3 * np.sin(2 * np.pi * 0.5 * k * 0.001 + np.arange(5))
+            yin = y.copy()
+            if k == lose_at:
+                yin[3] = np.nan
+            _, u, _ = step(p, s, yin, yd, 0.001)
+            assert np.all(np.isfinite(u))
+            us.append(u.copy())
+            y = y + B @ u
+        return np.array(us), int(s.counters[1]), s.Phi2.copy()
+
+    clean, resets_clean, phi_clean = run(-1)
+    lost, resets_lost, phi_lost = run(2000)
+    assert resets_lost == resets_clean == 0
+    np.testing.assert_allclose(phi_lost, phi_clean, atol=1e-5)
+    assert np.abs(lost - clean)[2000:2100].max() < 0.01          # N m: the command carries on
