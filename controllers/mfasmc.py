@@ -31,7 +31,8 @@ Initial estimates (DESIGN section 2 asks to document them): Phi1(0) = I (a joint
 change of input: y(k+1) - y(k) = dy(k) for a pure inertia) and Phi2(0) = diag(phi2_0), by default
 (2, 1, 0.5, 0.3, 0.5) rad/s per N m for motor5 and (2, 1, 0.5) for motor3 (1 per joint otherwise). The true
 Phi2 of the arm is T M^-1, about 0.001-0.1; phi2_0 is deliberately larger: it sets the sliding-mode gain
-0.9 Gamma_i / phi2_0,i (N m s/rad) and the MFA integral rate rho phi2_0,i / (||Phi2||^2 + lambda). With the
+0.9 Gamma_i / phi2_0,i (N m s/rad; 1.1 Gamma_i / phi2_0,i inside the boundary layer, where the reaching
+term epsilon T sat(s / delta) adds epsilon T / delta = 0.2 of it at the defaults) and the MFA integral rate rho phi2_0,i / (||Phi2||^2 + lambda). With the
 seed's Gamma = diag(85, 25, 3, 1, 2) these values keep each joint's discrete loop stable over the whole
 workspace: with the Phi1 dy term the loop is z^2 - (1 - 1.9 a) z - a with a = T Gamma_i / (phi2_0,i I_i),
 stable for a < 0.69, and joint 1's inertia drops to 0.075 kg m^2 when the arm points forward, the wrist's is
@@ -41,7 +42,8 @@ does not give Phi1(0), Phi2(0).
 What the seed's gains give (a limitation of the law as parametrised, not of the code): eq. 9 is an integral
 of the velocity error at rho phi2_i / (||Phi2||_F^2 + lambda) per step, 79, 40, 20, 12, 20 N m/s per rad/s
 for motor5 with rho = 0.3, lambda = 2 and the Phi2(0) above, and u_SM acts as a proportional gain of about
-1.1 Gamma_i / phi2_i (47, 28, 6.6, 3.7, 4.4 N m s/rad). The velocity loop is thus a PI whose slow mode decays
+1.1 Gamma_i / phi2_i within the boundary layer (|s| < delta = 0.05 rad/s, where the small errors that
+decide the slow mode lie; 0.9 Gamma_i / phi2_i outside it): 47, 28, 6.6, 3.7, 4.4 N m s/rad. The velocity loop is thus a PI whose slow mode decays
 at only Ki / Kp = 1.7, 1.4, 3.0, 3.2, 4.5 1/s: a load that keeps changing (the arm's weight as it rises)
 leaves a constant velocity lag, load rate / Ki (20 % of a 0.3 rad/s step on motor5's shoulder flexion), and
 a step in load (the patient letting go) a creep that dies out with a time constant of about 0.6 s. The
@@ -124,7 +126,8 @@ class MfasmcParams:
 
     mu (0, 1e6]: estimator penalty; eta (0, 2]: estimator step; lambda_ (0, 1e6]: input-change weight
     (`lambda` in scenario files); rho (0, 1]: MFA step; q (0, 1/T) 1/s: reaching-law rate (1 - qT > 0);
-    epsilon [0, 1e4] (rad/s)/s: switching gain; Gamma (n,) each (0, 1e4]: sliding-mode weights;
+    epsilon [0, (2 - qT) delta / T) (rad/s)/s: switching gain (55 at the defaults; the bound keeps the
+    reaching law stable inside the boundary layer); Gamma (n,) each (0, 1e4]: sliding-mode weights;
     delta (0, 10] rad/s: boundary layer of sat; T (0, 0.1] s: control period the law is designed for;
     u_min, u_max (n,): input limits (N m or V), u_min < u_max; phi1_0 [-10, 10], phi2_0 (0, 1e3]:
     initial pseudo-Jacobian diagonals; phi2_min [0, phi2_0): reset threshold on Phi2's diagonal;
@@ -163,6 +166,14 @@ class MfasmcParams:
         object.__setattr__(self, "q", _num("q", self.q, 0.0, 1.0 / T, lo_open=True, hi_open=True))
         object.__setattr__(self, "epsilon", _num("epsilon", self.epsilon, 0.0, 1e4))
         object.__setattr__(self, "delta", _num("delta", self.delta, 0.0, 10.0, lo_open=True))
+        # inside the boundary layer eq. 15's reaching law is s(k+1) = (1 - qT - epsilon T / delta) s: the law's
+        # own design is stable only while epsilon T / delta < 2 - qT (on motor5 epsilon = 500 made the command
+        # chatter between the torque limits)
+        eps_max = (2.0 - self.q * T) * self.delta / T
+        if not self.epsilon < eps_max:
+            raise ValueError(f"epsilon = {self.epsilon:g} makes the sliding mode unstable in its boundary layer: "
+                             f"epsilon must be below (2 - q T) delta / T = {eps_max:.4g} (q = {self.q:g} 1/s, "
+                             f"delta = {self.delta:g} rad/s, T = {T:g} s)")
         lo = _vec("u_min", self.u_min, n, -1e4, 1e4)
         hi = _vec("u_max", self.u_max, n, -1e4, 1e4)
         for i, (a, b) in enumerate(zip(lo, hi)):

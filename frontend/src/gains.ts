@@ -49,7 +49,7 @@ const ACTIVE: GainSpec[] = [
   { name: "lambda", symbol: "λ", unit: "", min: 0.01, max: 100, step: 0.01, default: 2, validMin: 0, validMax: 1e6, validMinOpen: true, log: true, help: { en: "MFASMC control-input weight", zh: "MFASMC 控制输入权重" } },
   { name: "rho", symbol: "ρ", unit: "", min: 0.01, max: 1, step: 0.01, default: 0.3, validMin: 0, validMax: 1, validMinOpen: true, help: { en: "MFASMC step of the control law", zh: "MFASMC 控制律步长" } },
   { name: "q", symbol: "q", unit: "1/s", min: 1, max: 999, step: 1, default: 900, validMin: 0, validMax: 1000, validMinOpen: true, validMaxOpen: true, log: true, help: { en: "sliding-surface reaching rate (below 1/T)", zh: "滑模趋近速率（小于 1/T）" } },
-  { name: "epsilon", symbol: "ε", unit: "", min: 0, max: 100, step: 0.1, default: 10, validMin: 0, validMax: 1e4, help: { en: "switching gain of the sliding mode", zh: "滑模切换增益" } },
+  { name: "epsilon", symbol: "ε", unit: "", min: 0, max: 50, step: 0.1, default: 10, validMin: 0, validMax: 50, help: { en: "switching gain of the sliding mode (above (2 − qT)δ/T, 55 at the defaults, the sliding mode chatters)", zh: "滑模切换增益（超过 (2 − qT)δ/T，默认值下为 55，滑模会抖振）" } },
   { name: "Gamma", symbol: "Γ", unit: "", min: 0.1, max: 200, step: 0.1, default: 1, validMin: 0, validMax: 1e4, validMinOpen: true, perJoint: true, help: { en: "sliding-mode weight of each joint", zh: "各关节滑模权重" } },
 ];
 

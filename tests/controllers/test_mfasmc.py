@@ -90,6 +90,8 @@ def test_property_output_finite_and_within_limits(y, yd, lam, rho):
     ({"lambda_": -1}, "lambda"), ({"q": 1000}, r"q .*\(0.0, 1000.0\)"), ({"epsilon": -1}, "epsilon"),
     ({"Gamma": (1, 2), "phi2_0": (1, 2, 3)}, "phi2_0 must have 2"), ({"Gamma": (1, -2, 3)}, "Gamma"), ({"u_min": 50}, "u_min"),
     ({"phi2_0": 0}, "phi2_0"),
+    ({"epsilon": 60}, r"epsilon = 60 makes the sliding mode unstable.*below \(2 - q T\) delta / T = 55 "),
+    ({"epsilon": 100, "q": 1}, r"epsilon.*below .* = 99\.95"),
 ])
 def test_invalid_params_are_named(kw, msg):
     with pytest.raises(ValueError, match=msg):
@@ -158,3 +160,10 @@ def test_a_lost_speed_sample_is_held_and_keeps_the_estimates():
     assert resets_lost == resets_clean == 0
     np.testing.assert_allclose(phi_lost, phi_clean, atol=1e-5)
     assert np.abs(lost - clean)[2000:2100].max() < 0.01          # N m: the command carries on
+
+
+
+def test_epsilon_up_to_the_reaching_law_bound_is_accepted():
+    assert MfasmcParams(epsilon=54.9).epsilon == 54.9             # (2 - 0.9) 0.05 / 0.001 = 55
+    assert MfasmcParams(epsilon=99.9, q=1.0).epsilon == 99.9        # the bound rises as q falls
+    assert MfasmcParams(epsilon=0.0).epsilon == 0.0

@@ -57,6 +57,8 @@ def scenarios(draw):
                                      {"kind": "line"}, {"kind": "triangle", "frequency_hz": 0.2}]))
     else:
         params = draw(active(dof, mode == "resistance"))
+        # epsilon's valid range depends on q (controllers/mfasmc.py: epsilon T / delta < 2 - q T, delta 0.05)
+        params["epsilon"] = min(params["epsilon"], 0.999 * (2.0 - params["q"] * 0.001) * 0.05 / 0.001)
         traj = draw(st.sampled_from([{"kind": "line"}, {"kind": "arc"}]))
     push = {"t_s": draw(st.floats(0.1, 0.5)), "duration_s": 0.3,
             "force_n": draw(vec(3, st.floats(-40, 40)))}
