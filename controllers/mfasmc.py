@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit
+from controllers._jit import jit, jit_inline
 
 __all__ = [
     "PHI2_0_3",
@@ -388,7 +388,7 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
     _law(par, V, M, y, yd, dt, cnt, norms, n)
 
 
-@jit
+@jit_inline
 def _law(par, V, M, y, yd, dt, cnt, norms, n):  # pragma: no cover - compiled
     """Eq. 9, 15, 16 with the estimates in force; a non-finite y[i] stands for the previous one."""
     Phi1 = M[0]
