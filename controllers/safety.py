@@ -40,7 +40,8 @@ and writes `applied` (never `command`) to the plant. The guards, in the order th
 
 Every trip latches the safe command until `reset()`: motors hold the arm where the safe state began (a
 joint-space PD to the latched pose with the resting torque as feed-forward, saturated; a pure brake let
-gravity drop the motor5 hand 0.67 m in 0.6 s), or, after a non-finite fault, a pure damping brake; PAM valves are NOT vented at once (a PAM only pulls and gravity returns the
+gravity drop the motor5 hand 0.67 m in 0.6 s), or, after a non-finite joint reading (q, qdot), a pure
+damping brake (a non-finite command or path point says nothing about the sensors: the arm is held); PAM valves are NOT vented at once (a PAM only pulls and gravity returns the
 joint, so venting drops the arm: the pam3 elbow falls at about 9.8 rad/s), they follow `PamLowering`,
 a staged, speed-governed ramp-down that keeps every joint under `SAFE_LOWERING_SPEED_RAD_S` and vents
 each joint once it rests at its lower stop (the same class is the device emulator's firmware safe state).
@@ -73,6 +74,7 @@ __all__ = ["EVENT_KINDS", "MOTOR_HOLD_DAMPING_S", "MOTOR_HOLD_FF_FRACTION",
 
 # Latched states of the supervisor; "ok" is the only one in which the controller's command passes.
 SAFE_STATES = ("estop", "fault", "stopped", "paused")
+_SEVERITY = {"estop": 4, "fault": 3, "stopped": 2, "paused": 1, "ok": 0}
 EVENT_KINDS = (
     "nonfinite", "saturation", "joint_limit", "range_trip", "speed_limit", "overspeed",
     "deviation_unarmed", "deviation_warning", "deviation_stop", "watchdog", "estop", "reset",
@@ -101,7 +103,9 @@ class SafetyLimits:
     """Thresholds of the supervisor. Frozen; validated on construction (ValueError names the field).
 
     Per-joint tuples (`qdot_max_rad_s`, `pull_direction`) default from the plant description
-    (`desc.qdot_max`, `desc.extra["pull_direction"]`) when left None.
+    (`desc.qdot_max`, `desc.extra["pull_direction"]`) when left None. Given, `qdot_max_rad_s` can only
+    tighten the device's rated speeds (the supervisor takes the lower of the two per joint), and
+    `pull_direction` must agree with the device's where it states one (it is how the muscles are mounted).
     """
 
     soft_margin_rad: float = math.radians(2.0)        # width of the soft zone inside each limit
@@ -127,7 +131,7 @@ class SafetyLimits:
         "speed_soft_fraction": (0.1, 1.0),
         "overspeed_trip_factor": (1.0, 10.0),
         "deviation_max_m": (0.01, 0.5),
-        "deviation_warn_fraction": (0.1, 1.0),
+        "deviation_warn_fraction": (0.1, 0.99),      # at 1.0 the stop would come first, never the warning
         "heartbeat_timeout_s": (0.1, 3600.0),
         "brake_damping_nms_per_rad": (0.0, 1e3),
     }
@@ -292,9 +296,10 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
 # full limit at about 17 deg); kd = MOTOR_HOLD_DAMPING_S * kp (0.05 s: about critically damped for the
 # motor5 shoulder, ~0.2 kg m^2 reflected, 2 sqrt(kp I) = 10 N m s/rad; over-damped for the lighter distal
 # joints, discrete-stable at 1 kHz for inertias above ~0.004 kg m^2). With a torque limit of zero the hold
-# has no stiffness and is the plain brake. After a non-finite fault (any input) the numbers are suspect and
-# a hold could chase a bad reading: zero torque (the drive's own dynamic braking) while they are non-finite,
-# then the brake -b qdot, latched until reset().
+# has no stiffness and is the plain brake. After a non-finite joint reading (q or qdot) the sensors are
+# suspect and a hold could chase a bad reading: zero torque (the drive's own dynamic braking) while they
+# are non-finite, then the brake -b qdot, latched until reset(). A non-finite command or path point (a
+# controller failure) gets the hold.
 MOTOR_HOLD_TORQUE_FRACTION = 0.6
 MOTOR_HOLD_SAG_RAD = math.radians(10.0)
 MOTOR_HOLD_DAMPING_S = 0.05
@@ -347,7 +352,7 @@ class PamLowering:
     def __init__(self, desc, *, ramp_v_per_s: float = PAM_RAMP_V_PER_S,
                  governor_speed_rad_s: float = PAM_GOVERNOR_SPEED_RAD_S,
                  vent_v_per_s: float = PAM_VENT_V_PER_S, blind_ramp_v_per_s: float = PAM_BLIND_RAMP_V_PER_S,
-                 pressure_max_mpa: float | None = None) -> None:
+                 pressure_max_mpa: float | None = None, pull_direction=None) -> None:
         dof = int(desc.dof)
         self.dof = dof
         self.u_min = np.asarray(desc.u_min, float).reshape(dof).copy()
@@ -355,7 +360,7 @@ class PamLowering:
         self.q_min = np.asarray(desc.q_min, float).reshape(dof).copy()
         self.q_max = np.asarray(desc.q_max, float).reshape(dof).copy()
         extra = getattr(desc, "extra", None) or {}
-        pull = extra.get("pull_direction")
+        pull = extra.get("pull_direction") if pull_direction is None else pull_direction
         self.pull = np.sign(np.asarray(np.ones(dof) if pull is None else pull, float).reshape(dof))
         self.pull[self.pull == 0] = 1.0
         self.p_max = float(pressure_max_mpa or extra.get("pressure_max_mpa", PAM_PRESSURE_MAX_MPA))
@@ -492,17 +497,28 @@ class SafetySupervisor:
             raise ValueError(f"actuator_kind must be 'valve_voltage' or 'motor_torque', got {self.kind!r}")
         self.is_pam = self.kind == "valve_voltage"
 
+        rated = getattr(desc, "qdot_max", None)
         if limits.qdot_max_rad_s is not None:
             qdm = np.asarray(limits.qdot_max_rad_s, dtype=float)
-        elif getattr(desc, "qdot_max", None) is not None:
-            qdm = np.asarray(desc.qdot_max, dtype=float)
+            if qdm.shape != (dof,):
+                raise ValueError(f"qdot_max_rad_s needs {dof} values (one per joint), got {qdm.size}")
+            if rated is not None:      # a session may tighten the device's rated speeds, never loosen them
+                qdm = np.minimum(qdm, np.asarray(rated, dtype=float).reshape(dof))
+        elif rated is not None:
+            qdm = np.asarray(rated, dtype=float)
         else:
             qdm = np.full(dof, DEFAULT_QDOT_MAX_RAD_S)
         if qdm.shape != (dof,):
             raise ValueError(f"qdot_max_rad_s needs {dof} values (one per joint), got {qdm.size}")
         self.qdot_max = qdm
         extra = getattr(desc, "extra", None) or {}
-        pull = limits.pull_direction if limits.pull_direction is not None else extra.get("pull_direction")
+        dev_pull = extra.get("pull_direction")
+        if limits.pull_direction is not None and dev_pull is not None \
+                and tuple(int(v) for v in np.sign(dev_pull)) != tuple(limits.pull_direction):
+            raise ValueError(f"pull_direction {list(limits.pull_direction)} contradicts the device's "
+                             f"{[int(v) for v in np.sign(dev_pull)]}: it is how the muscles are mounted, "
+                             "not a setting")
+        pull = limits.pull_direction if limits.pull_direction is not None else dev_pull
         pull = np.ones(dof) if pull is None else np.asarray(pull, dtype=float)
         if pull.shape != (dof,):
             raise ValueError(f"pull_direction needs {dof} values (one per joint), got {pull.size}")
@@ -513,7 +529,7 @@ class SafetySupervisor:
         self._safe_base = np.clip(np.zeros(dof), self.u_min, self.u_max) if not self.is_pam else self.u_min.copy()
         # PAMs: the safe command is the controlled lowering, stepped once per observation (the runtime asks
         # `safe_command(obs)` and then filters it in the same period; both get the same step).
-        self._lowering = PamLowering(desc) if self.is_pam else None
+        self._lowering = PamLowering(desc, pull_direction=self.pull) if self.is_pam else None
         # Motors: the safe command holds the pose of the trip (joint-space PD, `_motor_hold`); gains per
         # joint from the torque limit (MOTOR_HOLD_* constants), the damping never below the brake's.
         u_abs = np.minimum(np.abs(self.u_min), np.abs(self.u_max))
@@ -579,10 +595,11 @@ class SafetySupervisor:
         return [self._trip(t_s, "estop", "estop", cause, values)]
 
     def trip(self, t_s: float, state: str, kind: str, cause: str, values: dict | None = None) -> list[dict]:
-        """Trip to one of SAFE_STATES from outside (e.g. a plant error); never downgrades an e-stop."""
+        """Trip to one of SAFE_STATES from outside (e.g. a plant error); never to a milder state than the
+        one in force (severity: estop > fault > stopped > paused), which keeps its cause."""
         if state not in SAFE_STATES:
             raise ValueError(f"state must be one of {SAFE_STATES}, got {state!r}")
-        if self.state == "estop" or (self.state != "ok" and state == "paused"):
+        if self.state != "ok" and _SEVERITY[state] <= _SEVERITY[self.state]:
             return []
         return [self._trip(t_s, state, kind, cause, values or {})]
 
@@ -610,8 +627,8 @@ class SafetySupervisor:
         speed-governed ramp-down, vented only at the lower stops), started from the present pressure or
         the last applied command and advanced one control period per new observation (asking twice for
         the same obs gives the same command); without an obs, the vented valves (u_min).
-        Motors: hold the pose where the safe state began (`_motor_hold`); after a non-finite fault the
-        damping brake -b qdot (zero torque while qdot is not finite), until reset()."""
+        Motors: hold the pose where the safe state began (`_motor_hold`); after a non-finite joint reading
+        the damping brake -b qdot (zero torque while qdot is not finite), until reset()."""
         if self._lowering is not None:
             return self._pam_safe(obs) if obs is not None else self._safe_base.copy()
         u = self._safe_base.copy()
@@ -703,7 +720,24 @@ class SafetySupervisor:
             return self._nonfinite(t_s, bad, cmd, events, obs)
 
         lim = self.limits
-        # 6. watchdog (checked first among the trips so a silent client pauses even while all is calm)
+        # hard range and overspeed trips (found by the kernel) come first, and act in every state but
+        # e-stop and fault: a runaway that also leaves the path, or happens while the session is paused or
+        # stopped, is a fault (the device is told to latch its own stop), not a milder state
+        if code & (_RANGE | _OVERSPEED) and self.state not in ("estop", "fault"):
+            j = int(S[_S_JOINT])
+            name = self.joint_names[j]
+            before = {} if self.state == "ok" else {"previous_state": self.state}
+            if code & _RANGE:
+                events.append(self._trip(t_s, "fault", "range_trip",
+                                         f"{name} at {math.degrees(q[j]):.1f} deg, outside "
+                                         f"[{math.degrees(self.q_min[j]):.1f}, {math.degrees(self.q_max[j]):.1f}] deg",
+                                         {"joint": name, "q_rad": q, **before}))
+            else:
+                events.append(self._trip(t_s, "fault", "overspeed",
+                                         f"{name} at {qdot[j]:.2f} rad/s (trip {self._vtrip_l[j]:.2f})",
+                                         {"joint": name, "qdot_rad_s": qdot, **before}))
+
+        # 6. watchdog (before the deviation stop, so a silent client pauses even while all is calm)
         to = lim.heartbeat_timeout_s
         if to is not None and self.state == "ok":
             if self.last_heartbeat_t_s is None:
@@ -743,20 +777,6 @@ class SafetySupervisor:
         else:
             self.last_deviation_m = None
 
-        # hard range and overspeed trips (found by the kernel)
-        if self.state == "ok" and code & (_RANGE | _OVERSPEED):
-            j = int(S[_S_JOINT])
-            name = self.joint_names[j]
-            if code & _RANGE:
-                events.append(self._trip(t_s, "fault", "range_trip",
-                                         f"{name} at {math.degrees(q[j]):.1f} deg, outside "
-                                         f"[{math.degrees(self.q_min[j]):.1f}, {math.degrees(self.q_max[j]):.1f}] deg",
-                                         {"joint": name, "q_rad": q}))
-            else:
-                events.append(self._trip(t_s, "fault", "overspeed",
-                                         f"{name} at {qdot[j]:.2f} rad/s (trip {self._vtrip_l[j]:.2f})",
-                                         {"joint": name, "qdot_rad_s": qdot}))
-
         if self.state != "ok":
             applied = self.safe_command(obs)
             self.intervening = (self.state,)
@@ -792,11 +812,17 @@ class SafetySupervisor:
                 values["command"] = cmd
             events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
         self.intervening = ("nonfinite",)
-        self._brake_only = True
+        # a bad joint reading (or a malformed observation) makes the sensors suspect: brake only, latched;
+        # a bad command or path point says nothing about them, and the arm is held as after any trip
+        sensors_bad = cmd is None or any(b in ("q", "qdot") for b in bad)
+        if sensors_bad:
+            self._brake_only = True
         if self._lowering is not None:     # lowering, open-loop while q/qdot are not finite (PamLowering)
             applied = self._pam_safe(obs)
-        else:
+        elif sensors_bad:
             applied = self._safe_base.copy()   # qdot itself may be the bad value: no braking term
+        else:
+            applied = self.safe_command(obs)
         self._last[:] = applied
         return applied, events
 

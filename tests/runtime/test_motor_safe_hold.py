@@ -33,6 +33,23 @@ def posed(device):
     return plant, d, sup, obs, t, pd
 
 
+def test_a_bad_command_holds_the_arm_as_an_estop_does():
+    """One NaN command (the loop turns a controller exception into one) is a fault, but the sensors are
+    fine: the arm is held where it was. It used to get the brake only, and the motor5 hand fell 0.57 m."""
+    plant, d, sup, obs, t, pd = posed("motor5")
+    z0 = obs.x_ee[2]
+    z_min, v_peak = z0, 0.0
+    for i in range(HOLD_STEPS):
+        u, _ = sup.filter(t, obs, np.full(d.dof, np.nan) if i == 0 else pd(obs), None)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        t += d.control_period_s
+        z_min, v_peak = min(z_min, obs.x_ee[2]), max(v_peak, np.abs(obs.qdot).max())
+    assert sup.state == "fault"
+    assert z0 - z_min < 0.005 and v_peak < 0.05, (z0 - z_min, v_peak)
+
+
 @pytest.mark.parametrize("device", ["motor5", "motor3"])
 def test_estop_holds_the_arm_where_it_was(device):
     plant, d, sup, obs, t, pd = posed(device)

@@ -62,13 +62,56 @@ def test_nonfinite_anywhere_trips_fault_and_never_passes(where):
     u, ev = sup.filter(0.0, obs(q, qd, x), cmd, x0)
     assert np.all(np.isfinite(u))
     assert sup.state == "fault" and kinds(ev) == ["nonfinite"] and where in ev[0]["cause"]
-    # latched: a good command afterwards still gets the safe command
-    u2, ev2 = sup.filter(0.001, obs(MID_MOTOR, (1.0, 0, 0)), [5.0, 5.0, 5.0], X)
-    assert ev2 == [] and u2[0] == pytest.approx(-2.0) and np.allclose(u2[1:], 0.0)   # damping brake
+    # latched: a good command afterwards still gets the safe command: after a bad joint reading the
+    # damping brake (the sensors are suspect), after a bad command or path point the hold at the pose
+    u2, ev2 = sup.filter(0.001, obs(MID_MOTOR, (1.0, 0, 0), t=0.001), [5.0, 5.0, 5.0], X)
+    assert ev2 == [] and np.allclose(u2[1:], 0.0)
+    if where in ("q", "qdot"):
+        assert u2[0] == pytest.approx(-2.0)                                    # -b qdot
+    else:
+        assert u2[0] == pytest.approx(-sup._hold_kd[0] * 1.0)                  # the hold's damping
     ev3 = sup.reset(0.002, who="therapist")
     assert kinds(ev3) == ["reset"] and sup.state == "ok"
     u4, _ = sup.filter(0.003, obs(MID_MOTOR), [5.0, 5.0, 5.0], X)
     assert np.array_equal(u4, [5.0, 5.0, 5.0])
+
+
+def test_a_range_or_overspeed_trip_wins_over_milder_ones_and_acts_in_every_state():
+    """Found on the same step as a deviation stop or a watchdog pause, the range or overspeed fault is the
+    one recorded; while paused or stopped it still escalates to fault; a milder trip never replaces a
+    graver one."""
+    q_out = MID_MOTOR.copy()
+    q_out[0] = 95 * DEG                          # 5 deg beyond the 90 deg limit (trip at 3)
+    fast = (10.0, 0.0, 0.0)                      # trip at 1.5 x 2 rad/s
+    sup = SafetySupervisor(motor_desc(), {"heartbeat_timeout_s": None})
+    sup.filter(0.0, obs(MID_MOTOR), np.zeros(3), X)                            # on the path: armed
+    _, ev = sup.filter(0.001, obs(MID_MOTOR, fast, x=X + [0.3, 0, 0]), np.zeros(3), X)
+    assert sup.state == "fault" and kinds(ev) == ["overspeed"]
+    sup = SafetySupervisor(motor_desc(), {"heartbeat_timeout_s": 1.0})
+    sup.filter(0.0, obs(MID_MOTOR), np.zeros(3), None)
+    _, ev = sup.filter(1.5, obs(q_out), np.zeros(3), None)                   # silent for 1.5 s, and out
+    assert sup.state == "fault" and kinds(ev) == ["range_trip"]
+    for mild in ("paused", "stopped"):
+        sup = SafetySupervisor(motor_desc(), {"heartbeat_timeout_s": None})
+        sup.trip(0.0, mild, "test", "a milder stop")
+        _, ev = sup.filter(0.001, obs(MID_MOTOR, fast), np.zeros(3), None)
+        assert sup.state == "fault" and kinds(ev) == ["overspeed"] and ev[0]["values"]["previous_state"] == mild
+    sup = SafetySupervisor(motor_desc())
+    sup.trip(0.0, "fault", "plant", "plant error")
+    assert sup.trip(0.001, "stopped", "session_end", "stop") == [] and sup.trip(0.002, "paused", "x", "y") == []
+    assert sup.state == "fault" and sup.cause == "plant error"
+    assert kinds(sup.trip(0.003, "estop", "estop", "e-stop")) == ["estop"] and sup.state == "estop"
+
+
+def test_session_limits_tighten_the_device_never_loosen_or_contradict_it():
+    sup = SafetySupervisor(motor_desc(), {"qdot_max_rad_s": [100.0, 1.0, 100.0]})
+    np.testing.assert_allclose(sup.qdot_max, [2.0, 1.0, 2.0])                 # the device is rated 2 rad/s
+    with pytest.raises(ValueError, match=r"pull_direction \[-1, -1, -1\] contradicts the device's \[1, 1, 1\]"):
+        SafetySupervisor(pam_desc(pull_direction=[1, 1, 1]), {"pull_direction": [-1, -1, -1]})
+    sup = SafetySupervisor(pam_desc(), {"pull_direction": [1, -1, 1]})       # the device states none
+    assert sup.pull.tolist() == [1, -1, 1] and sup._lowering.pull.tolist() == [1, -1, 1]
+    with pytest.raises(ValueError, match="deviation_warn_fraction"):
+        SafetyLimits(deviation_warn_fraction=1.0)
 
 
 def test_inf_command_on_pam_vents():
