@@ -177,9 +177,12 @@ class SafetyLimits:
 # rows of the per-joint parameter block P and entries of the scalar block C of `_guard_kernel`
 _P_QMIN, _P_QMAX, _P_UMIN, _P_UMAX, _P_MARGIN, _P_PULL, _P_VSOFT, _P_VTRIP = range(8)
 _P_ROWS = 8
-_C_PAM, _C_KWALL, _C_BWALL, _C_RTRIP, _C_BLEED = range(5)
-# scalars written back: deviation |X - X0| (m), the joint of a range or overspeed trip
-_S_DEV, _S_JOINT = 0, 1
+_C_PAM, _C_KWALL, _C_BWALL, _C_RTRIP, _C_BLEED, _C_FF_A, _C_FF_VMAX, _C_OK = range(8)
+# scalars written back: deviation |X - X0| (m), the joint of a range or overspeed trip, periods since a joint
+# last moved at MOTOR_HOLD_FF_MAX_SPEED_RAD_S or faster
+_S_DEV, _S_JOINT, _S_STILL = 0, 1, 2
+# row of the kernel's flags block holding the applied command low-passed (the motor hold's feed-forward)
+_F_ULP = 4
 # bits of the kernel's return code
 _BAD_CMD, _BAD_Q, _BAD_QDOT, _BAD_X, _BAD_X0 = 1, 2, 4, 8, 16
 _BAD_MASK = 31
@@ -191,8 +194,10 @@ _RANGE, _OVERSPEED, _SAT, _CUT, _SCUT = 32, 64, 128, 256, 512
 def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # pragma: no cover - compiled
     """Guards 1-4 of the module docstring for one period (compiled where numba is present).
 
-    cmd, q, qdot, last (dof,); x, x0 (3,); P (_P_ROWS, dof); C (5,). Writes the command to apply into u (dof,),
-    flags (4, dof) (saturated, margin cut, speed cut, zone +1 upper / -1 lower) and S (deviation, trip joint).
+    cmd, q, qdot, last (dof,); x, x0 (3,); P (_P_ROWS, dof); C (8,). Writes the command to apply into u (dof,),
+    flags (5, dof) (saturated, margin cut, speed cut, zone +1 upper / -1 lower, u low-passed with C[_C_FF_A]
+    while C[_C_OK] says u is what gets applied)
+    and S (deviation, trip joint, periods the arm has been still).
     Returns the code bits: non-finite inputs (then nothing else is computed), a range or overspeed trip,
     and which continuous guards acted.
     """
@@ -285,6 +290,16 @@ def _guard_kernel(cmd, q, qdot, x, x0, has_x0, P, C, last, flags, S, u):  # prag
                 flags[2, j] = 1.0
                 code |= _SCUT
         u[j] = v
+    # the motor hold's feed-forward source: the command applied, low-passed, and how long the arm was still
+    if C[_C_OK] < 0.5:             # in a safe state u is not what is applied
+        return code
+    a = C[_C_FF_A]
+    moving = False
+    for j in range(n):
+        flags[_F_ULP, j] += a * (u[j] - flags[_F_ULP, j])
+        if abs(qdot[j]) >= C[_C_FF_VMAX]:
+            moving = True
+    S[_S_STILL] = 0.0 if moving else S[_S_STILL] + 1.0
     return code
 
 
@@ -304,11 +319,16 @@ MOTOR_HOLD_TORQUE_FRACTION = 0.6
 MOTOR_HOLD_SAG_RAD = math.radians(10.0)
 MOTOR_HOLD_DAMPING_S = 0.05
 # Without gravity compensation a PD hold sags (motor5: ~0.1 rad at the shoulder, 4.7 cm at the hand), so
-# the hold starts from the torque that held the arm: the last applied command, when every joint was below
-# MOTOR_HOLD_FF_MAX_SPEED_RAD_S (at rest, that torque balanced the loads), bounded to
-# MOTOR_HOLD_FF_FRACTION of the torque limit; a trip while moving (overspeed, a runaway command) gets none.
+# the hold starts from the torque that held the arm: the applied command low-passed over
+# MOTOR_HOLD_FF_TAU_S, when every joint has stayed below MOTOR_HOLD_FF_MAX_SPEED_RAD_S for the last
+# MOTOR_HOLD_FF_STILL_S (at rest, that torque balanced the loads), bounded to MOTOR_HOLD_FF_FRACTION of the
+# torque limit. A trip while moving gets none, and neither a runaway's first milliseconds (the arm still
+# slow, the command already wild) nor a one-period spike carry into the hold: the last command alone drove
+# an elbow resting 6 deg below its limit onto the limit at 1.7 rad/s.
 MOTOR_HOLD_FF_MAX_SPEED_RAD_S = 0.2
 MOTOR_HOLD_FF_FRACTION = 0.5
+MOTOR_HOLD_FF_TAU_S = 0.05
+MOTOR_HOLD_FF_STILL_S = 0.1
 
 # ------------------------------------------------------------------------------------ controlled lowering
 # A PAM only pulls and gravity returns its joint: venting a tripped PAM device at once drops the arm (the
@@ -551,7 +571,7 @@ class SafetySupervisor:
         self.last_heartbeat_t_s: float | None = None
         self._last = self._safe_base.copy()            # (dof,) the command applied last
         self._u = np.zeros(dof)                         # kernel output: the command to apply
-        self._kern = np.zeros((4, dof))                 # kernel flags: saturated, margin cut, speed cut, zone
+        self._kern = np.zeros((5, dof))                 # kernel flags: saturated, margin cut, speed cut, zone, u lp
         self._scal = np.zeros(4)                        # kernel scalars: deviation, joint of a trip
         self._zero3 = np.zeros(3)
         self._any_active = False
@@ -571,7 +591,10 @@ class SafetySupervisor:
         P[_P_VTRIP] = limits.overspeed_trip_factor * self.qdot_max
         self._P = P
         self._C = np.array([1.0 if self.is_pam else 0.0, limits.wall_stiffness_nm_per_rad,
-                            limits.wall_damping_nms_per_rad, limits.range_trip_rad, PAM_SPEED_BLEED])
+                            limits.wall_damping_nms_per_rad, limits.range_trip_rad, PAM_SPEED_BLEED,
+                            self._period_s / (MOTOR_HOLD_FF_TAU_S + self._period_s), MOTOR_HOLD_FF_MAX_SPEED_RAD_S,
+                            1.0])
+        self._kern[_F_ULP] = self._last
         self._dev_warned = False
         self._dev_armed = False
         self._dev_unarmed_noted = False
@@ -607,6 +630,9 @@ class SafetySupervisor:
         """Clear a latched trip (explicit operator action). Also restarts the heartbeat clock."""
         self.last_heartbeat_t_s = float(t_s)
         self._brake_only = False
+        self._kern[_F_ULP] = self._last      # the hold's feed-forward source restarts from what is applied
+        self._scal[_S_STILL] = 0.0
+        self._C[_C_OK] = 1.0
         self._dev_warned = False
         self._dev_armed = False
         self._dev_unarmed_noted = False
@@ -659,10 +685,14 @@ class SafetySupervisor:
             return self._hold_u.copy()
         if not self._lowering_on:
             self._hold_q = q.copy()
-            # bumpless: an arm at rest was in equilibrium under the last applied torque (gravity, patient),
-            # so that torque, bounded, is the hold's feed-forward; a moving arm gets none (it may be a runaway)
-            if np.max(np.abs(qdot)) < MOTOR_HOLD_FF_MAX_SPEED_RAD_S and np.all(np.isfinite(self._last)):
-                self._hold_ff = np.clip(self._last, -self._hold_ff_max, self._hold_ff_max)
+            # bumpless: an arm at rest was in equilibrium under the torque applied (gravity, patient), so that
+            # torque, low-passed and bounded, is the hold's feed-forward; an arm that moved within the last
+            # MOTOR_HOLD_FF_STILL_S gets none (it may be a runaway)
+            ulp = self._kern[_F_ULP]
+            still_s = float(self._scal[_S_STILL]) * self._period_s
+            if (still_s >= MOTOR_HOLD_FF_STILL_S and np.max(np.abs(qdot)) < MOTOR_HOLD_FF_MAX_SPEED_RAD_S
+                    and np.all(np.isfinite(ulp))):
+                self._hold_ff = np.clip(ulp, -self._hold_ff_max, self._hold_ff_max)
             else:
                 self._hold_ff = np.zeros(self.dof)
             self._lowering_on = True
@@ -857,6 +887,7 @@ class SafetySupervisor:
 
     def _trip(self, t_s: float, state: str, kind: str, cause: str, values: dict) -> dict:
         self.state, self.cause, self.trip_t_s = state, cause, float(t_s)
+        self._C[_C_OK] = 0.0
         return self._event(t_s, kind, cause, {"state": state, **values})
 
     def _edges(self, t_s, kind, now: list, events: list, describe, values: dict) -> None:

@@ -247,18 +247,40 @@ def test_overspeed_trips():
 def test_deviation_warns_then_stops_and_latches():
     sup = SafetySupervisor(motor_desc(), SafetyLimits(deviation_max_m=0.05))
     x0 = np.array([0.3, 0.0, 0.0])
-    _, ev = sup.filter(0.0, obs(MID_MOTOR, x=x0 + [0, 0.02, 0]), [1, 1, 1], x0)
-    assert ev == [] and sup.last_deviation_m == pytest.approx(0.02) and sup._dev_armed
-    _, ev = sup.filter(0.001, obs(MID_MOTOR, x=x0 + [0, 0.04, 0]), [1, 1, 1], x0)
+    for k in range(500):                                # 0.5 s at rest under 1 N m
+        _, ev = sup.filter(k * 0.001, obs(MID_MOTOR, x=x0 + [0, 0.02, 0], t=k * 0.001), [1, 1, 1], x0)
+        assert ev == [] and sup.last_deviation_m == pytest.approx(0.02) and sup._dev_armed
+    _, ev = sup.filter(0.501, obs(MID_MOTOR, x=x0 + [0, 0.04, 0], t=0.501), [1, 1, 1], x0)
     assert kinds(ev) == ["deviation_warning"]
-    _, ev = sup.filter(0.002, obs(MID_MOTOR, x=x0 + [0, 0.041, 0]), [1, 1, 1], x0)
+    _, ev = sup.filter(0.502, obs(MID_MOTOR, x=x0 + [0, 0.041, 0], t=0.502), [1, 1, 1], x0)
     assert ev == []                                     # warned once
-    u, ev = sup.filter(0.003, obs(MID_MOTOR, x=x0 + [0, 0.06, 0]), [1, 1, 1], x0)
+    u, ev = sup.filter(0.503, obs(MID_MOTOR, x=x0 + [0, 0.06, 0], t=0.503), [1, 1, 1], x0)
     assert kinds(ev) == ["deviation_stop"] and sup.state == "stopped"
     # the motor hold: at rest at the latched pose it keeps the torque that held the arm there
-    assert ev[0]["values"]["deviation_m"] == pytest.approx(0.06) and np.allclose(u, 1)
-    u, ev = sup.filter(0.004, obs(MID_MOTOR, x=x0), [5, 5, 5], x0)   # back on the path: still stopped
-    assert sup.state == "stopped" and np.allclose(u, 1) and ev == []
+    assert ev[0]["values"]["deviation_m"] == pytest.approx(0.06) and u == pytest.approx([1, 1, 1], abs=1e-3)
+    u, ev = sup.filter(0.504, obs(MID_MOTOR, x=x0, t=0.504), [5, 5, 5], x0)   # back on the path: still stopped
+    assert sup.state == "stopped" and u == pytest.approx([1, 1, 1], abs=1e-3) and ev == []
+
+
+def test_the_hold_takes_no_feed_forward_from_a_runaway_s_first_milliseconds():
+    """At rest under 1 N m for 0.5 s, then the command jumps to the torque limit for 2 ms before the
+    e-stop, the arm still slow: the hold's feed-forward is the resting torque, not the runaway's."""
+    sup = SafetySupervisor(motor_desc(), {"heartbeat_timeout_s": None})
+    for k in range(500):
+        sup.filter(k * 0.001, obs(MID_MOTOR, t=k * 0.001), [1.0, 1.0, 1.0], None)
+    for k in (500, 501):
+        sup.filter(k * 0.001, obs(MID_MOTOR, (0.0, 0.0, 0.15), t=k * 0.001), [1.0, 1.0, 20.0], None)
+    sup.estop(0.502, "test")
+    sup.filter(0.502, obs(MID_MOTOR, (0.0, 0.0, 0.15), t=0.502), [1.0, 1.0, 20.0], None)
+    assert sup._hold_ff[:2] == pytest.approx([1.0, 1.0], abs=1e-3)
+    assert abs(sup._hold_ff[2] - 1.0) < 1.0        # the 20 N m asked for 2 ms moves the low-pass by < 1 N m
+    # and an arm that moved within the last 0.1 s gets none
+    sup = SafetySupervisor(motor_desc(), {"heartbeat_timeout_s": None})
+    for k in range(500):
+        sup.filter(k * 0.001, obs(MID_MOTOR, (0.0, 0.0, 0.5 if k > 450 else 0.0), t=k * 0.001), [1.0] * 3, None)
+    sup.estop(0.5, "test")
+    sup.filter(0.5, obs(MID_MOTOR, t=0.5), [1.0] * 3, None)
+    assert np.all(sup._hold_ff == 0.0)
 
 
 def test_deviation_stop_arms_once_the_path_is_reached():
