@@ -343,6 +343,8 @@ PAM_BLIND_RAMP_V_PER_S = 0.1        # no finite q/qdot to govern with: open-loop
 BOTTOM_BAND_RAD = 0.02              # "at its lower stop": within this of q_min (pull +1)
 BOTTOM_SPEED_RAD_S = 0.05           # ... and slower than this
 PAM_PRESSURE_MAX_MPA = 0.6          # VPPM valves: 0-10 V -> 0-0.6 MPa (DESIGN section 2)
+RISE_SPEED_RAD_S = 0.02             # a lowering joint rising faster than this with its pull is bled ...
+RISE_BLEED_V_PER_RAD = 20.0         # ... at ramp + this * its rise speed, V/s (at most the vent rate)
 
 
 class PamLowering:
@@ -360,6 +362,11 @@ class PamLowering:
     - A lowering joint's voltage ramps down at `ramp_v_per_s * clip(1 - v / governor_speed_rad_s, 0, 1)`,
       v its lowering speed (so the ramp stops while the joint sinks at the governor speed and the
       rising pressure lag brakes it); a joint resting at its lower stop vents at `vent_v_per_s`.
+    - A joint rising with its pull faster than RISE_SPEED_RAD_S (its valve was filling when the safe state
+      began, and the pressure held still lifts it) is bled whatever its stage, at
+      ramp + RISE_BLEED_V_PER_RAD * its rise speed (at most `vent_v_per_s`), until it stops rising: held,
+      it went on up to its upper stop. The speed bound applies to the lowering; what a joint already
+      rising carries (its momentum and the pressure lag) it loses in the first few hundred ms.
     - `command_blind(dt)`: when q/qdot are not finite there is no speed to govern with. Venting at
       once drops the arm, holding forever leaves the patient's arm up with no way down; the safest
       of the three is to hold the last finite command and ramp it down open-loop at
@@ -445,10 +452,14 @@ class PamLowering:
             lowering[j] = u[j] > u_lo[j] + 1e-9 and not bottom[j]
         current = self._current_stage(lowering)
         for j in range(dof):
+            v_down = -self._pull_l[j] * qdot[j]                      # >0: lowering under gravity
             if bottom[j]:
                 rate = self.vent
+            elif v_down < -RISE_SPEED_RAD_S:
+                # rising with its pull (the pressure held still lifts it, e.g. a valve that was filling):
+                # bleed it whatever its stage, the faster the faster it rises, so it stops short of its stop
+                rate = min(self.vent, self.ramp + RISE_BLEED_V_PER_RAD * (-v_down))
             elif self._stage_l[j] == current:
-                v_down = -self._pull_l[j] * qdot[j]                  # >0: lowering under gravity
                 rate = self.ramp * min(1.0, max(0.0, 1.0 - v_down / self.v_gov))
             else:
                 rate = 0.0

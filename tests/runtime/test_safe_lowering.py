@@ -125,3 +125,31 @@ def test_emulator_uses_the_supervisors_lowering():
 def test_lowering_parameters_are_validated():
     with pytest.raises(ValueError, match="ramp_v_per_s"):
         PamLowering(make_plant("pam3").describe(), ramp_v_per_s=-1.0)
+
+
+@pytest.mark.parametrize("volts, ms", [(10.0, 60), (8.0, 100)])
+def test_a_joint_still_rising_at_the_trip_is_bled_short_of_its_upper_stop(volts, ms):
+    """The elbow's valve stepped up just before the e-stop: its pressure is still rising and lifts the
+    elbow. Its stage holds pressure while the shoulder lowers first, and holding it drove the elbow onto
+    its upper stop (10 V for 60 ms: at 0.95 rad/s). Rising with its pull, it is bled whatever its stage;
+    the lowering that follows stays under SAFE_LOWERING_SPEED_RAD_S."""
+    plant, d, sup, obs, t = raised()
+    for _ in range(ms):
+        u, _ = sup.filter(t, obs, np.array([HOLD_V, HOLD_V, volts]), None)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        t += d.control_period_s
+    assert obs.qdot[2] > 0.3                              # rising fast when the e-stop comes
+    sup.estop(t, "test e-stop")
+    q_top, fall = obs.q.copy(), 0.0
+    for _ in range(5000):
+        u, _ = sup.filter(t, obs, np.full(3, 10.0), None)
+        plant.write(u)
+        plant.step()
+        obs = plant.read()
+        t += d.control_period_s
+        q_top = np.maximum(q_top, obs.q)
+        fall = max(fall, float(np.max(-obs.qdot)))
+    assert np.all(q_top < d.q_max - 0.1), (q_top, d.q_max)
+    assert fall < SAFE_LOWERING_SPEED_RAD_S, fall
