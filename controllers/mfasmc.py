@@ -312,14 +312,11 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
     yp = V[_YP]
     dyp = V[_DYP]
     ydp = V[_YDP]
-    umfa = V[_UMFA]
     dumfa = V[_DUMFA]
     dy = V[_DY]
     g = V[_G]
     w = V[_W]
     v = V[_V]
-    pe = V[_PE]
-    b = V[_B]
     if cnt[2] == 0:                          # first step: no history yet
         for i in range(n):
             yp[i] = y[i] if math.isfinite(y[i]) else 0.0

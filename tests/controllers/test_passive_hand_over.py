@@ -2,7 +2,6 @@
 parameter changes that need a fresh law state (DIM+AP's operator count or initial weights, PID's error
 unit), must take over from the command in force without dropping the arm or kicking the command."""
 import numpy as np
-import pytest
 
 from controllers.modes import MOTOR_PID_GAINS, make_mode
 from sim.devices import kinematics, make_plant
