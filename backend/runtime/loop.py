@@ -13,8 +13,12 @@ Every control period `step()`:
     plant.write(applied); plant.step()
     game.step(t, x_ee); one sample row
 Commands are applied between two steps (never inside one). Parameter changes go through the mode's own
-bumpless `update_params`; starting, resuming and switching the mode blend from the previous applied
-command to the controller's over `ramp_s`, so the actuators never jump. While paused, the plant keeps
+bumpless `update_params`; starting, resuming and switching the mode hand over from the previous applied
+command (the training modes' own `start`: they hold it for a few steps and let the offset decay over
+their `bumpless_s`; a mode without one is blended over `ramp_s`), so the actuators never jump. A passive
+mode that takes over an arm away from its joint reference (a switch from an active mode, a resume after
+the safe state lowered or held it) first moves its reference from the measured pose to where it stands
+(`SessionReference.rejoin_from`), the reference clock held meanwhile. While paused, the plant keeps
 stepping on the supervisor's safe command (the real device keeps running too) and the reference clock
 stands still; samples are logged throughout (the `state` column tells paused rows apart).
 
@@ -52,6 +56,7 @@ RAMP_S_DEFAULT = 0.3              # bumpless blend at start, resume and mode swi
 SETTLE_S_DEFAULT = 0.25           # safe command held (and logged) after the session ends
 APPROACH_MIN_S = 1.0              # a device that starts where it is: the reference fades in from there ...
 APPROACH_SPEED_RAD_S = 0.2        # ... over at least 1 s, no joint faster than this from the fade alone
+REJOIN_MIN_RAD = math.radians(1.0)  # a passive mode taking over an arm this far from its reference rejoins it
 
 
 class SpecError(ValueError):
@@ -138,8 +143,10 @@ class SessionReference:
     def __init__(self, trajectory) -> None:
         self._traj = trajectory
         self.offset_s = 0.0
-        self._delta: np.ndarray | None = None     # start offset (start_from), fading over approach_s
+        self._delta: np.ndarray | None = None     # approach offset (start_from, rejoin_from), fading over approach_s
         self.approach_s = 0.0
+        self._a_t0 = 0.0                          # reference-clock time the approach began
+        self._delay = 0.0                         # trajectory time behind the reference clock before it
         for name in self._STATIC:
             if hasattr(trajectory, name):
                 setattr(self, name, getattr(trajectory, name))
@@ -160,15 +167,28 @@ class SessionReference:
         by approach_s. Every point of the approach lies between two in-range poses, so the reference never
         leaves the range the plan was checked against. For a device that starts where it is (no RESET to
         q0). Returns the offset q_measured - q_ref(0) (rad), None if there is none to cover."""
-        delta = np.asarray(q_measured, float) - np.asarray(self._traj.q_ref(0.0), float)
-        if not np.all(np.isfinite(delta)) or float(np.max(np.abs(delta), initial=0.0)) < 1e-6:
+        return self._approach(q_measured, 0.0, 1e-6)
+
+    def rejoin_from(self, q_measured: np.ndarray, t_s: float, min_rad: float) -> np.ndarray | None:
+        """Mid-run, the same approach from `q_measured` to where the reference stands at plant time t_s (its
+        clock held meanwhile, then carrying on from there): when a passive mode takes over an arm that is
+        elsewhere (a switch from an active mode, a resume after the safe state lowered or held it). Nothing
+        if no joint is further than `min_rad` from it. Returns the offset (rad) or None."""
+        return self._approach(q_measured, float(t_s) - self.offset_s, min_rad)
+
+    def _approach(self, q_measured: np.ndarray, r: float, min_rad: float) -> np.ndarray | None:
+        tau_now = self._traj_time(r)
+        delta = np.asarray(q_measured, float) - np.asarray(self._traj.q_ref(tau_now), float)
+        if not np.all(np.isfinite(delta)) or float(np.max(np.abs(delta), initial=0.0)) < min_rad:
             return None
+        self._delay = r - tau_now          # what the trajectory lags the reference clock by, up to now
+        self._a_t0 = r
         self._delta = delta
         self.approach_s = max(APPROACH_MIN_S, 1.875 * float(np.max(np.abs(delta))) / APPROACH_SPEED_RAD_S)
         return delta.copy()
 
     def _fade(self, tau: float) -> tuple[float, float]:
-        """(w, dw/dt) of the start offset at reference time tau: 1 -> 0 (minimum jerk)."""
+        """(w, dw/dt) of the approach offset at time tau since it began: 1 -> 0 (minimum jerk)."""
         T = self.approach_s
         if tau >= T:
             return 0.0, 0.0
@@ -177,31 +197,40 @@ class SessionReference:
         ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
         return 1.0 - s, -ds
 
+    def _traj_time(self, r: float) -> float:
+        """The trajectory's own time at reference-clock time r: less the approaches (held meanwhile)."""
+        if self._delta is None:
+            return r - self._delay
+        return r - self._delay - min(max(r - self._a_t0, 0.0), self.approach_s)
+
     def _tau(self, t_s: float) -> float:
-        """The trajectory's own time at plant time t_s: less the time paused, and the approach (if any)."""
-        return t_s - self.offset_s - (self.approach_s if self._delta is not None else 0.0)
+        """The trajectory's own time at plant time t_s: less the time paused, and the approaches."""
+        return self._traj_time(t_s - self.offset_s)
+
+    def _in_approach(self, r: float) -> bool:
+        return self._delta is not None and self._a_t0 <= r < self._a_t0 + self.approach_s
 
     def q_ref(self, t_s: float) -> np.ndarray:
-        tau = t_s - self.offset_s
-        if self._delta is not None and tau < self.approach_s:
-            return self._traj.q_ref(0.0) + self._fade(tau)[0] * self._delta
-        return self._traj.q_ref(self._tau(t_s))
+        r = t_s - self.offset_s
+        if self._in_approach(r):
+            return self._traj.q_ref(self._a_t0 - self._delay) + self._fade(r - self._a_t0)[0] * self._delta
+        return self._traj.q_ref(self._traj_time(r))
 
     def qdot_ref(self, t_s: float) -> np.ndarray:
-        tau = t_s - self.offset_s
-        if self._delta is not None and tau < self.approach_s:
-            return self._fade(tau)[1] * self._delta
-        return self._traj.qdot_ref(self._tau(t_s))
+        r = t_s - self.offset_s
+        if self._in_approach(r):
+            return self._fade(r - self._a_t0)[1] * self._delta
+        return self._traj.qdot_ref(self._traj_time(r))
 
     def _ref_into(self, t_s: float, q_out: np.ndarray, qdot_out: np.ndarray) -> None:
-        tau = t_s - self.offset_s
-        if self._delta is not None and tau < self.approach_s:
-            w, dw = self._fade(tau)
-            self._traj.ref_into(0.0, q_out, qdot_out)
+        r = t_s - self.offset_s
+        if self._in_approach(r):
+            w, dw = self._fade(r - self._a_t0)
+            self._traj.ref_into(self._a_t0 - self._delay, q_out, qdot_out)
             q_out += w * self._delta
             qdot_out[:] = dw * self._delta
             return
-        self._traj.ref_into(self._tau(t_s), q_out, qdot_out)
+        self._traj.ref_into(self._traj_time(r), q_out, qdot_out)
 
     def _x_ref(self, t_s: float) -> np.ndarray:
         return self._traj.x_ref(max(self._tau(t_s), 0.0))
@@ -233,6 +262,7 @@ class SessionLoop:
                 raise SpecError("plant", exc.message) from exc.__cause__
             raise
         self.estop_pending_t_mono: float | None = None
+        self._mode_error_logged = False
         try:
             self.desc = self.plant.describe()
             self.dof = self.desc.dof
@@ -433,8 +463,16 @@ class SessionLoop:
             self.supervisor.heartbeat(self.t_s)
             return {"state": st}
         if op == "estop":
+            if self.done or st == "estopped" or self.supervisor.state == "estop":
+                raise CommandError(409, f"session is already {st}" + (" and e-stopped" if st != "estopped" else ""))
             if st in FINAL_STATES:
-                raise CommandError(409, f"session is already {st}")
+                # still settling after a stop: the e-stop latches the supervisor and tells the device
+                self._from_safety(self.supervisor.estop(self.t_s, cmd.get("cause") or "e-stop requested",
+                                                        who=None if who is None else str(who)))
+                self.estop_pending_t_mono = cmd.get("t_mono")
+                self._event("safety.estop_after_end", "e-stop while the session settled after " + st, {}, who)
+                self._tell_device(cmd.get("cause") or "e-stop requested")
+                return {"state": st}
             self._from_safety(self.supervisor.estop(self.t_s, cmd.get("cause") or "e-stop requested",
                                                     who=None if who is None else str(who)))
             self.estop_pending_t_mono = cmd.get("t_mono")
@@ -452,11 +490,11 @@ class SessionLoop:
         if op == "resume":
             if st != "paused":
                 raise CommandError(409, f"session is {st}: only a paused session can be resumed")
-            self.supervisor.reset(self.t_s, who=str(who))
+            self._from_safety(self.supervisor.reset(self.t_s, who=None if who is None else str(who)))
             self.state = "running"
             self.ref.offset_s = float(self.obs.t_s) - self.ref_t_s     # the modes ask at plant time
             self._hand_over()
-            self._event("state.running", "resumed", {"previous": st}, who)
+            self._event("state.running", "resumed", {"previous": st, **self._rejoin()}, who)
             return {"state": self.state}
         if op == "stop":
             if st not in LIVE_STATES:
@@ -481,7 +519,8 @@ class SessionLoop:
                                    "force_n")
             was = bool(np.any(self.hand_force))
             self.hand_force = fa
-            self._hand_force_until = self.t_s + HAND_FORCE_HOLD_S
+            # a zero force is the release: nothing is left to expire
+            self._hand_force_until = self.t_s + HAND_FORCE_HOLD_S if np.any(fa) else -1.0
             self.supervisor.heartbeat(self.t_s)
             if hasattr(self.plant, "set_hand_force"):
                 self.plant.set_hand_force(fa)
@@ -492,9 +531,26 @@ class SessionLoop:
             return {"state": st}
         raise CommandError(422, f"unknown command {op!r}", "op")
 
+    def _rejoin(self) -> dict:
+        """A passive mode taking over an arm away from its joint reference (more than REJOIN_MIN_RAD on a
+        joint: after an active mode, or a pause whose safe state lowered the arm) would drive it there at
+        whatever speed its gains give (motor5 shoulder: 2.3 rad/s from 48 deg away); the reference instead
+        moves from the measured pose to where it stands, like a session that starts where the arm is
+        (`SessionReference.rejoin_from`). Returns the event data ({} if there was nothing to cover)."""
+        if self.mode_name != "passive":
+            return {}
+        delta = self.ref.rejoin_from(np.asarray(self.obs.q, float), float(self.obs.t_s), REJOIN_MIN_RAD)
+        if delta is None:
+            return {}
+        return {"approach_s": round(float(self.ref.approach_s), 3),
+                "approach_from_deg": [round(math.degrees(v), 2) for v in delta]}
+
     def _apply_params(self, params: dict, who) -> dict:
         new_mode = params.pop("mode", None)
         new_ctrl = params.pop("controller", None)
+        for key, v in (("mode", new_mode), ("controller", new_ctrl)):
+            if v is not None and (not isinstance(v, str) or not v):
+                raise CommandError(422, f"{key} must be a name, got {v!r}", key)
         old = self.mode.params_dict()
         if new_mode is not None or new_ctrl is not None:
             mode_name = new_mode or self.mode_name
@@ -508,12 +564,14 @@ class SessionLoop:
             except (ValueError, TypeError, KeyError) as exc:
                 raise CommandError(422, str(exc).strip("'\""), _field_of(str(exc), {"mode": 1, **params})) from None
             prev_mode = self.mode_name
-            self.mode, self.mode_name, self.controller = mode, mode_name, ctrl
+            self.mode, self.mode_name = mode, mode_name
+            self.controller = getattr(mode, "controller", ctrl)     # the one running, defaults included
             self._hand_over()
             self.params_version += 1
+            rejoin = self._rejoin() if mode_name == "passive" and prev_mode != "passive" else {}
             self._event("mode.changed", f"mode {prev_mode} -> {mode_name}",
-                        {"previous": prev_mode, "mode": mode_name, "controller": ctrl,
-                         "params": _jsonable(mode.params_dict())}, who)
+                        {"previous": prev_mode, "mode": mode_name, "controller": self.controller,
+                         "params": _jsonable(mode.params_dict()), **rejoin}, who)
             return {"state": self.state, "mode": mode_name, "params": _jsonable(mode.params_dict()),
                     "params_version": self.params_version}
         if not params:
@@ -547,12 +605,17 @@ class SessionLoop:
         if running:
             try:
                 cmd, tel = self.mode.step(obs, self.ref, self.dt)
-            except (ValueError, FloatingPointError, ArithmeticError) as exc:
-                cmd, tel = np.full(self.dof, np.nan), {"error": str(exc)}
-            tel = tel if isinstance(tel, dict) else {}
+                tel = tel if isinstance(tel, dict) else {}
+                cmd = np.asarray(cmd, dtype=float)
+                self._take_telemetry(obs, tel, t)
+            except Exception as exc:  # noqa: BLE001 - any failure of the law: a NaN command, which the
+                # supervisor turns into a fault and the safe command this very step; the text is kept
+                cmd, tel = np.full(self.dof, np.nan), {"error": f"{type(exc).__name__}: {exc}"}
+                if not self._mode_error_logged:
+                    self._mode_error_logged = True
+                    self._event("mode.error", f"controller failed: {type(exc).__name__}: {exc}",
+                                {"mode": self.mode_name, "controller": self.controller})
             self.last_telemetry = tel
-            cmd = np.asarray(cmd, dtype=float)
-            self._take_telemetry(obs, tel, t)
             x0 = self.x0
             if self._ramp_t0 > -1e8:     # modes without their own hand-over: blend from the last command
                 a = (t - self._ramp_t0) / self.ramp_s if self.ramp_s > 0 else 1.0
@@ -656,6 +719,29 @@ class SessionLoop:
             estop(f"server: {cause}"[:120])
         except Exception as exc:  # noqa: BLE001 - never let the warning path break the safe path
             self._event("safety.device_estop_failed", f"could not tell the device: {type(exc).__name__}: {exc}", {})
+
+    def fail_safe(self, exc: BaseException) -> None:
+        """The session process failed outside the step's own guards: trip the supervisor to fault, tell a
+        device link to latch its own stop (it lowers the arm by itself), and write the safe command once,
+        each best effort. Events go to `take_events` as usual."""
+        msg = f"session process error: {type(exc).__name__}: {exc}"
+        try:
+            self._from_safety(self.supervisor.trip(self.t_s, "fault", "process_error", msg))
+        except Exception:  # noqa: BLE001
+            pass
+        self._tell_device(msg)
+        try:
+            safe = self.supervisor.safe_command(self.obs)
+            applied, ev = self.supervisor.filter(self.t_s, self.obs, safe, None)
+            self._from_safety(ev)
+            self.last_applied = np.asarray(self.plant.write(applied), dtype=float)
+        except Exception:  # noqa: BLE001 - the plant may be what failed
+            pass
+        if self.state not in FINAL_STATES:
+            self.state = "faulted"
+            self.end_cause = msg
+        self.done = True
+
     def _plant_failed(self, exc: Exception) -> None:
         msg = f"plant error: {type(exc).__name__}: {exc}"
         self.supervisor.trip(self.t_s, "fault", "plant_error", msg)

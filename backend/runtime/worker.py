@@ -134,12 +134,15 @@ def run(session_id: int, spec: dict, cmd_conn, up_conn, db_url: str, options: di
         _serve(session_id, loop, writer, uplink, cmd_conn, options, stop_signal)
     except Exception as exc:  # noqa: BLE001 - anything else is a fault of the session, reported, never silent
         tb = traceback.format_exc(limit=8)
+        if loop is not None:          # first of all: the plant gets the safe command, the device latches
+            loop.fail_safe(exc)
         uplink.send(("fatal", {"status": 500, "message": f"{type(exc).__name__}: {exc}", "traceback": tb}))
         if writer is not None and loop is not None:
             try:
-                writer.put_events([{"t_s": loop.t_s, "kind": "state.faulted",
-                                    "message": f"session process error: {type(exc).__name__}: {exc}",
-                                    "data": {"traceback": tb}}])
+                writer.put_events([{"user_id": None, **e} for e in loop.take_events()]
+                                  + [{"t_s": loop.t_s, "kind": "state.faulted",
+                                      "message": f"session process error: {type(exc).__name__}: {exc}",
+                                      "data": {"traceback": tb}}])
                 loop.flush()
                 for t0, rows in loop.take_chunks():
                     writer.put_chunk(t0, rows)

@@ -55,10 +55,18 @@ def test_invalid_transitions_are_409_with_the_reason():
         loop.apply({"op": "resume"})
     assert e.value.status == 409 and "only a paused session" in e.value.message
     loop.apply({"op": "stop"})
-    for op in ("pause", "resume", "stop", "estop", "params"):
+    for op in ("pause", "resume", "stop", "params"):
         with pytest.raises(CommandError) as e:
             loop.apply({"op": op, "params": {"kp": 1}})
         assert e.value.status == 409
+    # an e-stop is taken while the stopped session still settles (the arm is still under control): it
+    # latches the supervisor; a second one has nothing left to do
+    loop.take_events()
+    assert loop.apply({"op": "estop"}) == {"state": "stopped"} and loop.supervisor.state == "estop"
+    assert kinds(loop) == ["safety.estop", "safety.estop_after_end"]
+    with pytest.raises(CommandError) as e:
+        loop.apply({"op": "estop"})
+    assert e.value.status == 409 and "e-stopped" in e.value.message
     with pytest.raises(CommandError) as e:
         loop.apply({"op": "fly"})
     assert e.value.status == 422 and e.value.field == "op"
@@ -85,7 +93,7 @@ def test_pause_holds_the_safe_command_and_the_reference_clock():
     run(loop, 100)
     assert loop.state == "running" and loop.ref_t_s == pytest.approx(ref_t + 0.1)
     # the resume ramps in from the safe command: the first command after resume changes little
-    assert kinds(loop)[-2:] == ["state.paused", "state.running"]
+    assert kinds(loop)[-3:] == ["state.paused", "safety.reset", "state.running"]    # the latch cleared, on record
     loop.flush()
     rows = np.concatenate([r for _, r in loop.take_chunks()])
     state = rows[:, loop.columns.index("state")]
@@ -289,9 +297,17 @@ def test_pause_freezes_the_reference_of_the_real_passive_mode():
     loop.apply({"op": "pause"})
     run(loop, 700)                                    # 0.7 s: a third of a period of the sine
     loop.apply({"op": "resume"})
+    q_resume = loop.obs.q.copy()
     loop.step()
-    assert np.allclose(loop.q_d, q_d_before, atol=np.radians(0.2)), np.degrees(loop.q_d - q_d_before)
     assert loop.ref_t_s == pytest.approx(0.401) and loop.t_s == pytest.approx(1.101)
+    # the arm is not on its reference (it lagged the sine, 5-11 deg, when paused): the reference starts at
+    # the arm and moves to where it stood, its clock held, then carries on from there
+    assert np.abs(q_resume - q_d_before).max() > np.radians(2.0)
+    ev = [e for e in loop.take_events() if e["kind"] == "state.running"][-1]
+    assert ev["data"]["approach_s"] == pytest.approx(loop.ref.approach_s, abs=1e-3) and loop.ref.approach_s >= 1.0
+    assert np.allclose(loop.q_d, q_resume, atol=1e-9)
+    run(loop, int(round(loop.ref.approach_s / loop.dt)))
+    assert np.allclose(loop.q_d, q_d_before, atol=np.radians(0.2)), np.degrees(loop.q_d - q_d_before)
 
 
 def test_pam_sessions_log_the_muscles_joint_torque_for_the_work_metrics():
@@ -339,3 +355,91 @@ def test_pam_sessions_log_the_muscles_joint_torque_for_the_work_metrics():
         assert m["robot_work_pos_j"] is None and "tau_robot" in m["unavailable"]["robot_work_pos_j"]
     finally:
         blind.close()
+
+
+def test_switching_a_motor_arm_into_passive_far_from_its_reference_rejoins_it_slowly():
+    """Active training with a limp virtual patient left the arm ~48 deg from the joint reference; the
+    passive PID then drove the shoulder back at 2.3 rad/s. The reference now moves from the arm to where it
+    stands (no joint faster than the approach's 0.2 rad/s from the fade, plus what tracking adds)."""
+    spec = {"device": "motor5", "mode": "active", "trajectory": {"kind": "line"}, "params": {"K1": 200.0},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False},
+            "virtual_patient": {"profile": "passive"}}
+    loop = SessionLoop(spec)
+    try:
+        loop.start()
+        run(loop, 8000)
+        far = np.abs(loop.obs.q - loop.ref.q_ref(loop.obs.t_s)).max()
+        assert far > np.radians(20.0), np.degrees(far)
+        loop.take_events()
+        loop.apply({"op": "params", "params": {"mode": "passive"}})
+        ev = [e for e in loop.take_events() if e["kind"] == "mode.changed"][0]
+        assert ev["data"]["controller"] == "pid" and ev["data"]["approach_s"] > 1.0
+        peak = 0.0
+        for _ in range(3000):
+            loop.step()
+            peak = max(peak, float(np.abs(loop.obs.qdot).max()))
+        assert loop.state == "running" and peak < 0.4, peak
+        assert not [e for e in loop.take_events() if e["kind"].startswith("safety.")]
+    finally:
+        loop.close()
+
+
+def test_a_mode_or_controller_that_is_not_a_name_is_refused():
+    """Over the stream a `mode` of "" or 0 used to keep the mode and swap DIM+AP for the default PID."""
+    spec = {"device": "pam3", "mode": "passive", "controller": "dim_ap", "trajectory": TRAJ, "params": {},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}}
+    loop = SessionLoop(spec)
+    try:
+        loop.start()
+        run(loop, 10)
+        for bad in ({"mode": ""}, {"mode": 0}, {"controller": ""}, {"controller": 3}):
+            with pytest.raises(CommandError) as e:
+                loop.apply({"op": "params", "params": dict(bad)})
+            assert e.value.status == 422 and e.value.field == next(iter(bad))
+        assert loop.mode_name == "passive" and loop.mode.controller == "dim_ap" and loop.controller == "dim_ap"
+    finally:
+        loop.close()
+
+
+def test_a_controller_exception_faults_the_session_safely_and_says_why():
+    loop = make()
+    loop.start()
+    run(loop, 100)
+
+    def broken(obs, ref, dt):
+        raise IndexError("index 7 is out of bounds")
+
+    loop.mode.step = broken
+    run(loop, 3)
+    assert loop.supervisor.state == "fault" and loop.state == "faulted"
+    assert np.all(np.isfinite(loop.last_applied))
+    evs = loop.take_events()
+    err = [e for e in evs if e["kind"] == "mode.error"]
+    assert len(err) == 1 and "IndexError: index 7 is out of bounds" in err[0]["message"]
+    assert "safety.nonfinite" in [e["kind"] for e in evs]
+    loop.close()
+
+
+def test_fail_safe_trips_the_supervisor_and_writes_the_safe_command():
+    loop = make()
+    loop.start()
+    run(loop, 200)
+    loop.fail_safe(RuntimeError("writer thread died"))
+    assert loop.done and loop.state == "faulted" and loop.supervisor.state == "fault"
+    assert np.all(np.isfinite(loop.last_applied)) and np.all(loop.last_applied <= 10.0)
+    ev = [e for e in loop.take_events() if e["kind"] == "safety.process_error"]
+    assert ev and "writer thread died" in ev[0]["message"]
+    loop.close()
+
+
+def test_releasing_the_hand_force_logs_one_end():
+    loop = make()
+    loop.start()
+    run(loop, 10)
+    loop.apply({"op": "hand_force", "force_n": [0.0, 0.0, 5.0]})
+    run(loop, 10)
+    loop.apply({"op": "hand_force", "force_n": [0.0, 0.0, 0.0]})
+    run(loop, 700)                                    # past the 0.5 s expiry of a held force
+    ends = [e for e in loop.take_events() if e["kind"] == "hand_force.end"]
+    assert len(ends) == 1 and ends[0]["message"] == "hand force released"
+    loop.close()
