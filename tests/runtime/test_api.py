@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from tests.runtime.conftest import PASSIVE_BODY, wait_for
@@ -57,10 +58,12 @@ def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_recor
         for key in ("q_rad", "q_d_rad", "x_ee_m", "x0_m", "tau_h_nm", "tau_h_f_nm", "u_cmd", "u_applied",
                     "safety", "game", "params"):
             assert key in f1, key
-        # stream rate: frames advance 20 ms of loop time each (50 Hz)
-        f2 = next_frame(ws)
-        f3 = next_frame(ws)
-        assert f3["t_s"] - f2["t_s"] == pytest.approx(0.02, abs=0.0015)
+        # stream rate: frames on a 20 ms grid of loop time (50 Hz); a slow reader (a VM pause) may miss one,
+        # since the stream sends the newest frame rather than a backlog, so look at a few
+        ts = [next_frame(ws)["t_s"] for _ in range(6)]
+        gaps = np.diff(ts)
+        assert min(gaps) == pytest.approx(0.02, abs=0.0015), gaps
+        assert np.allclose(gaps / 0.02, np.round(gaps / 0.02), atol=0.08), gaps
 
         # tune mid-run: the change is in the stream within 100 ms of the request, and in the events. The
         # request's round trip is wall time, which a VM pause of 100 ms or more can stretch by itself: up to
