@@ -261,6 +261,7 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
 
         # -- the steps of this wake-up
         loop.step(pacer.last_lateness_ms)
+        t_first_step = time.monotonic()          # the first step after a command wrote its command
         for _ in range(spw - 1):
             if loop.done:
                 break
@@ -268,7 +269,7 @@ def _serve(session_id, loop: SessionLoop, writer, uplink: Uplink, cmd_conn, opti
 
         if estop_wait is not None:
             rid, t_req = estop_wait
-            latency_ms = (time.monotonic() - t_req) * 1000.0 if t_req else None
+            latency_ms = (t_first_step - t_req) * 1000.0 if t_req else None
             loop.estop_latency_ms = latency_ms
             loop._event("safety.estop_applied", "safe command applied after the e-stop",
                         {"latency_ms": latency_ms, "applied": [float(x) for x in loop.last_applied]})
