@@ -588,6 +588,7 @@ class SafetySupervisor:
         self._any_active = False
         self._active = {k: [False] * dof for k in ("saturation", "joint_limit", "speed_limit")}
         self._reported = {k: [-math.inf] * dof for k in self._active}
+        self._pending = {k: [False] * dof for k in self._active}    # an onset held back by the quiet window
         # plain-float copies for the per-step arithmetic
         self._qmin_l, self._qmax_l = self.q_min.tolist(), self.q_max.tolist()
         self._umin_l, self._umax_l = self.u_min.tolist(), self.u_max.tolist()
@@ -663,11 +664,15 @@ class SafetySupervisor:
         """(dof,) the safe command. PAMs: the controlled lowering (`PamLowering`: hold, then a staged,
         speed-governed ramp-down, vented only at the lower stops), started from the present pressure or
         the last applied command and advanced one control period per new observation (asking twice for
-        the same obs gives the same command); without an obs, the vented valves (u_min).
+        the same obs gives the same command); without an obs there is no speed to govern with, and venting
+        drops the arm: the lowering's present command, or before it began the last applied one.
         Motors: hold the pose where the safe state began (`_motor_hold`); after a non-finite joint reading
         the damping brake -b qdot (zero torque while qdot is not finite), until reset()."""
         if self._lowering is not None:
-            return self._pam_safe(obs) if obs is not None else self._safe_base.copy()
+            if obs is not None:
+                return self._pam_safe(obs)
+            held = self._lowering.u if self._lowering_on else self._last
+            return np.clip(np.where(np.isfinite(held), held, self.u_min), self.u_min, self.u_max)
         u = self._safe_base.copy()
         if self.is_pam or obs is None:
             return u
@@ -837,6 +842,7 @@ class SafetySupervisor:
                                 self._values(kind, cmd, q, qdot, u))
                 else:
                     self._active[kind] = now
+                    self._pending[kind] = [False] * self.dof
             self._any_active = bool(code & (_SAT | _CUT | _SCUT))
             self.intervening = tuple(intervening)
         else:
@@ -870,6 +876,7 @@ class SafetySupervisor:
     def _clear_active(self) -> None:
         for key in self._active:
             self._active[key] = [False] * self.dof
+            self._pending[key] = [False] * self.dof
         self._any_active = False
 
     def _describe(self, kind: str, cmd, q, qdot, k):
@@ -902,13 +909,22 @@ class SafetySupervisor:
         return self._event(t_s, kind, cause, {"state": state, **values})
 
     def _edges(self, t_s, kind, now: list, events: list, describe, values: dict) -> None:
-        """Append one event per joint whose guard `kind` switched on this step."""
+        """Append one event per joint whose guard `kind` switched on this step. An onset within
+        REPORT_QUIET_S of the last report is held back, and reported when the window ends if the guard is
+        still acting then (one that stays on is never left out of the log)."""
         prev = self._active[kind]
         last = self._reported[kind]
+        pend = self._pending[kind]
         for j in range(self.dof):
-            if now[j] and not prev[j] and t_s - last[j] >= REPORT_QUIET_S:
-                last[j] = t_s
-                events.append(self._event(t_s, kind, describe(j), {"joint": self.joint_names[j], **values}))
+            if now[j] and (not prev[j] or pend[j]):
+                if t_s - last[j] >= REPORT_QUIET_S:
+                    last[j] = t_s
+                    pend[j] = False
+                    events.append(self._event(t_s, kind, describe(j), {"joint": self.joint_names[j], **values}))
+                else:
+                    pend[j] = True
+            elif not now[j]:
+                pend[j] = False
         self._active[kind] = now
 
 

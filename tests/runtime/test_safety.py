@@ -146,6 +146,13 @@ def test_saturation_clips_and_reports_onset_once():
     sup.filter(0.5, obs(MID_PAM), [5.0, 5.0, 5.0], None)
     _, ev = sup.filter(1.2, obs(MID_PAM), [11.0, 5.0, 5.0], None)
     assert kinds(ev) == ["saturation"]
+    # one that comes back within the second and stays on is reported once the second is over
+    sup.filter(1.3, obs(MID_PAM), [5.0, 5.0, 5.0], None)
+    held = []
+    for k in range(12):
+        _, ev = sup.filter(1.4 + 0.1 * k, obs(MID_PAM), [11.0, 5.0, 5.0], None)
+        held.append(kinds(ev))
+    assert held[:8] == [[]] * 8 and held[8] == ["saturation"] and held[9:] == [[]] * 3
 
 
 def test_motor_torque_limits():
@@ -446,3 +453,14 @@ def test_closed_loop_motor_joint_stays_in_range_under_random_torque():
         lo, hi = min(lo, q), max(hi, q)
     assert sup.state == "ok"
     assert lo >= 0.0 and hi <= 1.0, (lo, hi)
+
+
+def test_pam_safe_command_without_an_observation_holds_rather_than_vents():
+    """No observation, no speed to govern the lowering with: venting would drop the arm."""
+    sup = SafetySupervisor(pam_desc(), {"heartbeat_timeout_s": None})
+    sup.filter(0.0, obs(MID_PAM), [4.0, 5.0, 6.0], None)
+    np.testing.assert_allclose(sup.safe_command(None), [4.0, 5.0, 6.0])      # before a trip: what is applied
+    sup.estop(0.001, "test")
+    u, _ = sup.filter(0.001, obs(MID_PAM, t=0.001), [4.0, 5.0, 6.0], None)
+    np.testing.assert_allclose(sup.safe_command(None), u)                    # lowering: where it stands
+    assert np.all(u > 0.5)
