@@ -461,6 +461,8 @@ def test_pam_safe_command_without_an_observation_holds_rather_than_vents():
     sup.filter(0.0, obs(MID_PAM), [4.0, 5.0, 6.0], None)
     np.testing.assert_allclose(sup.safe_command(None), [4.0, 5.0, 6.0])      # before a trip: what is applied
     sup.estop(0.001, "test")
-    u, _ = sup.filter(0.001, obs(MID_PAM, t=0.001), [4.0, 5.0, 6.0], None)
-    np.testing.assert_allclose(sup.safe_command(None), u)                    # lowering: where it stands
-    assert np.all(u > 0.5)
+    pressed = Observation(t_s=0.001, q=MID_PAM.copy(), qdot=np.zeros(3), actuator=np.array([0.24, 0.3, 0.36]),
+                          tau_h=np.zeros(3), x_ee=X.copy())                  # the muscles at 4 / 5 / 6 V
+    u, _ = sup.filter(0.001, pressed, [4.0, 5.0, 6.0], None)
+    assert np.all(u > 3.9)                                                    # lowering from there
+    np.testing.assert_allclose(sup.safe_command(None), u)                    # held where it stands
