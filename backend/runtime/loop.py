@@ -291,6 +291,14 @@ class SessionLoop:
         except BaseException:
             self.plant.close()
             raise
+        try:
+            self._set_up(spec)
+        except BaseException:       # whatever fails from here, the plant (a device link) is not left open
+            self.plant.close()
+            raise
+
+    def _set_up(self, spec: dict) -> None:
+        """The rest of the construction, once the parts exist: start pose, log columns, state."""
         # a simulated device has no clock of its own (the session process may step it in short bursts)
         self.simulated = bool(getattr(self.plant, "simulated", type(self.plant).__module__.startswith("sim.")))
         extra = self.desc.extra or {}
@@ -311,8 +319,7 @@ class SessionLoop:
             self.obs = self.plant.reset(q0)
         except (PlantError, ValueError, OSError) as exc:
             # a device that does not answer its set-up (RESET, DISARM, coming to rest) is a refusal naming the
-            # device, not a failure of the server
-            self.plant.close()
+            # device, not a failure of the server (the caller closes the plant)
             raise SpecError("device", f"device {spec['device']!r} could not be set up: {exc}") from exc
         self.start_offset = None      # set by start() for a device that starts where it is
 

@@ -63,3 +63,30 @@ def make_mode(mode, controller, desc, params, kinematics=None):
 
 
 FACTORIES = {"make_mode": "tests.runtime.fakes:make_mode"}
+
+
+CLOSED: list[str] = []      # what `failing_plant`'s plants recorded on close()
+
+
+class _ResetFails:
+    """A plant whose set-up fails with an unexpected error (not a refusal of the device)."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def reset(self, q0=None):
+        raise RuntimeError("firmware answered garbage")
+
+    def close(self):
+        CLOSED.append("closed")
+        self._inner.close()
+
+
+def failing_plant(device, **kw):
+    """make_plant factory: the simulated device, whose reset() raises RuntimeError."""
+    from sim.devices import make_plant
+
+    return _ResetFails(make_plant(device, **{k: v for k, v in kw.items() if k in ("sizing", "seed")}))

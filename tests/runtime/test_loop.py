@@ -443,3 +443,15 @@ def test_releasing_the_hand_force_logs_one_end():
     ends = [e for e in loop.take_events() if e["kind"] == "hand_force.end"]
     assert len(ends) == 1 and ends[0]["message"] == "hand force released"
     loop.close()
+
+
+
+def test_a_set_up_that_fails_unexpectedly_closes_the_plant():
+    from tests.runtime import fakes
+
+    fakes.CLOSED.clear()
+    spec = {"device": "pam3", "mode": "passive", "trajectory": TRAJ, "params": {},
+            "safety": {"heartbeat_timeout_s": None}, "game": {"enabled": False}}
+    with pytest.raises(RuntimeError, match="garbage"):
+        SessionLoop(spec, {**FACTORIES, "make_plant": "tests.runtime.fakes:failing_plant"})
+    assert fakes.CLOSED == ["closed"]
