@@ -181,12 +181,6 @@ class MotorActuation:
             self._par[i] = (j.tau_max, s * j.f_c, s * j.f_s, j.qdot_s, j.kappa, s * j.nu, j.v_eps, j.brake_damping,
                             0.0 if self.coulomb_by_model else 1.0)
 
-    def set_friction_scale(self, scale: float) -> None:
-        if not (0.0 <= scale <= 10.0) or not math.isfinite(scale):
-            raise ValueError(f"friction_scale = {scale} is outside [0, 10]")
-        self.friction_scale = float(scale)
-        self._set_par()
-
     # -- hook interface
     def reset(self) -> None:
         self._tau[:] = 0.0

@@ -47,15 +47,19 @@ _NOISE_BLOCK = 4096
 
 @njit(cache=True)
 def _saturate(c, lo, hi, safe, out):  # pragma: no cover - compiled
+    """out = c clipped to [lo, hi], a non-finite entry replaced by safe; False if there was one."""
+    ok = True
     for i in range(out.shape[0]):
         v = c[i]
         if not math.isfinite(v):
             v = safe[i]
+            ok = False
         if v < lo[i]:
             v = lo[i]
         elif v > hi[i]:
             v = hi[i]
         out[i] = v
+    return ok
 
 
 @njit(cache=True)
@@ -214,6 +218,11 @@ class MujocoPlant:
         self._qpos[:] = q
         self._qvel[:] = 0.0
         self._act.reset()
+        # the same run again: the attached patient restarts from its seed, and no hand force is left on
+        if self._patient is not None and callable(getattr(self._patient, "reset", None)):
+            self._patient.reset()
+        self._f_hand[:] = 0.0
+        self._has_force = False
         self._u[:] = self._safe
         self._tau_ext[:] = 0.0
         self._tau_dist[:] = 0.0
@@ -232,12 +241,14 @@ class MujocoPlant:
                     self._tau_h.copy(), self._site.copy(), 0 if self._broken is None else 1)
 
     def write(self, command: np.ndarray) -> np.ndarray:
-        """Saturate `command` ((dof,) V or N m) to [u_min, u_max]; non-finite entries become the safe value."""
+        """Saturate `command` ((dof,) V or N m) to [u_min, u_max]; non-finite entries become the safe value
+        (and the actuation enters its safe state: a motor drive brakes, see `safe_state`)."""
         c = command if isinstance(command, np.ndarray) and command.dtype == np.float64 else \
             np.asarray(command, dtype=float)
         if c.shape != (self._dof,):
             raise ValueError(f"command must have shape ({self._dof},), got {c.shape}")
-        _saturate(c, self._u_lo, self._u_hi, self._safe, self._u)
+        if not _saturate(c, self._u_lo, self._u_hi, self._safe, self._u):
+            self._act.safe_command()
         return self._u.copy()
 
     def step(self) -> None:
@@ -269,6 +280,8 @@ class MujocoPlant:
             tau = self._act.torque(self._u, self._qpos, self._qvel, self._dt)
             _apply(tau, self._tau_ext, self._tau_dist, self._noise, k, self._qfrc, self._tau_h)
         if not ok:
+            # the actuation already advanced this period: the plant cannot carry on a step ahead of its physics
+            self._broken = "a non-finite patient torque"
             raise PlantError(f"patient torque must be finite, got {tp!r}")
         m, d = self.model, self.data
         if self._nsub == 1:
@@ -285,7 +298,9 @@ class MujocoPlant:
             self._fail(code, int(self._warn.sum()))
 
     def safe_state(self) -> np.ndarray:
-        return self._safe.copy()
+        """The actuation's safe command, (dof,): vented valves, or zero motor torque, which also arms the
+        drives' dynamic braking until the next non-zero command (`MotorActuation.safe_command`)."""
+        return np.asarray(self._act.safe_command(), dtype=float).copy()
 
     def close(self) -> None:
         self._patient = None

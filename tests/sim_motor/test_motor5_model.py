@@ -118,3 +118,48 @@ def test_a_load_below_coulomb_friction_sticks(device):
         speed[frac] = abs(plant.read().qdot[2])
     assert speed[0.75] < 2e-4                       # rad/s: sticks (about 0.05 mm/s at the hand)
     assert speed[1.25] > 5e-3                       # and breaks away above f_c
+
+
+def test_the_safe_state_and_a_lost_command_brake_the_drives():
+    """The safe command is zero torque with dynamic braking: writing it (or a non-finite command, which the
+    plant replaces by it) arms the brake until the next non-zero command. The plant used to hand out a
+    cached copy, so the brake never engaged and an arm moving at 2 rad/s coasted on."""
+    for lost in (False, True):
+        plant = make_plant("motor5")
+        plant.reset(np.radians([20, 15, 70, 0, 0]))
+        for _ in range(300):
+            plant.write(np.array([10.0, 10.0, 5.0, 1.0, 1.0]))
+            plant.step()
+        fast = np.abs(plant.read().qdot).max()
+        assert fast > 1.0
+        for _ in range(50):
+            plant.write(np.full(5, np.nan) if lost else plant.safe_state())
+            plant.step()
+        assert plant.actuation.braking
+        assert np.abs(plant.read().qdot).max() < 0.5 * fast
+        plant.write(np.array([1.0, 0.0, 0.0, 0.0, 0.0]))
+        plant.step()
+        assert not plant.actuation.braking
+
+
+def test_reset_replays_the_run_with_a_virtual_patient_attached():
+    from sim.patient import VirtualPatient
+    from sim.trajectories import make_trajectory
+
+    plant = make_plant("motor5", seed=3)
+    desc = plant.describe()
+    path = make_trajectory({"kind": "line"}, desc, kinematics("motor5"))
+    plant.set_patient(VirtualPatient("seed_fig10", desc.dof, path, seed=5))
+    runs = []
+    for _ in range(2):
+        plant.reset(path.q_start())
+        plant.set_hand_force(np.array([0.0, 0.0, 3.0]))
+        qs = []
+        for _ in range(800):
+            plant.write(plant.data.qfrc_bias.copy())
+            plant.step()
+            qs.append(plant.read().q)
+        runs.append(np.array(qs))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    plant.reset(path.q_start())
+    assert not np.any(plant._f_hand)                  # no hand force is left on after a reset
