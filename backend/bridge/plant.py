@@ -113,7 +113,7 @@ class BridgePlant:
         self.loop_s: deque[float] = deque(maxlen=rtt_samples)
         # (seq, sent at, header t_us of the STATE it answers or None for a resend, tick of that STATE)
         self._sent: deque[tuple[int, float, float | None, int]] = deque(maxlen=256)
-        self._c = {"states_received": 0, "states_lost": 0, "states_late": 0, "states_skipped": 0,
+        self._c = {"states_received": 0, "states_lost": 0, "states_late": 0, "states_skipped": 0, "states_stale": 0,
                    "commands_sent": 0, "socket_errors": 0, "faults_received": 0, "unexpected": 0,
                    "acks_late": 0}
         self.period_start_s = 0.0     # perf_counter: when the period the loop is in began (its STATE arrived)
@@ -216,6 +216,12 @@ class BridgePlant:
         now = time.perf_counter()
         self._c["states_received"] += 1
         if self._last_rx_tick is not None:
+            if (self._armed or self._arming) and ((st.tick - self._last_rx_tick - 1) & P.U32) >= 0x80000000:
+                # the same tick again, or an older one, while the device is (being) armed: not a new reading.
+                # Its link may be alive while its loop is hung; the link timeout then runs from the last
+                # STATE that moved the tick on (a device's tick restarts only with a RESET, when disarmed).
+                self._c["states_stale"] += 1
+                return
             gap = (st.tick - self._last_rx_tick - 1) & P.U32
             if 0 < gap < 0x80000000:
                 self._c["states_lost"] += gap
