@@ -197,7 +197,11 @@ class DeviceCore:
         self.last_command_t: float | None = None   # when last_command_seq was applied (the emulator's clock)
         self.physics_failed = False
         self.safe.enter(self.obs, self.applied)
-        self._rest_ticks = self._rest_needed = round(REST_HOLD_S / self.dt)   # a fresh reset is at rest
+        # a fresh reset is at rest: the arm was just placed, still; for REST_HOLD_S that stands (an ARM comes
+        # at once), then rest is tracked every tick like any other while disarmed (an arm that starts to
+        # fall, or is moved, is no longer at rest)
+        self._rest_ticks = self._rest_needed = round(REST_HOLD_S / self.dt)
+        self._rest_grace_until = self.tick_count + self._rest_needed
         self._at_rest = True
         self._safe_since_tick = 0
         self._max_safe_speed = np.zeros(self.dof)
@@ -361,7 +365,7 @@ class DeviceCore:
                 self._latch |= P.Status.FAULT
         self.tick_count += 1
         self.counters["ticks"] += 1
-        if not self.armed and not self._at_rest:
+        if not self.armed and self.tick_count >= self._rest_grace_until:
             self._track_rest()
         return self.state(t)
 
@@ -372,7 +376,8 @@ class DeviceCore:
             self._rest_ticks += 1
         else:
             self._rest_ticks = 0
-        if self._rest_ticks >= self._rest_needed:
+            self._at_rest = False          # moving (falling, pushed): AT_REST clears, and an ARM is refused
+        if self._rest_ticks >= self._rest_needed and not self._at_rest:
             self._at_rest = True
             self._event("at_rest", after_s=round((self.tick_count - self._safe_since_tick) * self.dt, 3),
                         max_speed_rad_s=[round(float(v), 4) for v in self._max_safe_speed],
