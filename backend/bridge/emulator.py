@@ -314,6 +314,14 @@ class DeviceCore:
         if msg.q0 is not None and len(msg.q0) != self.dof:
             self._fault(P.FaultCode.REFUSED, f"RESET q0 has {len(msg.q0)} values, dof {self.dof}")
             return False
+        if msg.q0 is not None:          # checked before anything changes: a refused RESET changes nothing
+            q0 = np.asarray(msg.q0, float)
+            lo, hi = np.asarray(self.desc.q_min, float), np.asarray(self.desc.q_max, float)
+            bad = [i for i in range(self.dof) if not (np.isfinite(q0[i]) and lo[i] - 1e-9 <= q0[i] <= hi[i] + 1e-9)]
+            if bad:
+                i = bad[0]
+                self._fault(P.FaultCode.REFUSED, f"RESET q0[{i}]={q0[i]:.3g} outside [{lo[i]:.3g}, {hi[i]:.3g}]")
+                return False
         if msg.seed is not None and msg.seed != self.seed:
             if self.plant_factory is None:
                 self._fault(P.FaultCode.REFUSED, "RESET refused: cannot re-seed")

@@ -483,7 +483,8 @@ class BridgePlant:
     def estop(self, reason: str = "server e-stop") -> None:
         """Latch the device's emergency stop (it lowers to rest; re-arm needs `reset()`)."""
         if not self._closed:
-            msg = P.Estop(0, reason.encode("utf-8")[:P.TEXT_BYTES].decode("utf-8", "ignore"))
+            text = reason.replace("\x00", " ")           # a NUL cannot be encoded: never let it stop the e-stop
+            msg = P.Estop(0, text.encode("utf-8")[:P.TEXT_BYTES].decode("utf-8", "ignore"))
             for _ in range(3):
                 self._send(msg)
             self._armed = self._arming = False
