@@ -106,6 +106,8 @@ class Status(IntFlag):
 
 
 LATCHES = Status.WATCHDOG | Status.ESTOP | Status.FAULT
+_STATUS_KNOWN = int(Status.DISARMED | Status.SAFE_STATE | Status.WATCHDOG | Status.ESTOP | Status.FAULT
+                    | Status.AT_REST)
 
 
 class Action(IntEnum):
@@ -358,6 +360,8 @@ def _encode_payload(msg: Message) -> tuple[MsgType, bytes]:
                   + _finite(msg.actuator, "actuator", dof) + _finite(msg.tau_h, "tau_h", dof)
                   + _finite(msg.x_ee, "x_ee", 3))
         (t_s,) = _finite((msg.t_s,), "t_s")
+        if isinstance(msg.status, int) and int(msg.status) & ~_STATUS_KNOWN:
+            raise _enc_fail(f"status 0x{int(msg.status):02x} sets reserved bits (known: 0x{_STATUS_KNOWN:02x})")
         return MsgType.STATE, _state_struct(dof).pack(
             _u(msg.tick, 32, "tick"), _u(int(msg.status), 32, "status"),
             _u(msg.last_command_seq, 32, "last_command_seq"), dof, _u(msg.command_age_us, 16, "command_age_us"),
@@ -467,6 +471,8 @@ def _dec_state(p: bytes) -> State:
     v = s.unpack(p)
     if not _all_finite(v[5:]):
         raise BadPayload("STATE carries a non-finite number")
+    if v[1] & ~_STATUS_KNOWN:
+        raise BadPayload(f"STATE status 0x{v[1]:02x} sets reserved bits")   # a condition this side cannot read
     a = 6
     return State(tick=v[0], status=v[1], last_command_seq=v[2], t_s=v[5], q=v[a:a + dof],
                  qdot=v[a + dof:a + 2 * dof], actuator=v[a + 2 * dof:a + 3 * dof],

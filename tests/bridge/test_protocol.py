@@ -170,7 +170,7 @@ def _text(max_bytes: int, min_size: int = 0):
 def states(draw):
     dof = draw(st.integers(1, P.MAX_DOF))
     vec = st.lists(finite, min_size=dof, max_size=dof).map(tuple)
-    return P.State(draw(u32), draw(u32), draw(u32), draw(finite), draw(vec), draw(vec), draw(vec),
+    return P.State(draw(u32), draw(st.integers(0, 0x3F)), draw(u32), draw(finite), draw(vec), draw(vec), draw(vec),
                    draw(vec), draw(st.lists(finite, min_size=3, max_size=3).map(tuple)),
                    draw(st.integers(0, 0xFFFF)))
 
@@ -253,6 +253,7 @@ def test_random_bytes_spliced_into_a_valid_datagram_are_rejected(data, where):
     (P.Command(7, (1.0,)), "action"),
     (P.State(0, 0, 0, 0.0, (0.0,), (0.0, 0.0), (0.0,), (0.0,), (0.0, 0.0, 0.0)), "qdot must have 1 values"),
     (P.Hello(-1), "nonce"),
+    (P.State(0, 0x40, 0, 0.0, (0.0,), (0.0,), (0.0,), (0.0,), (0.0, 0.0, 0.0)), "reserved bits"),
     (P.Fault(1, 0, "x" * 33), "detail"),
     (P.Descriptor(1, "", "", 1, 0, 1000, 50, 0.35, PAM3_JOINTS), "device"),
     (P.Descriptor(1, "pam3", "", 1, 0, 1000, 50, 0.35,
@@ -294,3 +295,16 @@ def test_receiver_counts_every_drop_and_passes_only_new_valid_packets():
     assert {r: c[f"drop_{r}"] for r in P.DROP_REASONS} == {
         "magic": 1, "version": 1, "length": 2, "crc": 1, "type": 1, "payload": 1, "duplicate": 1, "stale": 1}
     assert rx.dropped == len(feed) - 2
+
+
+def test_a_state_with_reserved_status_bits_is_dropped():
+    """A status bit this side does not know is a device condition it cannot read: the STATE is dropped
+    (section 1: reserved fields must be zero), not taken as nominal."""
+    good = P.encode(P.State(5, 0, 1, 0.005, (0.5,), (0.0,), (0.1,), (0.0,), (0.0, 0.0, 0.0)), 9, 1)
+    head, payload = bytearray(good[:P.HEADER.size]), bytearray(good[P.HEADER.size:])
+    payload[4] |= 0x40                                          # status (u32 at payload offset 4)
+    crc = zlib.crc32(bytes(head[:20]) + bytes(payload)) & 0xFFFFFFFF
+    head[20:24] = crc.to_bytes(4, "little")
+    with pytest.raises(P.ProtocolError) as e:
+        P.decode(bytes(head) + bytes(payload))
+    assert e.value.reason == "payload" and "reserved" in str(e.value)
