@@ -325,6 +325,9 @@ class BridgePlant:
             self._wait_ack(seq, P.Command(P.Action.DISARM, ()), "DISARM")
         self._failure = None
         self._pending_fault = None
+        # neither armed nor arming from here on (a reset between a reset and its ARM, too): the RESET's
+        # STATEs restart the device's tick, which only a disarmed plant takes (`_on_state`)
+        self._armed = self._arming = False
         if caps & P.Capability.RESET:
             msg = P.Reset(None if q0 is None else tuple(q0.tolist()), self.seed)
             self._wait_ack(self._send(msg), msg, "RESET")   # the acknowledging STATE is post-reset
