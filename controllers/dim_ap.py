@@ -241,9 +241,9 @@ def _kernel(r, w, ur, vec, gamma, eps, started, q_ref, q):  # pragma: no cover -
         e_prev[i] = e if math.isfinite(e) else 0.0
 
 
-def _take_over(params: DimApParams, state: DimApState, qr: np.ndarray, qq: np.ndarray) -> None:
+def _take_over(params: DimApParams, state: DimApState, qr: np.ndarray) -> None:
     """After the first step: project each joint's weights onto the output u0 at its operators (see
-    init_state), then output, model output and error as the kernel would have given with those weights."""
+    init_state), then the output and model output as the kernel would have given with those weights."""
     ur, w = state.ur, state.w
     fin = np.isfinite(qr)
     gap = np.where(fin, state.u0 - np.einsum("ij,ij->i", w, ur), 0.0)
@@ -276,7 +276,7 @@ def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarra
     _kernel(state._r, state.w, state.ur, state._vec, params.gamma, params.eps, state.started, qr, qq)
     state.started = True
     if first and state.u0 is not None:
-        _take_over(params, state, qr, qq)
+        _take_over(params, state, qr)
     tel = state._tel
     if tel is None or tel["w"] is not state.w or tel["ur"] is not state.ur:   # one dict naming the buffers
         tel = state._tel = {"error": state.e, "u_model": state.u_model, "u": state.u, "w": state.w,

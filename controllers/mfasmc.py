@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers._jit import jit, jit_inline
+from controllers._jit import jit
 
 __all__ = [
     "PHI2_0_3",
@@ -312,11 +312,14 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
     yp = V[_YP]
     dyp = V[_DYP]
     ydp = V[_YDP]
+    umfa = V[_UMFA]
     dumfa = V[_DUMFA]
     dy = V[_DY]
     g = V[_G]
     w = V[_W]
     v = V[_V]
+    pe = V[_PE]
+    b = V[_B]
     if cnt[2] == 0:                          # first step: no history yet
         for i in range(n):
             yp[i] = y[i] if math.isfinite(y[i]) else 0.0
@@ -333,72 +336,53 @@ def _kernel(par, V, M, y, yd, dt, cnt, norms):  # pragma: no cover - compiled
         else:
             dy[i] = 0.0
             lost = True
-    if lost:
-        _law(par, V, M, y, yd, dt, cnt, norms, n)
-        return
-    # ---- eq. 11: pseudo-Jacobian estimation (projection algorithm)
-    den = par[_MU]
-    for i in range(n):
-        den += dyp[i] * dyp[i] + dumfa[i] * dumfa[i]
-    c = par[_ETA] / den
-    for i in range(n):
-        acc = dy[i]
-        for j in range(n):
-            acc -= Phi1[i, j] * dyp[j] + Phi2[i, j] * dumfa[j]
-        g[i] = c * acc
-    # Sherman-Morrison for (Phi2 + r I) += g dumfa^T: Pinv -= (Pinv g)(dumfa^T Pinv) / (1 + dumfa^T Pinv g)
-    for i in range(n):
-        a1 = 0.0
-        a2 = 0.0
-        for j in range(n):
-            a1 += Pinv[i, j] * g[j]
-            a2 += dumfa[j] * Pinv[j, i]
-        w[i] = a1
-        v[i] = a2
-    sm = 1.0
-    for i in range(n):
-        sm += dumfa[i] * w[i]
-    reset = False
-    if abs(sm) < 1e-6 or not math.isfinite(sm):
-        reset = True
-    else:
+    if not lost:
+        # ---- eq. 11: pseudo-Jacobian estimation (projection algorithm)
+        den = par[_MU]
         for i in range(n):
-            for j in range(n):
-                Pinv[i, j] -= w[i] * v[j] / sm
-                Phi1[i, j] += g[i] * dyp[j]
-                Phi2[i, j] += g[i] * dumfa[j]
-        pmax = par[_PMAX]
+            den += dyp[i] * dyp[i] + dumfa[i] * dumfa[i]
+        c = par[_ETA] / den
         for i in range(n):
-            if not (Phi2[i, i] >= V[_P2MIN, i]):     # below the floor, wrong sign or NaN
-                reset = True
-            off = 0.0
+            acc = dy[i]
             for j in range(n):
-                if not (abs(Phi2[i, j]) <= pmax) or not (abs(Phi1[i, j]) <= pmax) or not math.isfinite(Pinv[i, j]):
+                acc -= Phi1[i, j] * dyp[j] + Phi2[i, j] * dumfa[j]
+            g[i] = c * acc
+        # Sherman-Morrison for (Phi2 + r I) += g dumfa^T: Pinv -= (Pinv g)(dumfa^T Pinv) / (1 + dumfa^T Pinv g)
+        for i in range(n):
+            a1 = 0.0
+            a2 = 0.0
+            for j in range(n):
+                a1 += Pinv[i, j] * g[j]
+                a2 += dumfa[j] * Pinv[j, i]
+            w[i] = a1
+            v[i] = a2
+        sm = 1.0
+        for i in range(n):
+            sm += dumfa[i] * w[i]
+        reset = False
+        if abs(sm) < 1e-6 or not math.isfinite(sm):
+            reset = True
+        else:
+            for i in range(n):
+                for j in range(n):
+                    Pinv[i, j] -= w[i] * v[j] / sm
+                    Phi1[i, j] += g[i] * dyp[j]
+                    Phi2[i, j] += g[i] * dumfa[j]
+            pmax = par[_PMAX]
+            for i in range(n):
+                if not (Phi2[i, i] >= V[_P2MIN, i]):     # below the floor, wrong sign or NaN
                     reset = True
-                if j != i:
-                    off += abs(Phi2[i, j])
-            if not (off < Phi2[i, i]):                # row no longer diagonally dominant
-                reset = True
-    if reset:
-        _reset_phi(par, V, M)
-        cnt[1] += 1
-    _law(par, V, M, y, yd, dt, cnt, norms, n)
-
-
-@jit_inline
-def _law(par, V, M, y, yd, dt, cnt, norms, n):  # pragma: no cover - compiled
-    """Eq. 9, 15, 16 with the estimates in force; a non-finite y[i] stands for the previous one."""
-    Phi1 = M[0]
-    Phi2 = M[1]
-    Pinv = M[2]
-    yp = V[_YP]
-    dyp = V[_DYP]
-    ydp = V[_YDP]
-    umfa = V[_UMFA]
-    dumfa = V[_DUMFA]
-    dy = V[_DY]
-    pe = V[_PE]
-    b = V[_B]
+                off = 0.0
+                for j in range(n):
+                    if not (abs(Phi2[i, j]) <= pmax) or not (abs(Phi1[i, j]) <= pmax) or not math.isfinite(Pinv[i, j]):
+                        reset = True
+                    if j != i:
+                        off += abs(Phi2[i, j])
+                if not (off < Phi2[i, i]):                # row no longer diagonally dominant
+                    reset = True
+        if reset:
+            _reset_phi(par, V, M)
+            cnt[1] += 1
     # ---- eq. 9: MFA law;  pe = y_d(k+1) - y(k) - Phi1 dy(k)
     nrm = 0.0
     nrm1 = 0.0

@@ -275,6 +275,8 @@ class Mode:
             self._ptel = None
             self._qref_buf = np.zeros(n)
             self._qdref_buf = np.zeros(n)
+            self._u0_for_init = None        # the command to take over from (start, or a rebuilt state)
+            self._u0_given = False
             if self.controller == "pid":
                 from controllers import pid as law
             else:
@@ -308,6 +310,7 @@ class Mode:
         self._load_scalars()
         self._x, self._x0, self._tan = self._G[0], self._G[1], self._G[2]
         self._J = np.zeros((3, n))
+        self._J_ref = np.zeros((3, n))      # Jacobian at a joint-space reference's point (_joint_ref_point)
         self._qbuf = self._W[_Q]
         self._cmd_view = self._W[_CMD]
         self._command = self._cmd_view
@@ -388,12 +391,12 @@ class Mode:
         law = self._law
         if self._pst is None:
             if self.controller == "pid":
-                self._pst = law.init_state(self._pp, self.dof, u0=getattr(self, "_u0_for_init", None))
+                self._pst = law.init_state(self._pp, self.dof, u0=self._u0_for_init)
             else:
                 # taking over a running device, a model that starts from nothing (w0 = 0) starts out giving
                 # the command in force, not 0 V (the arm would drop while the weights adapt); a model given
                 # by its weights w0 is kept and handed over by the decaying offset
-                take_over = getattr(self, "_u0_given", False) and not np.any(self._pp.w0)
+                take_over = self._u0_given and not np.any(self._pp.w0)
                 self._pst = law.init_state(self._pp, self.dof, u0=self._u0_for_init if take_over else None)
             self._ptel = None
         self._pst, u, tel = law.step(self._pp, self._pst, qr, q, dt)
@@ -465,8 +468,7 @@ class Mode:
         qr = np.asarray(ref.q_ref(t_s), float)
         qdr = getattr(ref, "qdot_ref", None)
         if self._fast_kin:
-            J = self._J_ref if hasattr(self, "_J_ref") else np.zeros((3, self.dof))
-            self._J_ref = J
+            J = self._J_ref
             self._fk_jac(qr, x0, J)
         else:
             x0[:] = self.kin.fk(qr)
