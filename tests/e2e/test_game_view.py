@@ -106,12 +106,25 @@ FOCUSED = """() => { const a = document.activeElement; if (!a) return null;
     : a.closest('.gains-panel') ? 'gains' : a.tagName.toLowerCase(); }"""
 
 
+#: records where the keyboard focus goes, one entry per focus change; focus going into the 3D view's frame also
+#: blurs the page's window (recorded as "iframe" when the frame holds it), whether or not the IFRAME element gets
+#: a focusin of its own
+TRACK_FOCUS = (
+    """() => { window.__stops = [];
+  if (!window.__stopsOn) { window.__stopsOn = true; const where = %s;
+    document.addEventListener('focusin', () => window.__stops.push(where()), true);
+    window.addEventListener('blur', () => window.__stops.push(where() === 'iframe' ? 'iframe' : 'blur')); } }"""
+    % FOCUSED
+)
+
+
 def tab_stops(page, n: int = 90) -> list:
-    stops = []
+    """Where `n` presses of Tab take the focus, recorded on the page as they happen (one round trip to read them,
+    not one per press: each round trip costs a frame of the software-rendered 3D view)."""
+    page.evaluate(TRACK_FOCUS)
     for _ in range(n):
         page.keyboard.press("Tab")
-        stops.append(page.evaluate(FOCUSED))
-    return stops
+    return page.evaluate("() => window.__stops.slice()")
 
 
 def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(server, token, browser):
