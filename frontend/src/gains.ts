@@ -99,6 +99,34 @@ const RESISTANCE_SLIDERS: Slider[] = [
   ...ACTIVE_SLIDERS,
 ];
 
+/** The seeds' settings a panel has no slider for, in words: shown read-only ("fixed for this session") and in
+ * parameter-change events, never as their API keys. Their units are the server's (GET /meta). */
+export const FIXED_PARAM_LABELS: Record<string, { en: string; zh: string }> = {
+  bumpless_s: { en: "blend time of a change", zh: "参数切换过渡时间" },
+  limit_margin_deg: { en: "stop margin inside the joint limits", zh: "关节限位内的停止余量" },
+  qdot_max: { en: "joint-speed cap", zh: "关节速度上限" },
+  tau_deadband_nm: { en: "interaction-torque noise floor", zh: "交互力矩噪声阈值" },
+  d_filter_s: { en: "derivative filter time", zh: "微分滤波时间" },
+  n_operators: { en: "hysteresis operators", zh: "迟滞算子数" },
+  w0: { en: "initial hysteresis weights", zh: "迟滞初始权重" },
+  delta: { en: "sliding-mode boundary layer", zh: "滑模边界层" },
+  phi1_0: { en: "initial pseudo-gradient", zh: "初始伪梯度" },
+  phi2_0: { en: "initial input pseudo-gradient", zh: "输入伪梯度初值" },
+  phi2_min: { en: "input pseudo-gradient floor", zh: "输入伪梯度下限" },
+  error_unit: { en: "PID error unit", zh: "PID 误差单位" },
+};
+
+/** A fixed setting's value in words: `error_unit` as the unit's name, numbers with the server's unit. */
+export function fixedParamText(name: string, value: unknown, l: "en" | "zh"): string {
+  const label = FIXED_PARAM_LABELS[name]?.[l] ?? name;
+  if (name === "error_unit") return `${label} ${value === "rad" ? (l === "zh" ? "弧度" : "radians") : l === "zh" ? "度" : "degrees"}`;
+  const u = paramMeta(name)?.unit;
+  const unit = u && !u.includes(" or ") ? unitText(u) : "";
+  const num = (x: unknown) => (typeof x === "number" ? String(Number(x.toPrecision(6))) : String(x));
+  const v = Array.isArray(value) ? `(${value.map(num).join(", ")})` : num(value);
+  return `${label} ${v}${unit ? `\u2009${unit}` : ""}`;
+}
+
 /** The server's unit in the way the app writes it: "N s/m" -> "N·s/m", "1" -> "". */
 export function unitText(unit: string | undefined): string {
   if (!unit || unit === "1") return "";

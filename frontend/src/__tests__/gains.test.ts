@@ -1,6 +1,6 @@
 import { afterEach, beforeEach, describe, expect, it } from "vitest";
 import type { Meta } from "../api";
-import { changedParams, checkGain, defaultParams, FG_RANGE, fromSlider, gainsFor, hasFg, mergeRanges, toSlider, unitText, validRangeText } from "../gains";
+import { changedParams, checkGain, defaultParams, FG_RANGE, FIXED_PARAM_LABELS, fixedParamText, fromSlider, gainsFor, hasFg, mergeRanges, toSlider, unitText, validRangeText } from "../gains";
 import { controllersFor, isFinalState, setMeta } from "../meta";
 import META from "./fixtures/meta.json";
 
@@ -77,5 +77,25 @@ describe("meta", () => {
   it("knows the final states from the server", () => {
     expect(isFinalState("cancelled")).toBe(true);
     expect(isFinalState("running")).toBe(false);
+  });
+});
+
+describe("the settings a panel has no slider for", () => {
+  it("are said in words with the server's units, never by their API keys, in both languages", () => {
+    const sliders = new Set<string>(["F_g", "support_pct"]);
+    for (const mode of ["passive", "active", "resistance"]) for (const c of ["pid", "dim_ap", "mfasmc"]) for (const g of gainsFor(mode, c)) sliders.add(g.name);
+    const fixed = new Map<string, unknown>();
+    for (const d of meta.devices) for (const byCtrl of Object.values(d.defaults)) for (const p of Object.values(byCtrl)) for (const [k, v] of Object.entries(p)) if (!sliders.has(k)) fixed.set(k, v);
+    expect(fixed.size).toBeGreaterThan(5);
+    for (const [k, v] of fixed) {
+      expect(FIXED_PARAM_LABELS[k], `no words for ${k}`).toBeDefined();
+      for (const l of ["en", "zh"] as const) {
+        const text = fixedParamText(k, v, l);
+        expect(text).not.toContain(k);
+        expect(text.startsWith(FIXED_PARAM_LABELS[k][l])).toBe(true);
+      }
+    }
+    expect(fixedParamText("bumpless_s", 0.2, "en")).toBe("blend time of a change 0.2\u2009s");
+    expect(fixedParamText("error_unit", "deg", "zh")).toBe("PID 误差单位 度");
   });
 });

@@ -11,7 +11,7 @@ import { useEffect, useState } from "preact/hooks";
 import { ApiError, type FieldRange, type Patient, type Plan, type PlanWrite } from "../api";
 import { api } from "../auth";
 import { ErrorBanner, Field, Notice, serverIssues, Spinner } from "../components";
-import { checkGain, FG_AXES, FG_RANGE, gainsFor, hasFg, pidUnit, unitText, validRangeText, type GainSpec } from "../gains";
+import { checkGain, FG_AXES, FG_RANGE, FIXED_PARAM_LABELS, fixedParamText, gainsFor, hasFg, pidUnit, unitText, validRangeText, type GainSpec } from "../gains";
 import { describeIssue, formatDateTime, formatRange, lang, t, trimNum, useT, type Key } from "../i18n";
 import { controllersFor, defaultsFor, deviceMeta, deviceNames, metaError, modeNames, paramMeta, trajectoryKinds, useMeta } from "../meta";
 import { serverRanges } from "../openapi";
@@ -95,14 +95,11 @@ export function PlansTab({ patient }: { patient: Patient }) {
   );
 }
 
-/** Gains as symbol = value unit (the live page's list of the seeds' settings it has no slider for). */
+/** The seeds' settings the live page has no slider for, in words with their units ("blend time of a change
+ * 0.2 s"), never as API keys. */
 export function paramsSummary(params: Record<string, unknown>): string {
   return Object.entries(params)
-    .map(([k, v]) => {
-      const u = paramMeta(k)?.unit;
-      const unit = u && !u.includes(" or ") ? unitText(u) : "";
-      return `${k} = ${Array.isArray(v) ? `(${v.map((x) => trimNum(Number(x))).join(", ")})` : typeof v === "number" ? trimNum(v) : String(v)}${unit ? `\u2009${unit}` : ""}`;
-    })
+    .map(([k, v]) => fixedParamText(k, v, lang.get()))
     .join(" · ");
 }
 
@@ -116,7 +113,10 @@ export function gainLabel(name: string, mode: string, controller: string | null 
   if (name === "F_g") return { symbol: "F_g", unit: "N" };
   if (name === "support_pct") return { symbol: pick({ en: "arm-weight support", zh: "手臂重量支撑" }), unit: "%" };
   const g = gainsFor(mode, controller, device).find((x) => x.name === name);
-  if (!g) return { symbol: name, unit: "" };
+  if (!g) {
+    const u = paramMeta(name)?.unit;
+    return { symbol: FIXED_PARAM_LABELS[name] ? pick(FIXED_PARAM_LABELS[name]) : name, unit: u && !u.includes(" or ") ? unitText(u) : "" };
+  }
   if (["kp", "ki", "kd"].includes(name)) {
     const d = deviceMeta(device);
     const valve = d?.actuator_kind === "valve_voltage";
