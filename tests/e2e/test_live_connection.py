@@ -300,3 +300,36 @@ def test_a_finished_session_shows_its_final_state_on_the_session_clock(server, t
         page.screenshot(path=str(SCREENSHOTS / "live-finished.png"))
     finally:
         context.close()
+
+
+def test_a_session_started_elsewhere_comes_live_on_its_open_page(server, token, browser):
+    """The live page of a session not started yet, then a start through the API (the headless client, another
+    tab): the page takes the server's state and its stream, with no reload."""
+    pid = api(server, token, "GET", "/patients").json()["items"][0]["id"]
+    r = api(
+        server,
+        token,
+        "POST",
+        "/sessions",
+        json={"patient_id": pid, "device": "motor3", "mode": "active", "trajectory": {"kind": "line"}},
+    )
+    assert r.status_code == 201, r.text
+    sid = r.json()["id"]
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    context.add_init_script(
+        "localStorage.setItem('exo.auth', JSON.stringify({token: %r, expires_at: null}));"
+        "localStorage.setItem('exo.lang', 'en');" % token
+    )
+    page = context.new_page()
+    try:
+        page.goto(f"{server.url}/sessions/{sid}/live?view3d=0")
+        page.wait_for_selector(".run-status .badge.state-created", timeout=LIVE_TIMEOUT_MS)
+        assert api(server, token, "POST", f"/sessions/{sid}/start").status_code == 200
+        page.wait_for_selector(".run-status .badge.state-running", timeout=LIVE_TIMEOUT_MS)
+        page.wait_for_selector("[data-testid=connection-status][data-state=live]", timeout=LIVE_TIMEOUT_MS)
+        page.wait_for_function(
+            "() => window.__exoPlots && window.__exoPlots.draws > 0", timeout=LIVE_TIMEOUT_MS
+        )
+    finally:
+        context.close()
+        stop_session(server, token, sid)

@@ -44,6 +44,8 @@ const CONN_TICK_MS = 100;
 const ESTOP_REST_AFTER_MS = 300;
 /** an e-stop not confirmed is sent again this often (ms) until the server answers */
 const ESTOP_RETRY_MS = 1000;
+/** how often a page whose session has not started asks the server whether it has (started elsewhere) */
+const CREATED_POLL_MS = 2000;
 
 interface LiveEvent {
   t_s: number | null;
@@ -126,6 +128,16 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
       })
       .catch(setLoadError);
   }, [id]);
+
+  // ---- a session not started yet may be started elsewhere (the API, the headless client, another tab): the
+  // page asks the server every CREATED_POLL_MS and takes the stream once it runs
+  useEffect(() => {
+    if (state !== "created" || !session) return;
+    const timer = setInterval(() => {
+      if (!startPending.current) refreshSession();
+    }, CREATED_POLL_MS);
+    return () => clearInterval(timer);
+  }, [state, session, refreshSession]);
 
   // ---- the stream, while the session is live
   const live = state === "running" || state === "paused";
