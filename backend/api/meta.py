@@ -21,6 +21,8 @@ from pydantic import BaseModel, Field
 
 from backend.api.common import ERROR_RESPONSES
 from backend.api.deps import CurrentUser
+from controllers.adaptation import KEYS as ADAPTATION_KEYS
+from controllers.adaptation import AdaptationConfig
 from sim.session.states import END_REASONS, FINAL_STATES, LIVE_STATES, SESSION_STATES
 
 router = APIRouter(tags=["meta"], responses=ERROR_RESPONSES)
@@ -86,6 +88,11 @@ class Meta(BaseModel):
     final_states: list[str]
     end_reasons: list[str]
     safety_limits: list[SafetyLimitMeta]
+    adaptation_defaults: dict[str, Any] = Field(
+        description="assist-as-needed's [adaptation] table as it is when a key is left out "
+        "(controllers.adaptation.AdaptationConfig): target_success, adapt, window_balls, "
+        "support_pct_min/max, K1_min/max, max_rate_per_min"
+    )
 
 
 def _finite(v):
@@ -213,6 +220,9 @@ def build_meta() -> dict:
         "final_states": list(FINAL_STATES),
         "end_reasons": list(END_REASONS),
         "safety_limits": safety,
+        "adaptation_defaults": {
+            k: v for k, v in AdaptationConfig().to_dict().items() if k in ADAPTATION_KEYS
+        },
     }
 
 

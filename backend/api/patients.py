@@ -449,9 +449,12 @@ def update_plan(
             "minutes_per_session",
             "target_repetitions",
             "sessions_per_week",
+            "game",
+            "adaptation",
             "notes",
         )
     }
+    merged["game"] = merged["game"] or {}
     merged.update(changes)
     try:
         TrainingPlanCreate.model_validate(merged)

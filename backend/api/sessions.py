@@ -401,8 +401,9 @@ async def create_session(body: SessionCreate, request: Request, user: CurrentUse
 
 
 def _with_plan(db, body: SessionCreate, patient: Patient) -> tuple[dict, TrainingPlan | None]:
-    """The request's fields, over its plan's when it names one (params merged by name; the plan's minutes per
-    session as the planned duration). 422 naming the field for a plan that is not the patient's or archived,
+    """The request's fields, over its plan's when it names one (params and game settings merged by name; the
+    plan's adaptation unless the request sends its own or null; the plan's minutes per session as the planned
+    duration). 422 naming the field for a plan that is not the patient's or archived,
     and for a device or mode missing without a plan."""
     fields = body.model_dump()
     plan = None
@@ -433,6 +434,11 @@ def _with_plan(db, body: SessionCreate, patient: Patient) -> tuple[dict, Trainin
             if a in (body.params or {}):
                 base_params.pop(b, None)
         fields["params"] = {**base_params, **(body.params or {})}
+        # the plan's game settings under the request's (by key), and its assist-as-needed unless the request
+        # says otherwise (`"adaptation": null` sent: none for this session)
+        fields["game"] = {**(plan.game or {}), **(body.game or {})}
+        if "adaptation" not in given:
+            fields["adaptation"] = plan.adaptation
     for key in ("device", "mode"):
         if fields.get(key) is None:
             raise field_error(("body", key), f"{key} is required unless plan_id names a training plan")

@@ -45,6 +45,20 @@ class StreamGame(_Msg):
     ball_age_s: float | None = None
 
 
+class StreamAdaptation(_Msg):
+    """Assist-as-needed in force (`controllers.adaptation`)."""
+
+    success_rate: float | None = Field(
+        description="balls touched in time over the moving window (None: no ball yet)"
+    )
+    balls_in_window: int
+    window_balls: int
+    target_success: list[float] = Field(description="the band [low, high] the success is kept in")
+    adapt: list[str] = Field(description="what it adapts: support and/or K1")
+    level: float = Field(description="the assistance now, 0-1 of the therapist's range")
+    target_level: float = Field(description="where it is ramping to, 0-1")
+
+
 class StreamFrame(_Msg):
     type: Literal["frame"]
     t_s: float = Field(description="session (plant) time, s")
@@ -71,6 +85,7 @@ class StreamFrame(_Msg):
     game: StreamGame | None = None
     params: dict[str, Any]
     params_version: int
+    adaptation: StreamAdaptation | None = None
 
 
 class StreamHello(_Msg):

@@ -146,6 +146,10 @@ class TrainingPlan(TimestampMixin, Base):
     minutes_per_session: Mapped[float | None] = mapped_column(Float)
     target_repetitions: Mapped[int | None] = mapped_column(Integer)
     sessions_per_week: Mapped[int | None] = mapped_column(Integer)
+    #: The touch-the-ball settings of its sessions (`sim.session.game.GameConfig`; None or {}: the defaults) and
+    #: assist-as-needed (the `[adaptation]` table, `controllers.adaptation`; None: none).
+    game: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    adaptation: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     notes: Mapped[str | None] = mapped_column(Text)
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("user.id", ondelete="SET NULL"))
     #: A plan no longer in use (kept for the history of the sessions it shaped).

@@ -94,6 +94,44 @@ ParamName = Literal[PARAM_NAMES]
 Minutes = Annotated[StrictInt, Field(ge=1, le=240)] | Annotated[StrictFloat, Field(ge=0.5, le=240.0)]
 Repetitions = Annotated[StrictInt, Field(ge=1, le=2000)]
 PerWeek = Annotated[StrictInt, Field(ge=1, le=21)]
+#: Assist-as-needed (`controllers.adaptation`, DESIGN section 6 `[adaptation]`) and the touch-the-ball settings it
+#: needs (`sim.session.game.GameConfig`: a time limit per ball); both checked by the session core's own rule.
+AdaptationKey = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")]
+AdaptationValue = Number | text(0, 16) | Annotated[list[Number | text(0, 16)], Field(max_length=4)]
+GameKey = Annotated[str, Field(pattern=r"^[a-z_][a-z0-9_]{0,63}$")]
+GameValue = Number | StrictBool
+ADAPTATION_DESCRIPTION = (
+    "assist-as-needed, the [adaptation] table: target_success [low, high] (shares, default [0.70, 0.85]), adapt "
+    '(["support"] and/or "K1"), window_balls, support_pct_min/max, K1_min/max, max_rate_per_min; active and '
+    "resistance modes only, and it needs game.ball_timeout_s; null: none"
+)
+GAME_DESCRIPTION = (
+    "touch-the-ball settings of the plan's sessions: ball_timeout_s (s; a ball not reached in time is missed, "
+    "needed by adaptation), radius_m, spacing_m, n_balls"
+)
+
+
+def check_plan_adaptation(mode: str | None, adaptation: dict | None, game: dict | None) -> None:
+    """ValueError naming the key (`adaptation.K1_max`, `game.ball_timeout_s`) when the plan's assist-as-needed
+    could not run in its sessions: the session core's rule (`sim.session.parts.adaptation_config`), and a mode that
+    holds what it adapts."""
+    from sim.session.game import GameConfig
+    from sim.session.parts import SpecError, adaptation_config
+
+    try:
+        GameConfig.from_dict(game)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(str(exc)) from None
+    if adaptation is None:
+        return
+    if mode == "passive":
+        raise ValueError(
+            "adaptation: passive tracking has no support or guidance to adapt; use the active or resistance mode"
+        )
+    try:
+        adaptation_config({"adaptation": adaptation, "game": game or {}})
+    except SpecError as exc:
+        raise ValueError(f"{exc.field}: {exc.message}") from None
 
 
 class _PlanFields(StrictModel):
@@ -132,6 +170,10 @@ class TrainingPlanCreate(_PlanFields):
     minutes_per_session: Minutes | None = None
     target_repetitions: Repetitions | None = None
     sessions_per_week: PerWeek | None = None
+    game: dict[GameKey, GameValue] = Field(default_factory=dict, max_length=16, description=GAME_DESCRIPTION)
+    adaptation: dict[AdaptationKey, AdaptationValue] | None = Field(
+        default=None, max_length=16, description=ADAPTATION_DESCRIPTION
+    )
     notes: text(0, 10_000) | None = None
 
     @model_validator(mode="after")
@@ -141,6 +183,7 @@ class TrainingPlanCreate(_PlanFields):
         except ValueError as exc:
             # Reported on the controller field, where the fix is.
             raise ValueError(f"controller: {exc}") from None
+        check_plan_adaptation(self.mode, self.adaptation, self.game)
         return self
 
 
@@ -156,6 +199,10 @@ class TrainingPlanUpdate(_PlanFields):
     minutes_per_session: Minutes | None = None
     target_repetitions: Repetitions | None = None
     sessions_per_week: PerWeek | None = None
+    game: dict[GameKey, GameValue] = Field(default=None, max_length=16, description=GAME_DESCRIPTION)
+    adaptation: dict[AdaptationKey, AdaptationValue] | None = Field(
+        default=None, max_length=16, description=ADAPTATION_DESCRIPTION
+    )
     notes: text(0, 10_000) | None = None
     archived: StrictBool = Field(default=None)
 
@@ -172,6 +219,14 @@ class TrainingPlanPublic(PublicModel):
     minutes_per_session: float | None
     target_repetitions: int | None
     sessions_per_week: int | None
+    game: dict[str, Any] = Field(default_factory=dict, description=GAME_DESCRIPTION)
+    adaptation: dict[str, Any] | None = Field(default=None, description=ADAPTATION_DESCRIPTION)
+
+    @field_validator("game", mode="before")
+    @classmethod
+    def _no_game_table(cls, v: Any) -> Any:
+        return {} if v is None else v  # plans from before the column: the game's defaults
+
     sessions_done: int = Field(
         default=0, description="sessions of this plan that ran and ended (not cancelled)"
     )

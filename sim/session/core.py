@@ -895,6 +895,26 @@ class SessionCore:
             "game": self.game.state(self.ref_t_s) if self.game is not None else None,
             "params": _jsonable(self.mode.params_dict()),
             "params_version": self.params_version,
+            "adaptation": self._adaptation_status(),
+        }
+
+    def _adaptation_status(self) -> dict | None:
+        """Assist-as-needed as the live page shows it (None without it): the success over the moving window and
+        how many balls it holds, the band, and the level of assistance now and where it is going (0-1 of the
+        therapist's range)."""
+        ad = self.adapter
+        if ad is None:
+            return None
+        c = ad.config
+        rate = ad.success_rate()
+        return {
+            "success_rate": None if rate is None else round(rate, 4),
+            "balls_in_window": min(ad.balls, c.window_balls),
+            "window_balls": c.window_balls,
+            "target_success": list(c.target_success),
+            "adapt": list(c.adapt),
+            "level": round(ad.level(self.ref_t_s), 4),
+            "target_level": round(ad.target, 4),
         }
 
     def close(self) -> None:

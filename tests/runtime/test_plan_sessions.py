@@ -167,3 +167,73 @@ def test_a_session_takes_a_start_pose_and_a_metric_window(live_client, therapist
     done = ended(c, h, sid, app)
     assert done["end_reason"] == "completed"
     assert done["metrics"]["window_s"][0] == 0.2 and done["metrics"]["window_s"][1] >= 0.4
+
+
+ADAPT = {"target_success": [0.7, 0.85], "adapt": ["support", "K1"], "support_pct_max": 60, "K1_max": 600}
+
+
+def test_a_plan_carries_assist_as_needed_and_its_sessions_take_it(client, therapist_headers, make_patient):
+    """On the real modes (the motor3 arm's active mode holds support_pct and K1)."""
+    c, h = client, therapist_headers
+    pid = make_patient(h)["id"]
+    active = {
+        "device": "motor3",
+        "mode": "active",
+        "params": {"support_pct": 40},
+        "trajectory": {"kind": "line"},
+    }
+    plan = plan_for(c, h, pid, **active, game={"ball_timeout_s": 8, "radius_m": 0.04}, adaptation=ADAPT)
+    assert plan["adaptation"] == ADAPT and plan["game"] == {"ball_timeout_s": 8, "radius_m": 0.04}
+
+    r = c.post(f"{API}/sessions", json={"patient_id": pid, "plan_id": plan["id"]}, headers=h)
+    assert r.status_code == 201, r.text
+    cfg = r.json()["config"]
+    assert cfg["adaptation"] == ADAPT and cfg["game"] == {"ball_timeout_s": 8, "radius_m": 0.04}
+    # the request's game settings over the plan's, by key; adaptation null: none for this one session
+    r = c.post(
+        f"{API}/sessions",
+        json={"patient_id": pid, "plan_id": plan["id"], "game": {"radius_m": 0.05}, "adaptation": None},
+        headers=h,
+    )
+    assert r.status_code == 201, r.text
+    cfg = r.json()["config"]
+    assert cfg.get("adaptation") is None and cfg["game"] == {"ball_timeout_s": 8, "radius_m": 0.05}
+    # a plan from before the columns (game and adaptation NULL) starts sessions as it did
+    old = plan_for(c, h, pid)
+    assert old["game"] == {} and old["adaptation"] is None
+    r = c.post(
+        f"{API}/sessions", json={"patient_id": pid, "plan_id": old["id"], "duration_s": 0.2}, headers=h
+    )
+    assert r.status_code == 201 and r.json()["config"].get("adaptation") is None, r.text
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+@pytest.mark.parametrize(
+    "change, names",
+    [
+        ({"adaptation": ADAPT}, "game.ball_timeout_s"),  # a ball is never missed without a time limit
+        ({"adaptation": {**ADAPT, "K1_max": -1}, "game": {"ball_timeout_s": 8}}, "adaptation.K1_max"),
+        ({"adaptation": {**ADAPT, "speed": 2}, "game": {"ball_timeout_s": 8}}, "adaptation.speed"),
+        ({"adaptation": ADAPT, "game": {"ball_timeout_s": 8}, "mode": "passive", "params": {}}, "passive"),
+        ({"game": {"ball_timeout_s": 0.1}}, "game.ball_timeout_s"),
+        ({"game": {"colour": 1}}, "colour"),
+    ],
+)
+def test_a_plans_assist_as_needed_that_could_not_run_is_refused_naming_the_key(
+    client, therapist_headers, make_patient, change, names
+):
+    c, h = client, therapist_headers
+    pid = make_patient(h)["id"]
+    body = {"device": "motor3", "mode": "active", "trajectory": {"kind": "line"}, **change}
+    r = c.post(f"{API}/patients/{pid}/plans", json=body, headers=h)
+    assert r.status_code == 422 and names in r.text, r.text
+    # the same by PATCH of a good plan: refused, and the plan is as it was
+    good = plan_for(c, h, pid, device="motor3", mode="active", params={}, trajectory={"kind": "line"})
+    r = c.patch(f"{API}/patients/{pid}/plans/{good['id']}", json=change, headers=h)
+    assert r.status_code == 422 and names in r.text, r.text
+    again = c.get(f"{API}/patients/{pid}/plans/{good['id']}", headers=h).json()
+    assert {k: again[k] for k in ("mode", "game", "adaptation")} == {
+        "mode": "active",
+        "game": {},
+        "adaptation": None,
+    }

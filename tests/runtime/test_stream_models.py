@@ -17,7 +17,7 @@ def check(msg: dict) -> None:
     model.model_validate(msg)
     undeclared = set(msg) - set(model.model_fields)
     assert not undeclared, f"{msg['type']} sends fields its model does not declare: {sorted(undeclared)}"
-    for key in ("safety", "game"):
+    for key in ("safety", "game", "adaptation"):
         sub = msg.get(key)
         if msg["type"] == "frame" and isinstance(sub, dict):
             sub_model = model.model_fields[key].annotation
@@ -38,6 +38,13 @@ def check(msg: dict) -> None:
             "game": {"enabled": False},
         },
         {"device": "motor5", "mode": "active", "trajectory": {"kind": "line"}, "game": {"enabled": True}},
+        {
+            "device": "motor3",
+            "mode": "active",
+            "trajectory": {"kind": "line"},
+            "game": {"ball_timeout_s": 0.5},
+            "adaptation": {"adapt": ["support", "K1"], "window_balls": 3},
+        },
     ],
 )
 def test_the_loops_frame_is_the_documented_frame(spec):
@@ -48,6 +55,21 @@ def test_the_loops_frame_is_the_documented_frame(spec):
         for _ in range(30):
             loop.step()
         check(loop.frame())
+        if "adaptation" in spec:  # the live page's view of it: the band, the window, the level of assistance
+            a = loop.frame()["adaptation"]
+            assert (
+                a["target_success"] == [0.7, 0.85]
+                and a["window_balls"] == 3
+                and a["adapt"] == ["support", "K1"]
+            )
+            assert a["success_rate"] is None and a["balls_in_window"] == 0 and 0 <= a["level"] <= 1
+            for _ in range(1600):  # no patient: the balls time out (0.5 s each), the success below the band
+                loop.step()
+            a = loop.frame()["adaptation"]
+            assert a["balls_in_window"] == 3 and a["success_rate"] < 0.7
+            assert 0 <= a["target_level"] <= 1 and 0 <= a["level"] <= 1
+        else:
+            assert loop.frame()["adaptation"] is None
     finally:
         loop.close()
 

@@ -187,6 +187,8 @@ export interface HTTPValidationError {
 }
 
 export interface Meta {
+  /** assist-as-needed's [adaptation] table as it is when a key is left out (controllers.adaptation.AdaptationConfig): target_success, adapt, window_balls, support_pct_min/max, K1_min/max, max_rate_per_min */
+  adaptation_defaults: Record<string, unknown>;
   /** mode -> the controllers that run it */
   controllers: Record<string, string[]>;
   devices: DeviceMeta[];
@@ -387,6 +389,22 @@ export interface StreamAck {
   type: "ack";
 }
 
+/** Assist-as-needed in force (`controllers.adaptation`). */
+export interface StreamAdaptation {
+  /** what it adapts: support and/or K1 */
+  adapt: string[];
+  balls_in_window: number;
+  /** the assistance now, 0-1 of the therapist's range */
+  level: number;
+  /** balls touched in time over the moving window (None: no ball yet) */
+  success_rate: number | null;
+  /** where it is ramping to, 0-1 */
+  target_level: number;
+  /** the band [low, high] the success is kept in */
+  target_success: number[];
+  window_balls: number;
+}
+
 export type StreamClientMessage = ClientAuth | ClientHeartbeat | ClientHandForce | ClientParams | ClientCommand;
 
 export interface StreamEnd {
@@ -413,6 +431,7 @@ export interface StreamEvent {
 
 export interface StreamFrame {
   actuator: (number | null)[];
+  adaptation?: StreamAdaptation | null;
   controller?: string | null;
   deviation_m?: number | null;
   game?: StreamGame | null;
@@ -495,8 +514,12 @@ export interface Token {
 }
 
 export interface TrainingPlanCreate {
+  /** assist-as-needed, the [adaptation] table: target_success [low, high] (shares, default [0.70, 0.85]), adapt (["support"] and/or "K1"), window_balls, support_pct_min/max, K1_min/max, max_rate_per_min; active and resistance modes only, and it needs game.ball_timeout_s; null: none */
+  adaptation?: Record<string, unknown> | null;
   controller?: "pid" | "dim_ap" | "mfasmc" | null;
   device: "pam3" | "motor5" | "motor3";
+  /** touch-the-ball settings of the plan's sessions: ball_timeout_s (s; a ball not reached in time is missed, needed by adaptation), radius_m, spacing_m, n_balls */
+  game?: Record<string, unknown>;
   minutes_per_session?: number | null;
   mode: "passive" | "active" | "resistance";
   notes?: string | null;
@@ -509,11 +532,15 @@ export interface TrainingPlanCreate {
 }
 
 export interface TrainingPlanPublic {
+  /** assist-as-needed, the [adaptation] table: target_success [low, high] (shares, default [0.70, 0.85]), adapt (["support"] and/or "K1"), window_balls, support_pct_min/max, K1_min/max, max_rate_per_min; active and resistance modes only, and it needs game.ball_timeout_s; null: none */
+  adaptation?: Record<string, unknown> | null;
   archived: boolean;
   controller: "pid" | "dim_ap" | "mfasmc" | null;
   created_at: string;
   created_by_id: number | null;
   device: "pam3" | "motor5" | "motor3";
+  /** touch-the-ball settings of the plan's sessions: ball_timeout_s (s; a ball not reached in time is missed, needed by adaptation), radius_m, spacing_m, n_balls */
+  game?: Record<string, unknown>;
   id: number;
   minutes_per_session: number | null;
   mode: "passive" | "active" | "resistance";
@@ -533,9 +560,13 @@ export interface TrainingPlanPublic {
 
 /** A partial update of a plan; the result must still be a valid plan. */
 export interface TrainingPlanUpdate {
+  /** assist-as-needed, the [adaptation] table: target_success [low, high] (shares, default [0.70, 0.85]), adapt (["support"] and/or "K1"), window_balls, support_pct_min/max, K1_min/max, max_rate_per_min; active and resistance modes only, and it needs game.ball_timeout_s; null: none */
+  adaptation?: Record<string, unknown> | null;
   archived?: boolean;
   controller?: "pid" | "dim_ap" | "mfasmc" | null;
   device?: "pam3" | "motor5" | "motor3";
+  /** touch-the-ball settings of the plan's sessions: ball_timeout_s (s; a ball not reached in time is missed, needed by adaptation), radius_m, spacing_m, n_balls */
+  game?: Record<string, unknown>;
   minutes_per_session?: number | null;
   mode?: "passive" | "active" | "resistance";
   notes?: string | null;
