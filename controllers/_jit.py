@@ -16,20 +16,35 @@ from __future__ import annotations
 import glob
 import hashlib
 import os
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeAlias, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
-__all__ = ["KernelState", "drop_stale_cache", "jit", "jit_inline"]
+if TYPE_CHECKING:
+    from numba.core.dispatcher import Dispatcher
+
+__all__ = ["KernelRecord", "KernelState", "drop_stale_cache", "jit", "jit_inline"]
+
+#: a state record as a compiled helper sees it (`record[0]` inside a kernel, or a nested law's record, a numba
+#: Record): its fields are read and written by attribute with numba's types, which no Python type expresses
+#: (numpy's `np.record` types its attributes as Any and takes ArrayLike on assignment, wrong for a scalar field)
+KernelRecord: TypeAlias = Any
+
+#: a kernel's Python function; its dispatcher keeps its signature for the type checker (numba itself reads no
+#: annotations: it types each call from the arguments' numba types)
+_F = TypeVar("_F", bound=Callable[..., object])
 
 
-def jit(f):
+def jit(f: _F) -> Dispatcher[_F]:
     # the GIL is kept: a kernel runs for about a microsecond, and releasing and taking back the GIL around
     # it costs as much again (more while the session's uplink thread wants it)
     return njit(cache=True)(f)
 
 
-def jit_inline(f):
+def jit_inline(f: _F) -> Dispatcher[_F]:
     """`jit` for a small helper of other kernels: inlined into each caller (numba IR) rather than called,
     so that sharing it costs the 1 kHz step nothing."""
     return njit(cache=True, inline="always")(f)
@@ -43,14 +58,14 @@ class KernelState:
     a scalar field as a (1,) array. `fields`: numpy dtype fields [(name, dtype, shape), ...]; `record`: a
     record to view instead of a fresh one (a law's state nested in a chain's, `chain.record["mfasmc"]`)."""
 
-    def __init__(self, fields: list, record: np.ndarray | None = None) -> None:
+    def __init__(self, fields: list[tuple[Any, ...]], record: npt.NDArray[np.void] | None = None) -> None:
         dtype = np.dtype(fields)
-        self.record = np.zeros(1, dtype) if record is None else record
+        self.record: npt.NDArray[np.void] = np.zeros(1, dtype) if record is None else record
         if self.record.dtype != dtype or self.record.shape != (1,):
             raise ValueError(
                 f"record must be a (1,) array of {dtype}, got {self.record.shape} {self.record.dtype}"
             )
-        for name in dtype.names:
+        for name in dtype.names or ():  # a dtype from a list of fields always has names
             setattr(self, name, self.record[name][0] if dtype[name].shape else self.record[name])
 
 
@@ -59,9 +74,12 @@ def cache_dir(module_file: str) -> str:
     set, else the source's __pycache__ if writable, else the user-wide cache): read from the `stats` of a
     cached dispatcher whose code names `module_file` as its source. Nothing is compiled or written."""
     code = compile("def probe():\n    pass\n", os.path.abspath(module_file), "exec")
-    scope: dict = {}
+    scope: dict[str, Any] = {}
     exec(code, scope)
-    return njit(cache=True)(scope["probe"]).stats.cache_path
+    path = njit(cache=True)(scope["probe"]).stats.cache_path
+    if path is None:  # numba leaves it None only for a dispatcher without cache=True
+        raise RuntimeError(f"numba reports no cache directory for {module_file}")
+    return path
 
 
 def drop_stale_cache(module_file: str, *dependency_files: str, folder: str | None = None) -> bool:

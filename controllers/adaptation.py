@@ -84,7 +84,7 @@ class AdaptationConfig:
     step: float = 0.10  # base step of the level a (share of the range)
     start_level: float | None = None  # None: where the session's own support and K1 put it
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["target_success"] = list(self.target_success)
         d["adapt"] = list(self.adapt)
@@ -171,7 +171,7 @@ class Adapter:
     target: float = field(init=False)
     _from: float = field(init=False)
     _t_change: float = field(init=False, default=0.0)
-    _window: deque = field(init=False)
+    _window: deque[int] = field(init=False)
     _since_step: int = field(init=False, default=0)
     _d: float = field(init=False, default=0.0)
     _last_dir: int = field(init=False, default=0)
@@ -221,7 +221,7 @@ class Adapter:
         """Touched / played over the moving window (None before the first ball)."""
         return sum(self._window) / len(self._window) if self._window else None
 
-    def take_over(self, t_s: float, values: dict) -> None:
+    def take_over(self, t_s: float, values: dict[str, Any]) -> None:
         """Someone else (the therapist) set adapted parameters by hand (`values`: support_pct and/or K1): the
         level restarts from there (the highest share of the range they give, clipped to it), no ramp, and the
         staircase carries on from it."""
@@ -236,7 +236,7 @@ class Adapter:
             self._t_change = t_s
 
     # ----------------------------------------------------------------------------------------- feeding
-    def on_ball(self, t_s: float, touched: bool) -> dict | None:
+    def on_ball(self, t_s: float, touched: bool) -> dict[str, Any] | None:
         """One ball's outcome (touched within the time limit, or missed). Returns the `adaptation` event when
         the level steps, else None."""
         self.balls += 1
@@ -293,7 +293,7 @@ class Adapter:
             },
         }
 
-    def summary(self, t_s: float) -> dict:
+    def summary(self, t_s: float) -> dict[str, Any]:
         """What `--json`'s metrics report under `adaptation` (DESIGN section 6), at the end (t_s)."""
         v = self.values(t_s)
         return {

@@ -21,9 +21,12 @@ numpy and the standard library only.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True)
@@ -47,13 +50,13 @@ class Param:
             v < self.hi if self.hi_open else v <= self.hi
         )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["laws"] = list(self.laws)
         return d
 
 
-def _p(name, unit, lo, hi, description, laws, **kw) -> Param:
+def _p(name: str, unit: str, lo: float, hi: float, description: str, laws: Iterable[str], **kw: Any) -> Param:
     return Param(name, unit, float(lo), float(hi), description, tuple(laws), **kw)
 
 
@@ -280,17 +283,26 @@ PARAMS: dict[str, Param] = {
 }
 
 
-def _bounds(name: str, lo, hi, lo_open, hi_open) -> tuple[float, float, bool, bool]:
+def _bounds(
+    name: str, lo: float | None, hi: float | None, lo_open: bool | None, hi_open: bool | None
+) -> tuple[float, float, bool, bool]:
     """The range to check `name` against: the table's, with any bound given explicitly taking its place (a
     bound another parameter sets); a name outside the table must give both bounds."""
     p = PARAMS.get(name)
-    if p is None and (lo is None or hi is None):
-        raise KeyError(f"{name!r} is not in controllers.params.PARAMS: give its bounds")
+    if p is None:
+        if lo is None or hi is None:
+            raise KeyError(f"{name!r} is not in controllers.params.PARAMS: give its bounds")
+        return (
+            float(lo),
+            float(hi),
+            False if lo_open is None else lo_open,
+            False if hi_open is None else hi_open,
+        )
     return (
         p.lo if lo is None else float(lo),
         p.hi if hi is None else float(hi),
-        (p.lo_open if p else False) if lo_open is None else lo_open,
-        (p.hi_open if p else False) if hi_open is None else hi_open,
+        p.lo_open if lo_open is None else lo_open,
+        p.hi_open if hi_open is None else hi_open,
     )
 
 
@@ -304,7 +316,7 @@ def _outside(f: float, lo: float, hi: float, lo_open: bool, hi_open: bool) -> bo
 
 def check_number(
     name: str,
-    v,
+    v: object,
     lo: float | None = None,
     hi: float | None = None,
     *,
@@ -327,14 +339,14 @@ def check_number(
 
 def check_vector(
     name: str,
-    v,
+    v: object,
     n: int | None = None,
     lo: float | None = None,
     hi: float | None = None,
     *,
     lo_open: bool | None = None,
     hi_open: bool | None = None,
-) -> np.ndarray:
+) -> npt.NDArray[np.float64]:
     """v (one number, or a flat list of numbers) as a float array, each entry within the range (as
     `check_number`); with `n`, one number is broadcast to n entries and any other count than 1 or n is
     refused. ValueError naming the parameter otherwise."""
