@@ -41,10 +41,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from controllers._jit import KernelState, jit, jit_inline
+from controllers._jit import KernelRecord, KernelState, jit, jit_inline
 from controllers.params import check_number, check_vector
 
 __all__ = [
@@ -67,8 +69,8 @@ class AdmittanceParams:
 
     K1: float = 800.0
     K2: float = 2.0
-    F_g: tuple = (0.0, 0.0, 0.0)
-    qdot_max: float | tuple = 2.5
+    F_g: tuple[float, ...] = (0.0, 0.0, 0.0)
+    qdot_max: float | tuple[float, ...] = 2.5
     jnorm2_min: float = 1e-3
     tau_deadband_nm: float = 0.0
 
@@ -92,7 +94,7 @@ class AdmittanceParams:
             raise ValueError(f"qdot_max has {k} entries; give one number or one per joint ({dof})")
 
 
-def state_fields(dof: int) -> list:
+def state_fields(dof: int) -> list[tuple[Any, ...]]:
     """Parameters in use: K1, K2, jnorm2_min, tau_deadband_nm, f_g (3,) N, qmax (dof,) rad/s. Outputs:
     qdot_d (dof,) rad/s; the parts of it from tau_h, F_g and K1, (dof,) rad/s each (before the speed
     limit); jnorm2 ||J||_F^2 m^2 (floored); deviation_m |X0 - X|."""
@@ -115,7 +117,21 @@ def state_fields(dof: int) -> list:
 class AdmittanceState(KernelState):
     """The fields of `state_fields`; `record` is what the kernel takes. `params`: the parameters loaded."""
 
-    def __init__(self, dof: int, record: np.ndarray | None = None) -> None:
+    # the fields of `state_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    K1: npt.NDArray[np.float64]
+    K2: npt.NDArray[np.float64]
+    jnorm2_min: npt.NDArray[np.float64]
+    tau_deadband_nm: npt.NDArray[np.float64]
+    f_g: npt.NDArray[np.float64]
+    qmax: npt.NDArray[np.float64]
+    qdot_d: npt.NDArray[np.float64]
+    qdot_from_tau_h: npt.NDArray[np.float64]
+    qdot_from_F_g: npt.NDArray[np.float64]
+    qdot_from_K1: npt.NDArray[np.float64]
+    jnorm2: npt.NDArray[np.float64]
+    deviation_m: npt.NDArray[np.float64]
+
+    def __init__(self, dof: int, record: npt.NDArray[np.void] | None = None) -> None:
         super().__init__(state_fields(dof), record)
         self.params: AdmittanceParams | None = None
 
@@ -131,7 +147,7 @@ def load_params(params: AdmittanceParams, state: AdmittanceState) -> None:
 
 
 def init_state(
-    params: AdmittanceParams, dof: int, u0: np.ndarray | None = None, state: AdmittanceState | None = None
+    params: AdmittanceParams, dof: int, u0: npt.ArrayLike | None = None, state: AdmittanceState | None = None
 ) -> AdmittanceState:
     """A state for `dof` joints with `params` loaded. `u0` is not used: the law has no memory. Raises
     ValueError if qdot_max has neither 1 nor dof entries. `state`: load into this one instead."""
@@ -141,7 +157,13 @@ def init_state(
 
 
 @jit_inline
-def admittance_update(s, tau_h, J, x, x0):  # pragma: no cover - compiled
+def admittance_update(  # pragma: no cover - compiled
+    s: KernelRecord,
+    tau_h: npt.NDArray[np.float64],
+    J: npt.NDArray[np.float64],
+    x: npt.NDArray[np.float64],
+    x0: npt.NDArray[np.float64],
+) -> None:
     """Eq. 29 (corrected) after the noise floor, on the state record s (`state_fields`): tau_h (n,) N m
     filtered interaction torque, J (3, n) m/rad, x, x0 (3,) m."""
     n = tau_h.shape[0]
@@ -184,7 +206,9 @@ def admittance_update(s, tau_h, J, x, x0):  # pragma: no cover - compiled
 
 
 @jit_inline
-def limit_speed(qd, qmax):  # pragma: no cover - compiled
+def limit_speed(  # pragma: no cover - compiled
+    qd: npt.NDArray[np.float64], qmax: npt.NDArray[np.float64]
+) -> None:
     """Scale qd (n,) in place so that no joint exceeds its qmax (n,): the whole vector by one factor, so the
     hand keeps its direction (clipping joint by joint would turn it off the path). NaN entries become 0."""
     n = qd.shape[0]
@@ -202,19 +226,25 @@ def limit_speed(qd, qmax):  # pragma: no cover - compiled
 
 
 @jit
-def _kernel(record, tau_h, J, x, x0):  # pragma: no cover - compiled
+def _kernel(  # pragma: no cover - compiled
+    record: npt.NDArray[np.void],
+    tau_h: npt.NDArray[np.float64],
+    J: npt.NDArray[np.float64],
+    x: npt.NDArray[np.float64],
+    x0: npt.NDArray[np.float64],
+) -> None:
     admittance_update(record[0], tau_h, J, x, x0)
 
 
 def step(
     params: AdmittanceParams,
     state: AdmittanceState,
-    tau_h: np.ndarray,
-    J: np.ndarray,
-    x: np.ndarray,
-    x0: np.ndarray,
+    tau_h: npt.ArrayLike,
+    J: npt.ArrayLike,
+    x: npt.ArrayLike,
+    x0: npt.ArrayLike,
     dt: float = 0.001,
-):
+) -> tuple[AdmittanceState, npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
     """Eq. 29 (corrected), after the noise floor. tau_h (n,) N m filtered interaction torque, J (3, n) m/rad,
     x, x0 (3,) m -> (state, qdot_d (n,) rad/s, telemetry). New `params` (another object than the state's)
     are loaded first, F_g and qdot_max included. The law has no memory: dt is not used."""

@@ -39,8 +39,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers._jit import KernelState, jit
 from controllers.params import PARAMS, check_number, check_vector
@@ -56,13 +58,14 @@ class DimApParams:
     theta_max_deg: (dof,) joint range used by eq. 35, deg; u_min/u_max: output limits ((dof,) or one number,
     V); w0: initial weights, one number for every weight, or (n,) or (dof, n)."""
 
-    theta_max_deg: np.ndarray | tuple = (47.7, 78.6, 105.6)
+    # after __post_init__ theta_max_deg, u_min, u_max are (dof,) arrays and w0 a (dof, n) array
+    theta_max_deg: npt.NDArray[np.float64] | tuple[float, ...] = (47.7, 78.6, 105.6)
     n_operators: int = 6
     gamma: float = 0.00016
     eps: float = 1e-4
-    u_min: np.ndarray | float = 0.0
-    u_max: np.ndarray | float = 10.0
-    w0: np.ndarray | float = 0.0
+    u_min: npt.NDArray[np.float64] | float = 0.0
+    u_max: npt.NDArray[np.float64] | float = 10.0
+    w0: npt.NDArray[np.float64] | float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.n_operators, (bool, np.bool_)) or not isinstance(
@@ -96,7 +99,7 @@ class DimApParams:
         object.__setattr__(self, "n_operators", n)
 
     @classmethod
-    def pam3_seed(cls, **overrides) -> "DimApParams":
+    def pam3_seed(cls, **overrides: Any) -> DimApParams:
         """Seed 000: n = 6, gamma = 0.00016, eps = 1e-4, theta_max = the pam3 joint ranges, 0-10 V."""
         return cls(
             **{
@@ -112,21 +115,24 @@ class DimApParams:
 
     @property
     def dof(self) -> int:
-        return int(self.theta_max_deg.shape[0])
+        return int(np.shape(self.theta_max_deg)[0])
 
     @property
-    def r(self) -> np.ndarray:
+    def r(self) -> npt.NDArray[np.float64]:
         """(dof, n) thresholds of eq. 35, deg."""
         return thresholds(self.theta_max_deg, self.n_operators)
 
 
-def thresholds(theta_max_deg: np.ndarray, n: int) -> np.ndarray:
+def thresholds(theta_max_deg: npt.ArrayLike, n: int) -> npt.NDArray[np.float64]:
     """Eq. 35: r_i = (i - 1) / (2n) * theta_max, (dof, n) deg."""
     i = np.arange(n, dtype=float)
-    return np.asarray(theta_max_deg, dtype=float).reshape(-1, 1) * (i / (2.0 * n))
+    r: npt.NDArray[np.float64] = np.asarray(theta_max_deg, dtype=float).reshape(-1, 1) * (i / (2.0 * n))
+    return r
 
 
-def play(x: np.ndarray, r: np.ndarray, y_prev: np.ndarray) -> np.ndarray:
+def play(
+    x: npt.NDArray[np.float64], r: npt.NDArray[np.float64], y_prev: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
     """Play (backlash) operator, eq. 31: max(x - r, min(x + r, y_prev)). Shapes broadcast."""
     return np.maximum(x - r, np.minimum(x + r, y_prev))
 
@@ -136,9 +142,9 @@ class PIModel:
     """A static (fixed-weight) Prandtl-Ishlinskii model, eq. 31-33: y = W^T y_R(x). For tests and analysis.
     r: (n,) thresholds; w: (n,) weights."""
 
-    r: np.ndarray
-    w: np.ndarray
-    y: np.ndarray | None = None
+    r: npt.NDArray[np.float64]
+    w: npt.NDArray[np.float64]
+    y: npt.NDArray[np.float64] | None = None
 
     def __call__(self, x: float) -> float:
         xr = np.full_like(self.r, float(x))
@@ -149,7 +155,7 @@ class PIModel:
         return float(self.w @ self.y)
 
 
-def state_fields(dof: int) -> list:
+def state_fields(dof: int) -> list[tuple[Any, ...]]:
     """Parameters in use: gamma, eps; u_min, u_max (dof,) V. State: e (dof,) the last error, deg; started
     (whether the operators hold a previous step). Outputs (dof,): u (V, clipped), u_model (V, before the
     clip). The weights w and the operator outputs ur, (dof, n) each, are arrays of their own: their size
@@ -173,15 +179,31 @@ class DimApState(KernelState):
     (deg), r (dof, n) the thresholds of eq. 35 (deg); u0: (dof,) command to take over at the first step
     (None: none). `params`: the parameters loaded. Updated in place by `step`."""
 
+    # the fields of `state_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    gamma: npt.NDArray[np.float64]
+    eps: npt.NDArray[np.float64]
+    u_min: npt.NDArray[np.float64]
+    u_max: npt.NDArray[np.float64]
+    e: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+    u_model: npt.NDArray[np.float64]
+    started: npt.NDArray[np.bool_]
+
     def __init__(self, params: DimApParams, dof: int) -> None:
         super().__init__(state_fields(dof))
         n = params.n_operators
-        self.w = np.ascontiguousarray(params.w0.copy())
+        self.w = np.ascontiguousarray(np.array(params.w0, dtype=float))  # a copy
         self.ur = np.zeros((dof, n))
         self.r = np.ascontiguousarray(params.r)
-        self.u0: np.ndarray | None = None
+        self.u0: npt.NDArray[np.float64] | None = None
         self.params: DimApParams | None = None
-        self.telemetry = {"error": self.e, "u_model": self.u_model, "u": self.u, "w": self.w, "ur": self.ur}
+        self.telemetry: dict[str, npt.NDArray[np.float64]] = {
+            "error": self.e,
+            "u_model": self.u_model,
+            "u": self.u,
+            "w": self.w,
+            "ur": self.ur,
+        }
 
 
 def _load(params: DimApParams, state: DimApState) -> None:
@@ -193,7 +215,7 @@ def _load(params: DimApParams, state: DimApState) -> None:
     state.params = params
 
 
-def init_state(params: DimApParams, dof: int, u0: np.ndarray | None = None) -> DimApState:
+def init_state(params: DimApParams, dof: int, u0: npt.ArrayLike | None = None) -> DimApState:
     """Fresh state with the weights `params.w0`. The operators are initialised by eq. 32 from the first
     step's reference.
 
@@ -208,15 +230,22 @@ def init_state(params: DimApParams, dof: int, u0: np.ndarray | None = None) -> D
     st = DimApState(params, dof)
     _load(params, st)
     if u0 is not None:
-        u0 = np.asarray(u0, dtype=float).reshape(-1)
-        if u0.shape != (dof,) or not np.all(np.isfinite(u0)):
-            raise ValueError(f"u0 must be {dof} finite numbers (V), got {u0.tolist()}")
-        st.u0 = np.clip(u0, params.u_min, params.u_max)
+        u0a = np.asarray(u0, dtype=float).reshape(-1)
+        if u0a.shape != (dof,) or not np.all(np.isfinite(u0a)):
+            raise ValueError(f"u0 must be {dof} finite numbers (V), got {u0a.tolist()}")
+        st.u0 = np.clip(u0a, params.u_min, params.u_max)
     return st
 
 
 @jit
-def _kernel(record, r, w, ur, q_ref, q):  # pragma: no cover - compiled
+def _kernel(  # pragma: no cover - compiled
+    record: npt.NDArray[np.void],
+    r: npt.NDArray[np.float64],
+    w: npt.NDArray[np.float64],
+    ur: npt.NDArray[np.float64],
+    q_ref: npt.NDArray[np.float64],
+    q: npt.NDArray[np.float64],
+) -> None:
     s = record[0]
     deg = 180.0 / math.pi
     e_prev = s.e
@@ -270,7 +299,7 @@ def _kernel(record, r, w, ur, q_ref, q):  # pragma: no cover - compiled
     s.started = True
 
 
-def _take_over(params: DimApParams, state: DimApState, qr: np.ndarray) -> None:
+def _take_over(params: DimApParams, state: DimApState, qr: npt.NDArray[np.float64]) -> None:
     """After the first step: project each joint's weights onto the output u0 at its operators (see
     init_state), then the output and model output as the kernel would have given with those weights."""
     ur, w = state.ur, state.w
@@ -283,7 +312,9 @@ def _take_over(params: DimApParams, state: DimApState, qr: np.ndarray) -> None:
     state.u0 = None
 
 
-def step(params: DimApParams, state: DimApState, q_ref: np.ndarray, q: np.ndarray, dt: float):
+def step(
+    params: DimApParams, state: DimApState, q_ref: npt.ArrayLike, q: npt.ArrayLike, dt: float
+) -> tuple[DimApState, npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
     """One control period. q_ref, q: (dof,) rad; dt: s (the seed's T; the law is per sample).
     Returns (state, u (dof,) V, telemetry). The state is updated in place and returned; `u` and the
     telemetry arrays are its fields (copy them to keep them past the next step). New `params` (another

@@ -34,10 +34,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from controllers._jit import KernelState, jit, jit_inline
+from controllers._jit import KernelRecord, KernelState, jit, jit_inline
 from controllers.params import check_number
 
 __all__ = ["MfaFilterParams", "MfaFilterState", "filter_update", "init_state", "state_fields", "step"]
@@ -53,7 +55,7 @@ class MfaFilterParams:
         object.__setattr__(self, "sigma", check_number("sigma", self.sigma))
 
 
-def state_fields(dof: int) -> list:
+def state_fields(dof: int) -> list[tuple[Any, ...]]:
     """sigma (the parameter in use); d_hat, y_prev (the last raw sample), y_f (the output): (dof,) each, in
     the signal's unit (N m)."""
     return [("sigma", "f8"), ("d_hat", "f8", (dof,)), ("y_prev", "f8", (dof,)), ("y_f", "f8", (dof,))]
@@ -63,13 +65,19 @@ class MfaFilterState(KernelState):
     """sigma, d_hat, y_prev, y_f (see `state_fields`); `record` is what the kernel takes. `params`: the
     parameters loaded."""
 
-    def __init__(self, dof: int, record: np.ndarray | None = None) -> None:
+    # the fields of `state_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    sigma: npt.NDArray[np.float64]
+    d_hat: npt.NDArray[np.float64]
+    y_prev: npt.NDArray[np.float64]
+    y_f: npt.NDArray[np.float64]
+
+    def __init__(self, dof: int, record: npt.NDArray[np.void] | None = None) -> None:
         super().__init__(state_fields(dof), record)
         self.params: MfaFilterParams | None = None
 
 
 def init_state(
-    params: MfaFilterParams, dof: int, u0: np.ndarray | None = None, state: MfaFilterState | None = None
+    params: MfaFilterParams, dof: int, u0: npt.ArrayLike | None = None, state: MfaFilterState | None = None
 ) -> MfaFilterState:
     """From rest (zeros), or settled on the signal value u0 (dof,) for a bumpless start (a non-finite entry
     of u0 starts that channel on its first valid sample instead). `state`: reinitialise this one in place."""
@@ -83,7 +91,7 @@ def init_state(
 
 
 @jit_inline
-def filter_update(s, y_s):  # pragma: no cover - compiled
+def filter_update(s: KernelRecord, y_s: npt.NDArray[np.float64]) -> None:  # pragma: no cover - compiled
     """One sample of eq. 33 on the state record s (`state_fields`) for the raw signal y_s (dof,)."""
     sigma = s.sigma
     d_hat = s.d_hat
@@ -111,20 +119,23 @@ def filter_update(s, y_s):  # pragma: no cover - compiled
 
 
 @jit
-def _kernel(record, y_s):  # pragma: no cover - compiled
+def _kernel(  # pragma: no cover - compiled
+    record: npt.NDArray[np.void], y_s: npt.NDArray[np.float64]
+) -> None:
     filter_update(record[0], y_s)
 
 
-def step(params: MfaFilterParams, state: MfaFilterState, y_s: np.ndarray, dt: float = 0.001):
+def step(
+    params: MfaFilterParams, state: MfaFilterState, y_s: npt.ArrayLike, dt: float = 0.001
+) -> tuple[MfaFilterState, npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
     """One sample of eq. 33 (the law is per sample: dt is not used). y_s: (dof,) raw signal (N m).
     Returns (state, y_f (dof,), telemetry). New `params` (another object than the state's) are loaded first."""
     if state.params is not params:
         state.sigma[0] = params.sigma
         state.params = params
     n = state.y_f.shape[0]
-    if not (isinstance(y_s, np.ndarray) and y_s.dtype == np.float64):
-        y_s = np.asarray(y_s, dtype=float)
-    if y_s.shape != (n,):
-        raise ValueError(f"y_s must have shape ({n},), got {y_s.shape}")
-    _kernel(state.record, y_s)
+    ys = y_s if isinstance(y_s, np.ndarray) and y_s.dtype == np.float64 else np.asarray(y_s, dtype=float)
+    if ys.shape != (n,):
+        raise ValueError(f"y_s must have shape ({n},), got {ys.shape}")
+    _kernel(state.record, ys)
     return state, state.y_f, {"tau_h_filtered": state.y_f, "d_hat": state.d_hat}

@@ -56,10 +56,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from controllers._jit import KernelState, jit, jit_inline
+from controllers._jit import KernelRecord, KernelState, jit, jit_inline
 from controllers.params import PARAMS, check_number, check_vector
 
 __all__ = [
@@ -99,7 +101,8 @@ class MfasmcParams:
     phi_max (0, 1e6]: reset bound on any entry; reg [0, 1e3]: Tikhonov shift r of the inverse.
     """
 
-    Gamma: tuple = SEED_GAMMA_5
+    # after __post_init__ every tuple field holds floats, one per joint (phi2_0, phi2_min: never None)
+    Gamma: tuple[float, ...] = SEED_GAMMA_5
     mu: float = 2.0
     eta: float = 1.0
     lambda_: float = 2.0
@@ -108,11 +111,11 @@ class MfasmcParams:
     epsilon: float = 10.0
     delta: float = 0.05
     T: float = 0.001
-    u_min: tuple | float = -40.0
-    u_max: tuple | float = 40.0
+    u_min: tuple[float, ...] | float = -40.0
+    u_max: tuple[float, ...] | float = 40.0
     phi1_0: float = 1.0
-    phi2_0: tuple | float | None = None
-    phi2_min: tuple | float | None = None
+    phi2_0: tuple[float, ...] | float | None = None
+    phi2_min: tuple[float, ...] | float | None = None
     phi_max: float = 1e3
     reg: float = 1e-3
 
@@ -172,7 +175,7 @@ class MfasmcParams:
         return len(self.Gamma)
 
 
-def state_fields(dof: int) -> list:
+def state_fields(dof: int) -> list[tuple[Any, ...]]:
     """Parameters in use (scalars mu, eta, lambda_, rho, q, epsilon, delta, phi1_0, phi_max, reg; (dof,)
     gamma, u_min, u_max, phi2_0, phi2_min); history (dof,): y_prev, dy_prev, yd_prev rad/s, u_mfa, du_mfa
     in input units; outputs: u, u_sm (= Gamma u_SM) input units, s (sliding variable) rad/s (dof,), the
@@ -214,11 +217,50 @@ class MfasmcState(KernelState):
     """The fields of `state_fields`; `record` is what the kernel takes. `params`: the parameters loaded.
     `telemetry`: a dict of views, refreshed in place every step."""
 
-    def __init__(self, dof: int, record: np.ndarray | None = None) -> None:
+    # the fields of `state_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    mu: npt.NDArray[np.float64]
+    eta: npt.NDArray[np.float64]
+    lambda_: npt.NDArray[np.float64]
+    rho: npt.NDArray[np.float64]
+    q: npt.NDArray[np.float64]
+    epsilon: npt.NDArray[np.float64]
+    delta: npt.NDArray[np.float64]
+    phi1_0: npt.NDArray[np.float64]
+    phi_max: npt.NDArray[np.float64]
+    reg: npt.NDArray[np.float64]
+    gamma: npt.NDArray[np.float64]
+    u_min: npt.NDArray[np.float64]
+    u_max: npt.NDArray[np.float64]
+    phi2_0: npt.NDArray[np.float64]
+    phi2_min: npt.NDArray[np.float64]
+    y_prev: npt.NDArray[np.float64]
+    dy_prev: npt.NDArray[np.float64]
+    yd_prev: npt.NDArray[np.float64]
+    u_mfa: npt.NDArray[np.float64]
+    du_mfa: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+    u_sm: npt.NDArray[np.float64]
+    s: npt.NDArray[np.float64]
+    Phi1: npt.NDArray[np.float64]
+    Phi2: npt.NDArray[np.float64]
+    Phi2_inv: npt.NDArray[np.float64]
+    phi1_norm: npt.NDArray[np.float64]
+    phi2_norm: npt.NDArray[np.float64]
+    steps: npt.NDArray[np.int64]
+    resets: npt.NDArray[np.int64]
+    started: npt.NDArray[np.int64]
+    dy: npt.NDArray[np.float64]
+    g: npt.NDArray[np.float64]
+    w: npt.NDArray[np.float64]
+    v: npt.NDArray[np.float64]
+    pe: npt.NDArray[np.float64]
+    b: npt.NDArray[np.float64]
+
+    def __init__(self, dof: int, record: npt.NDArray[np.void] | None = None) -> None:
         super().__init__(state_fields(dof), record)
         self.n = dof
         self.params: MfasmcParams | None = None
-        self.telemetry = {
+        self.telemetry: dict[str, npt.NDArray[Any]] = {
             "u": self.u,
             "u_mfa": self.u_mfa,
             "u_sm": self.u_sm,
@@ -244,7 +286,7 @@ def _load(params: MfasmcParams, st: MfasmcState) -> None:
 
 
 def init_state(
-    params: MfasmcParams, dof: int, u0: np.ndarray | None = None, state: MfasmcState | None = None
+    params: MfasmcParams, dof: int, u0: npt.ArrayLike | None = None, state: MfasmcState | None = None
 ) -> MfasmcState:
     """Fresh state for dof (= len(Gamma)) joints. u0 (dof,): the input currently applied (bumpless start:
     u_MFA starts there). `state`: reinitialise this one in place."""
@@ -272,18 +314,18 @@ def apply_params(params: MfasmcParams, state: MfasmcState) -> None:
         _reset_kernel(state.record)
 
 
-def set_bias(state: MfasmcState, u0: np.ndarray) -> None:
+def set_bias(state: MfasmcState, u0: npt.ArrayLike) -> None:
     """Start u_MFA at u0 (n,) (the input applied now) and forget the increments: a bumpless hand-over.
     Non-finite entries of u0 start at 0 (clipped into the limits)."""
-    u0 = np.asarray(u0, float)
-    state.u_mfa[:] = np.clip(np.where(np.isfinite(u0), u0, 0.0), state.u_min, state.u_max)  # a lost value: 0
+    u = np.asarray(u0, float)
+    state.u_mfa[:] = np.clip(np.where(np.isfinite(u), u, 0.0), state.u_min, state.u_max)  # a lost value: 0
     state.u[:] = state.u_mfa
     state.du_mfa[:] = 0.0
     state.started[0] = 0
 
 
 @jit_inline
-def reset_estimates(s):  # pragma: no cover - compiled
+def reset_estimates(s: KernelRecord) -> None:  # pragma: no cover - compiled
     """The MFAC reset: Phi1 = phi1_0 I, Phi2 = diag(phi2_0), Phi2_inv = (Phi2 + reg I)^-1 exactly."""
     n = s.Phi1.shape[0]
     for i in range(n):
@@ -297,12 +339,14 @@ def reset_estimates(s):  # pragma: no cover - compiled
 
 
 @jit
-def _reset_kernel(record):  # pragma: no cover - compiled
+def _reset_kernel(record: npt.NDArray[np.void]) -> None:  # pragma: no cover - compiled
     reset_estimates(record[0])
 
 
 @jit_inline
-def mfasmc_update(s, y, yd, dt):  # pragma: no cover - compiled
+def mfasmc_update(  # pragma: no cover - compiled
+    s: KernelRecord, y: npt.NDArray[np.float64], yd: npt.NDArray[np.float64], dt: float
+) -> None:
     """One step (eq. 9, 11, 15, 16) on the state record s (`state_fields`): y (n,) measured speed rad/s,
     yd (n,) target y_d(k+1) rad/s, dt s."""
     n = y.shape[0]
@@ -459,11 +503,15 @@ def mfasmc_update(s, y, yd, dt):  # pragma: no cover - compiled
 
 
 @jit
-def _kernel(record, y, yd, dt):  # pragma: no cover - compiled
+def _kernel(  # pragma: no cover - compiled
+    record: npt.NDArray[np.void], y: npt.NDArray[np.float64], yd: npt.NDArray[np.float64], dt: float
+) -> None:
     mfasmc_update(record[0], y, yd, dt)
 
 
-def step(params: MfasmcParams, state: MfasmcState, y: np.ndarray, y_d: np.ndarray, dt: float):
+def step(
+    params: MfasmcParams, state: MfasmcState, y: npt.ArrayLike, y_d: npt.ArrayLike, dt: float
+) -> tuple[MfasmcState, npt.NDArray[np.float64], dict[str, npt.NDArray[Any]]]:
     """One MFASMC step. y: (n,) measured joint speed rad/s; y_d: (n,) target speed y_d(k+1) rad/s;
     dt: control period s. Returns (state, u (n,), telemetry); all three are the state's own. New `params`
     (another object than the state's) are loaded first, bumpless (`apply_params`)."""

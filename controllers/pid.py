@@ -37,8 +37,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers._jit import KernelState, jit
 from controllers.params import check_number, check_vector
@@ -55,12 +57,12 @@ class PidParams:
     kd in [u] s/unit. `u_min`, `u_max`: output limits ((dof,) or one number; V for valves, N m for motors).
     `u_bias`: constant offset added to the output. `d_filter_s`: derivative low-pass time constant, s."""
 
-    kp: np.ndarray | float = 0.001
-    ki: np.ndarray | float = 0.2
-    kd: np.ndarray | float = 0.0
-    u_min: np.ndarray | float = 0.0
-    u_max: np.ndarray | float = 10.0
-    u_bias: np.ndarray | float = 0.0
+    kp: npt.NDArray[np.float64] | float = 0.001
+    ki: npt.NDArray[np.float64] | float = 0.2
+    kd: npt.NDArray[np.float64] | float = 0.0
+    u_min: npt.NDArray[np.float64] | float = 0.0
+    u_max: npt.NDArray[np.float64] | float = 10.0
+    u_bias: npt.NDArray[np.float64] | float = 0.0
     error_unit: str = "deg"
     d_filter_s: float = 0.005
     dof: int | None = None
@@ -74,18 +76,19 @@ class PidParams:
             object.__setattr__(self, name, check_vector(name, getattr(self, name), self.dof))
         for name in ("u_min", "u_max", "u_bias"):
             object.__setattr__(self, name, check_vector(name, getattr(self, name), self.dof, -1e6, 1e6))
-        if np.any(np.asarray(self.u_min) >= np.asarray(self.u_max)):
+        if np.any(np.asarray(self.u_min) >= np.asarray(self.u_max)):  # both (n,) arrays by now
             raise ValueError(
-                f"u_min must be below u_max, got u_min={self.u_min.tolist()}, u_max={self.u_max.tolist()}"
+                f"u_min must be below u_max, got u_min={np.asarray(self.u_min).tolist()}, "
+                f"u_max={np.asarray(self.u_max).tolist()}"
             )
         object.__setattr__(self, "d_filter_s", check_number("d_filter_s", self.d_filter_s))
 
     @classmethod
-    def pam3_seed(cls, **overrides) -> "PidParams":
+    def pam3_seed(cls, **overrides: Any) -> PidParams:
         """Seed 000 section 4.1: kP = 0.001, kI = 0.2, kD = 0 V/deg, output 0-10 V."""
         return cls(**{**PAM3_SEED_GAINS, "u_min": 0.0, "u_max": 10.0, "error_unit": "deg", **overrides})
 
-    def with_gains(self, **gains) -> "PidParams":
+    def with_gains(self, **gains: Any) -> PidParams:
         return replace(self, **gains)
 
     @property
@@ -93,7 +96,7 @@ class PidParams:
         return _UNITS[self.error_unit]
 
 
-def state_fields(dof: int) -> list:
+def state_fields(dof: int) -> list[tuple[Any, ...]]:
     """Parameters in use, (dof,) each: kp, ki, kd, u_min, u_max, u_bias; error_scale (the `error_unit`'s
     factor) and d_filter_s. State (dof,): integral [u]; y_prev the last measurement in error units (NaN for a
     joint with no valid one yet: its derivative starts from the first); d_filt the filtered derivative
@@ -112,10 +115,28 @@ class PidState(KernelState):
     """The fields of `state_fields`; `record` is what the kernel takes. `params`: the parameters loaded.
     Updated in place by `step`; `telemetry` names the output fields."""
 
+    # the fields of `state_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    kp: npt.NDArray[np.float64]
+    ki: npt.NDArray[np.float64]
+    kd: npt.NDArray[np.float64]
+    u_min: npt.NDArray[np.float64]
+    u_max: npt.NDArray[np.float64]
+    u_bias: npt.NDArray[np.float64]
+    error_scale: npt.NDArray[np.float64]
+    d_filter_s: npt.NDArray[np.float64]
+    integral: npt.NDArray[np.float64]
+    y_prev: npt.NDArray[np.float64]
+    d_filt: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+    u_unsat: npt.NDArray[np.float64]
+    p: npt.NDArray[np.float64]
+    e: npt.NDArray[np.float64]
+    started: npt.NDArray[np.bool_]
+
     def __init__(self, dof: int) -> None:
         super().__init__(state_fields(dof))
         self.params: PidParams | None = None
-        self.telemetry = {
+        self.telemetry: dict[str, npt.NDArray[np.float64]] = {
             "error": self.e,
             "p": self.p,
             "i": self.integral,
@@ -136,7 +157,7 @@ def _load(params: PidParams, state: PidState) -> None:
     state.params = params
 
 
-def init_state(params: PidParams, dof: int, u0: np.ndarray | None = None) -> PidState:
+def init_state(params: PidParams, dof: int, u0: npt.ArrayLike | None = None) -> PidState:
     """Fresh state; with `u0` ((dof,) current command) the integral starts there, so switching to this
     controller is bumpless (first output = u0 at zero error)."""
     st = PidState(dof)
@@ -148,7 +169,9 @@ def init_state(params: PidParams, dof: int, u0: np.ndarray | None = None) -> Pid
 
 
 @jit
-def _kernel(record, dt, q_ref, q):  # pragma: no cover - compiled
+def _kernel(  # pragma: no cover - compiled
+    record: npt.NDArray[np.void], dt: float, q_ref: npt.NDArray[np.float64], q: npt.NDArray[np.float64]
+) -> None:
     s = record[0]
     integral = s.integral
     y_prev = s.y_prev
@@ -217,7 +240,9 @@ def _kernel(record, dt, q_ref, q):  # pragma: no cover - compiled
     s.started = True
 
 
-def step(params: PidParams, state: PidState, q_ref: np.ndarray, q: np.ndarray, dt: float):
+def step(
+    params: PidParams, state: PidState, q_ref: npt.ArrayLike, q: npt.ArrayLike, dt: float
+) -> tuple[PidState, npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
     """One control period. q_ref, q: (dof,) rad; dt: s. Returns (state, u (dof,), telemetry dict).
 
     The state is updated in place and returned; `u` and the telemetry arrays are its fields (copy them to

@@ -33,11 +33,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers import admittance as adm
-from controllers._jit import KernelState, drop_stale_cache, jit, jit_inline
+from controllers._jit import KernelRecord, KernelState, drop_stale_cache, jit, jit_inline
 from controllers.params import check_number
 
 drop_stale_cache(__file__, adm.__file__)  # the kernel inlines the admittance's speed limit
@@ -58,7 +60,7 @@ class ResistanceParams:
         object.__setattr__(self, "ramp_s", check_number("ramp_s", self.ramp_s, 0.0, 10.0))
 
 
-def state_fields(dof: int) -> list:
+def state_fields(dof: int) -> list[tuple[Any, ...]]:
     """resistance_n N (the target R), r_in_force N (R as ramped), f_t N the intent along the path,
     f_g (3,) N the compensation force in force (F_g'), jt (dof,) m J^T t (scratch)."""
     return [
@@ -73,13 +75,20 @@ def state_fields(dof: int) -> list:
 class ResistanceState(KernelState):
     """The fields of `state_fields`; `record` is what the kernel takes. `params`: the parameters loaded."""
 
-    def __init__(self, dof: int, record: np.ndarray | None = None) -> None:
+    # the fields of `state_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    resistance_n: npt.NDArray[np.float64]
+    r_in_force: npt.NDArray[np.float64]
+    f_t: npt.NDArray[np.float64]
+    f_g: npt.NDArray[np.float64]
+    jt: npt.NDArray[np.float64]
+
+    def __init__(self, dof: int, record: npt.NDArray[np.void] | None = None) -> None:
         super().__init__(state_fields(dof), record)
         self.params: ResistanceParams | None = None
 
 
 def init_state(
-    params: ResistanceParams, dof: int, u0: np.ndarray | None = None, state: ResistanceState | None = None
+    params: ResistanceParams, dof: int, u0: npt.ArrayLike | None = None, state: ResistanceState | None = None
 ) -> ResistanceState:
     """A state with no resistance in force yet (R ramps in from zero). `u0` is not used. `state`: restart
     this one in place."""
@@ -91,7 +100,13 @@ def init_state(
 
 
 @jit_inline
-def resistance_update(s, a, tangent, J, decay):  # pragma: no cover - compiled
+def resistance_update(  # pragma: no cover - compiled
+    s: KernelRecord,
+    a: KernelRecord,
+    tangent: npt.NDArray[np.float64],
+    J: npt.NDArray[np.float64],
+    decay: float,
+) -> None:
     """One period on the resistance record s and the admittance record a (after its eq. 29 step): R in
     force ramped by `decay` (exp(-dt / ramp_s)), F_g' into s.f_g, a's F_g part and qdot_d corrected."""
     n = J.shape[1]
@@ -119,7 +134,13 @@ def resistance_update(s, a, tangent, J, decay):  # pragma: no cover - compiled
 
 
 @jit
-def _kernel(record, admittance_record, tangent, J, decay):  # pragma: no cover - compiled
+def _kernel(  # pragma: no cover - compiled
+    record: npt.NDArray[np.void],
+    admittance_record: npt.NDArray[np.void],
+    tangent: npt.NDArray[np.float64],
+    J: npt.NDArray[np.float64],
+    decay: float,
+) -> None:
     resistance_update(record[0], admittance_record[0], tangent, J, decay)
 
 
@@ -127,10 +148,10 @@ def step(
     params: ResistanceParams,
     state: ResistanceState,
     admittance: adm.AdmittanceState,
-    tangent: np.ndarray,
-    J: np.ndarray,
+    tangent: npt.ArrayLike,
+    J: npt.ArrayLike,
     dt: float,
-):
+) -> tuple[ResistanceState, npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
     """One period after the admittance's own step: tangent (3,) unit path tangent at X0, J (3, dof) m/rad,
     dt s. Updates `admittance` (its qdot_d and F_g part) and returns (state, F_g' (3,) N, telemetry)."""
     if state.params is not params:
