@@ -56,9 +56,11 @@ backend.
 from __future__ import annotations
 
 import math
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers import admittance as adm
 from controllers import mfa_filter as mfa
@@ -66,6 +68,17 @@ from controllers import mfasmc as smc
 from controllers import resistance as res
 from controllers._jit import KernelState, drop_stale_cache, jit
 from controllers.params import check_number, check_vector
+
+if TYPE_CHECKING:  # the passive laws are imported when a passive mode is built
+    from controllers.dim_ap import DimApParams, DimApState
+    from controllers.pid import PidParams, PidState
+
+#: a passive mode's law parameters; an active mode's: the filter's, the admittance's, MFASMC's and (resistance
+#: mode only) the resistance's
+PassiveParams: TypeAlias = "PidParams | DimApParams"
+ActiveParams: TypeAlias = tuple[
+    mfa.MfaFilterParams, adm.AdmittanceParams, smc.MfasmcParams, "res.ResistanceParams | None"
+]
 
 # the fused kernel inlines the laws' updates
 drop_stale_cache(__file__, mfa.__file__, adm.__file__, res.__file__, smc.__file__)
@@ -78,7 +91,7 @@ CONTROLLERS = {"passive": ("pid", "dim_ap"), "active": ("mfasmc",), "resistance"
 # PID on motor devices, torque output (N m per rad of error): about 18-25 rad/s closed loop on the
 # shoulder, critically damped for the home-pose inertias of sim/models/motor5 (0.4-0.6 kg m^2 shoulder,
 # 0.15 elbow, 0.01 wrist); the integral takes the arm's weight.
-MOTOR_PID_GAINS = {
+MOTOR_PID_GAINS: dict[str, Any] = {
     "kp": (150.0, 150.0, 60.0, 8.0, 8.0),
     "ki": (150.0, 150.0, 60.0, 8.0, 8.0),
     "kd": (15.0, 15.0, 5.0, 0.3, 0.3),
@@ -91,7 +104,7 @@ MOTOR_PID_GAINS = {
 # velocity loop limit-cycles between 0 and 10 V; the inner loop needs a slow MFA integral (rho phi2 /
 # (||Phi2||^2 + lambda) = 3 V/s per rad/s with Phi2(0) = 0.02 I rad/s per V) and a small sliding-mode gain,
 # and the admittance a stiffness the slow loop can follow (K1/K2 = 25 1/s instead of 400) and a speed cap.
-PAM3_ACTIVE_DEFAULTS = {
+PAM3_ACTIVE_DEFAULTS: dict[str, Any] = {
     "Gamma": (0.002, 0.002, 0.002),
     "phi2_0": (0.02, 0.02, 0.02),
     "K1": 50.0,
@@ -135,15 +148,35 @@ _DIMAP_KEYS = {"gamma", "n_operators", "eps", "w0", "bumpless_s"}
 def _same(a: Any, b: Any) -> bool:
     """Whether two parameter values are equal (numbers, strings, lists or arrays of numbers)."""
     if isinstance(a, str) or isinstance(b, str) or a is None or b is None:
-        return a == b
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    return a.shape == b.shape and bool(np.all(a == b))
+        return bool(a == b)
+    x, y = np.asarray(a, float), np.asarray(b, float)
+    return x.shape == y.shape and bool(np.all(x == y))
 
 
 class Mode:
     """A running training mode. See the module docstring; build with `make_mode`."""
 
-    def __init__(self, mode: str, controller: str, desc: Any, params: dict, kinematics: Any = None):
+    # a passive mode's law and its state (`_build`)
+    _pp: PassiveParams
+    _pst: PidState | DimApState | None  # None: built at the next step (from _u0_for_init)
+    _ptel: dict[str, npt.NDArray[np.float64]] | None
+    _ptel_src: dict[str, npt.NDArray[np.float64]] | None
+    _u0_for_init: npt.NDArray[np.float64] | None  # the command to take over from (start, or a rebuilt state)
+    _law: ModuleType  # controllers.pid or controllers.dim_ap: init_state(...), step(...)
+    # an active mode's laws and their states (`_build`)
+    _fp: mfa.MfaFilterParams
+    _ap: adm.AdmittanceParams
+    _sp: smc.MfasmcParams
+    _rp: res.ResistanceParams | None
+    # duck-typed: the reference (`ref`), and what it offers (None where it does not)
+    _ref_p: Any
+    _ref_into: Any
+    _ref: Any
+    _nearest: Any
+
+    def __init__(
+        self, mode: str, controller: str, desc: Any, params: dict[str, Any], kinematics: Any = None
+    ) -> None:
         self.mode = mode
         self.controller = controller
         self.desc = desc
@@ -153,23 +186,23 @@ class Mode:
         self.u_max = np.asarray(desc.u_max, float).copy()
         self.T = float(getattr(desc, "control_period_s", 0.001))
         extra = getattr(desc, "extra", {}) or {}
-        self.kin = kinematics if kinematics is not None else extra.get("kinematics")
+        self.kin: Any = kinematics if kinematics is not None else extra.get("kinematics")
         if mode != "passive" and self.kin is None:
             raise ValueError(
                 f"mode {mode!r} needs the device kinematics: pass kinematics= (fk/jacobian) or put "
                 f"it in device_desc.extra['kinematics']"
             )
-        self._command = np.zeros(self.dof)
-        self._offset = np.zeros(self.dof)
+        self._command: npt.NDArray[np.float64] = np.zeros(self.dof)
+        self._offset: npt.NDArray[np.float64] = np.zeros(self.dof)
         self._offset_on = False
-        self._pending_u: np.ndarray | None = None
+        self._pending_u: npt.NDArray[np.float64] | None = None
         self._pending_steps = 0
-        self._params: dict = {}
-        self._telemetry: dict = {}
+        self._params: dict[str, Any] = {}
+        self._telemetry: dict[str, Any] = {}
         self._build(self._validate(params, initial=True))
 
     # ------------------------------------------------------------------ parameters
-    def _defaults(self) -> dict:
+    def _defaults(self) -> dict[str, Any]:
         d: dict[str, Any] = {"bumpless_s": 0.2}
         if self.mode == "passive":
             if self.controller == "pid":
@@ -228,12 +261,12 @@ class Mode:
             d.update({"resistance_n": 5.0})
         return d
 
-    def _allowed(self) -> set:
+    def _allowed(self) -> set[str]:
         if self.mode == "passive":
             return _PID_KEYS if self.controller == "pid" else _DIMAP_KEYS
         return _RESIST_KEYS if self.mode == "resistance" else _ACTIVE_KEYS
 
-    def _validate(self, params: dict, initial: bool = False) -> dict:
+    def _validate(self, params: dict[str, Any], initial: bool = False) -> dict[str, Any]:
         if not isinstance(params, dict):
             raise ValueError(f"params must be a dict of gains by name, got {type(params).__name__}")
         allowed = self._allowed()
@@ -252,7 +285,7 @@ class Mode:
         self._law_params(merged)
         return merged
 
-    def _support(self, params: dict, merged: dict) -> None:
+    def _support(self, params: dict[str, Any], merged: dict[str, Any]) -> None:
         """Arm-weight support in clinical terms: support_pct (0-100) of the patient's arm, carried by F_g's
         vertical component (the device's `extra["arm_support_n"]`, sim.devices.arm_support_force_n, is 100 %).
         Given with F_g it is refused; F_g given alone leaves support_pct None (no share stated)."""
@@ -276,34 +309,40 @@ class Mode:
         merged["support_pct"] = pct
         merged["F_g"] = [0.0, 0.0, round(pct / 100.0 * float(full), 6)]
 
-    def _law_params(self, p: dict):
+    def _law_params(self, p: dict[str, Any]) -> PassiveParams | ActiveParams:
+        """The laws' parameters from the merged parameters `p` (ValueError naming one out of range)."""
+        return self._passive_params(p) if self.mode == "passive" else self._active_params(p)
+
+    def _passive_params(self, p: dict[str, Any]) -> PassiveParams:
         n = self.dof
-        if self.mode == "passive":
-            if self.controller == "pid":
-                from controllers.pid import PidParams
+        if self.controller == "pid":
+            from controllers.pid import PidParams
 
-                return PidParams(
-                    kp=p["kp"],
-                    ki=p["ki"],
-                    kd=p["kd"],
-                    u_min=self.u_min,
-                    u_max=self.u_max,
-                    error_unit=p["error_unit"],
-                    d_filter_s=p["d_filter_s"],
-                    dof=n,
-                )
-            from controllers.dim_ap import DimApParams
-
-            tmax = np.degrees(np.asarray(self.desc.q_max, float))
-            return DimApParams(
-                theta_max_deg=tmax,
-                n_operators=p["n_operators"],
-                gamma=p["gamma"],
-                eps=p["eps"],
+            return PidParams(
+                kp=p["kp"],
+                ki=p["ki"],
+                kd=p["kd"],
                 u_min=self.u_min,
                 u_max=self.u_max,
-                w0=p["w0"],
+                error_unit=p["error_unit"],
+                d_filter_s=p["d_filter_s"],
+                dof=n,
             )
+        from controllers.dim_ap import DimApParams
+
+        tmax = np.degrees(np.asarray(self.desc.q_max, float))
+        return DimApParams(
+            theta_max_deg=tmax,
+            n_operators=p["n_operators"],
+            gamma=p["gamma"],
+            eps=p["eps"],
+            u_min=self.u_min,
+            u_max=self.u_max,
+            w0=p["w0"],
+        )
+
+    def _active_params(self, p: dict[str, Any]) -> ActiveParams:
+        n = self.dof
         fp = mfa.MfaFilterParams(sigma=p["sigma"])
         qm = p["qdot_max"]
         ap = adm.AdmittanceParams(
@@ -341,21 +380,20 @@ class Mode:
         )
         return fp, ap, sp, rp
 
-    def params_dict(self) -> dict:
+    def params_dict(self) -> dict[str, Any]:
         """The parameters in force, by the seeds' names (JSON-friendly)."""
-        out = {}
+        out: dict[str, Any] = {}
         for k, v in self._params.items():
             out[k] = np.asarray(v).tolist() if isinstance(v, (tuple, list, np.ndarray)) else v
         return out
 
-    def update_params(self, params: dict) -> None:
+    def update_params(self, params: dict[str, Any]) -> None:
         """Validate and apply new parameters at the next step, bumpless. Raises ValueError naming the key."""
         merged = self._validate(params)
-        law = self._law_params(merged)
         old = self._params
-        self._params = merged
         if self.mode == "passive":
-            self._pp = law
+            self._pp = self._passive_params(merged)
+            self._params = merged
             # a change of the law's structure (DIM+AP's operator count), of its initial model (w0), or of the
             # unit its state is kept in (PID's previous measurement and derivative) cannot carry the state
             # over: a fresh state takes over from the command in force, as on a mode switch
@@ -366,7 +404,8 @@ class Mode:
                 self._u0_for_init = self._command.copy()
                 self._u0_given = True
         else:
-            self._fp, self._ap, self._sp, self._rp = law
+            self._fp, self._ap, self._sp, self._rp = self._active_params(merged)
+            self._params = merged
             self._load_params()
         self._pending_u = self._command.copy()
         self._pending_steps = self._handover_steps()
@@ -380,12 +419,11 @@ class Mode:
         return 2
 
     # ------------------------------------------------------------------ lifecycle
-    def _build(self, p: dict) -> None:
+    def _build(self, p: dict[str, Any]) -> None:
         self._params = p
-        law = self._law_params(p)
         n = self.dof
         if self.mode == "passive":
-            self._pp = law
+            self._pp = self._passive_params(p)
             self._pst = None
             self._ptel = None
             self._qref_buf = np.zeros(n)
@@ -393,10 +431,13 @@ class Mode:
             self._u0_for_init = None  # the command to take over from (start, or a rebuilt state)
             self._u0_given = False
             if self.controller == "pid":
-                from controllers import pid as law
+                from controllers import pid
+
+                self._law = pid
             else:
-                from controllers import dim_ap as law
-            self._law = law
+                from controllers import dim_ap
+
+                self._law = dim_ap
             self._ptel_src = None
             self._ref_p = None
             self._ref_into = None
@@ -404,7 +445,7 @@ class Mode:
             self._tb_cached_p = -1.0
             self._dec_p = 0.0
             return
-        self._fp, self._ap, self._sp, self._rp = law
+        self._fp, self._ap, self._sp, self._rp = self._active_params(p)
         # the three laws' states (and resistance's) nested in one record, so that the whole chain runs in one
         # compiled call (_active_kernel)
         self._chain = ActiveChainState(n)
@@ -428,7 +469,7 @@ class Mode:
         self._nearest = None
         self._dt_cached = -1.0
         self._fast_kin = hasattr(self.kin, "fk_jac_into")
-        self._fk_jac = getattr(self.kin, "fk_jac_into", None)
+        self._fk_jac: Any = getattr(self.kin, "fk_jac_into", None)  # duck-typed kinematics (_fast_kin)
 
     def _load_params(self) -> None:
         """The active chain's laws take their parameters in force (bumpless: each keeps its memory)."""
@@ -442,7 +483,7 @@ class Mode:
         self._chain.limit_margin_rad[0] = math.radians(float(self._params["limit_margin_deg"]))
         self._dt_cached = -1.0
 
-    def start(self, obs: Any, u_prev: np.ndarray | None = None) -> None:
+    def start(self, obs: Any, u_prev: npt.ArrayLike | None = None) -> None:
         """Take over from whatever drove the device: u_prev (dof,) is the command applied last."""
         n = self.dof
         u0 = np.zeros(n) if u_prev is None else np.asarray(u_prev, float).reshape(n)
@@ -463,7 +504,7 @@ class Mode:
         self._pending_steps = self._handover_steps()
 
     # ------------------------------------------------------------------ the step
-    def step(self, obs: Any, ref: Any, dt: float):
+    def step(self, obs: Any, ref: Any, dt: float) -> tuple[npt.NDArray[np.float64], dict[str, Any]]:
         """One control period: obs (Observation), ref (trajectory), dt s -> (command (dof,), telemetry)."""
         if self.mode != "passive":
             return self._step_active(obs, ref, dt)
@@ -472,7 +513,7 @@ class Mode:
         # then an offset that decays with bumpless_s (one compiled call, see _passive_out)
         pending = self._pending_u
         hold = pending is not None
-        if hold:
+        if pending is not None:
             self._pending_steps -= 1
             if self._pending_steps <= 0:
                 self._pending_u = None
@@ -496,7 +537,9 @@ class Mode:
         )
         return self._command.copy(), tel
 
-    def _step_passive(self, obs, ref, dt):
+    def _step_passive(
+        self, obs: Any, ref: Any, dt: float
+    ) -> tuple[npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
         qr = self._qref_buf
         if ref is not self._ref_p:
             self._ref_p = ref
@@ -514,6 +557,9 @@ class Mode:
                 # taking over a running device, a model that starts from nothing (w0 = 0) starts out giving
                 # the command in force, not 0 V (the arm would drop while the weights adapt); a model given
                 # by its weights w0 is kept and handed over by the decaying offset
+                from controllers.dim_ap import DimApParams
+
+                assert isinstance(self._pp, DimApParams)  # the dim_ap law's (_passive_params)
                 take_over = self._u0_given and not np.any(self._pp.w0)
                 self._pst = law.init_state(self._pp, self.dof, u0=self._u0_for_init if take_over else None)
             self._ptel = None
@@ -530,7 +576,7 @@ class Mode:
             self._ptel_src = tel
         return u, ptel
 
-    def _step_active(self, obs, ref, dt):
+    def _step_active(self, obs: Any, ref: Any, dt: float) -> tuple[npt.NDArray[np.float64], dict[str, Any]]:
         x, J, x0, tan = self._x, self._J, self._x0, self._tan
         q = obs.q
         if q.dtype != np.float64:
@@ -589,12 +635,12 @@ class Mode:
             self._fk_jac(qr, x0, J)
         else:
             x0[:] = self.kin.fk(qr)
-            J = np.asarray(self.kin.jacobian(qr), float)
+            J = np.asarray(self.kin.jacobian(qr), dtype=np.float64)
         v = J @ np.asarray(qdr(t_s), float) if qdr is not None else np.zeros(3)
         nv = float(np.linalg.norm(v))
         tan[:] = v / nv if nv > 1e-9 and math.isfinite(nv) else 0.0
 
-    def _active_telemetry(self) -> dict:
+    def _active_telemetry(self) -> dict[str, Any]:
         tel = self._telemetry
         if not tel:
             c, f, a, r, st = self._chain, self._fst, self._ast, self._rst, self._sst
@@ -637,6 +683,27 @@ class ActiveChainState(KernelState):
     u_min, u_max (dof,) the input limits; command and bumpless_offset (dof,) in input units; decay
     exp(-dt / bumpless_s) per step; resistance_on (0/1)."""
 
+    # the fields of the record, views into it (set by KernelState; a scalar field as a (1,) array); the
+    # laws' nested records are (1,) structured arrays, each viewed by its law's state
+    filter: npt.NDArray[np.void]
+    admittance: npt.NDArray[np.void]
+    resistance: npt.NDArray[np.void]
+    mfasmc: npt.NDArray[np.void]
+    x: npt.NDArray[np.float64]
+    x0: npt.NDArray[np.float64]
+    tangent: npt.NDArray[np.float64]
+    s_m: npt.NDArray[np.float64]
+    v_t: npt.NDArray[np.float64]
+    q_min: npt.NDArray[np.float64]
+    q_max: npt.NDArray[np.float64]
+    limit_margin_rad: npt.NDArray[np.float64]
+    u_min: npt.NDArray[np.float64]
+    u_max: npt.NDArray[np.float64]
+    command: npt.NDArray[np.float64]
+    bumpless_offset: npt.NDArray[np.float64]
+    decay: npt.NDArray[np.float64]
+    resistance_on: npt.NDArray[np.int64]
+
     def __init__(self, dof: int) -> None:
         vec = ("f8", (dof,))
         super().__init__(
@@ -664,7 +731,14 @@ class ActiveChainState(KernelState):
 
 
 @jit
-def _active_kernel(chain, q, tau_h, qdot, J, dt):  # pragma: no cover - compiled
+def _active_kernel(  # pragma: no cover - compiled
+    chain: npt.NDArray[np.void],
+    q: npt.NDArray[np.float64],
+    tau_h: npt.NDArray[np.float64],
+    qdot: npt.NDArray[np.float64],
+    J: npt.NDArray[np.float64],
+    dt: float,
+) -> None:
     """The active/resistance chain in one call on the `ActiveChainState` record: filter (eq. 33) ->
     admittance (eq. 29) -> resistance -> joint limits -> MFASMC (eq. 9-16) -> command with the decaying
     bumpless offset."""
@@ -707,9 +781,18 @@ def _active_kernel(chain, q, tau_h, qdot, J, dt):  # pragma: no cover - compiled
 
 
 @jit
-def _passive_out(
-    u, offset, pending, hold, tb_pos, offset_on, dec, umin, umax, cmd
-):  # pragma: no cover - compiled
+def _passive_out(  # pragma: no cover - compiled
+    u: npt.NDArray[np.float64],
+    offset: npt.NDArray[np.float64],
+    pending: npt.NDArray[np.float64],
+    hold: bool,
+    tb_pos: bool,
+    offset_on: bool,
+    dec: float,
+    umin: npt.NDArray[np.float64],
+    umax: npt.NDArray[np.float64],
+    cmd: npt.NDArray[np.float64],
+) -> bool:
     """Passive command with the bumpless offset: while `hold`, offset = pending - u (the previous command is
     held); otherwise the offset decays by `dec` per step and is dropped below 1e-9. Without a time constant
     (tb_pos False) no offset. cmd = clip(u + offset, umin, umax). Returns whether an offset remains."""
@@ -756,10 +839,10 @@ def make_mode(
     mode: str,
     controller: str | None,
     device_desc: Any,
-    params: dict | None = None,
+    params: dict[str, Any] | None = None,
     *,
     kinematics: Any = None,
-    u0: np.ndarray | None = None,
+    u0: npt.ArrayLike | None = None,
 ) -> Mode:
     """Build a training mode for a device (`PlantDescription`).
 
