@@ -8,12 +8,16 @@ clock. Must not import `sim` or `backend`.
 from __future__ import annotations
 
 import math
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
 
 from controllers._jit import KernelState, jit
 
 
 # ---------------------------------------------------------------------------------------------- the kernel
-def guard_fields(dof: int) -> list:
+def guard_fields(dof: int) -> list[tuple[Any, ...]]:
     """The kernel's state, per joint (dof,): the limits q_min, q_max, u_min, u_max, margin (soft zone),
     pull (+1/-1), v_soft, v_trip (speeds), tau_max (interaction rating); last (the command applied last),
     u (the command to apply); this period's saturated, margin_cut, speed_cut (0/1) and zone (+1 upper, -1
@@ -69,6 +73,41 @@ def guard_fields(dof: int) -> list:
 class GuardState(KernelState):
     """The fields of `guard_fields`; `record` is what `_guard_kernel` takes."""
 
+    # the fields of `guard_fields`, views into `record` (set by KernelState; a scalar field as a (1,) array)
+    q_min: npt.NDArray[np.float64]
+    q_max: npt.NDArray[np.float64]
+    u_min: npt.NDArray[np.float64]
+    u_max: npt.NDArray[np.float64]
+    margin: npt.NDArray[np.float64]
+    pull: npt.NDArray[np.float64]
+    v_soft: npt.NDArray[np.float64]
+    v_trip: npt.NDArray[np.float64]
+    tau_max: npt.NDArray[np.float64]
+    last: npt.NDArray[np.float64]
+    u: npt.NDArray[np.float64]
+    saturated: npt.NDArray[np.float64]
+    margin_cut: npt.NDArray[np.float64]
+    speed_cut: npt.NDArray[np.float64]
+    zone: npt.NDArray[np.float64]
+    u_lowpass: npt.NDArray[np.float64]
+    tau_h_filtered: npt.NDArray[np.float64]
+    tau_over_periods: npt.NDArray[np.float64]
+    excursion: npt.NDArray[np.float64]
+    is_pam: npt.NDArray[np.bool_]
+    k_wall: npt.NDArray[np.float64]
+    b_wall: npt.NDArray[np.float64]
+    range_trip: npt.NDArray[np.float64]
+    bleed: npt.NDArray[np.float64]
+    ff_alpha: npt.NDArray[np.float64]
+    ff_vmax: npt.NDArray[np.float64]
+    passing: npt.NDArray[np.bool_]
+    tau_alpha: npt.NDArray[np.float64]
+    tau_window: npt.NDArray[np.float64]
+    deviation_m: npt.NDArray[np.float64]
+    trip_joint: npt.NDArray[np.int64]
+    still_periods: npt.NDArray[np.float64]
+    interaction_joint: npt.NDArray[np.int64]
+
     def __init__(self, dof: int) -> None:
         super().__init__(guard_fields(dof))
 
@@ -81,7 +120,16 @@ _RANGE, _OVERSPEED, _SAT, _CUT, _SCUT, _INTERACT = 32, 64, 128, 256, 512, 1024
 
 
 @jit
-def _guard_kernel(guard, cmd, q, qdot, th, x, x0, has_x0):  # pragma: no cover - compiled
+def _guard_kernel(  # pragma: no cover - compiled
+    guard: npt.NDArray[np.void],
+    cmd: npt.NDArray[np.float64],
+    q: npt.NDArray[np.float64],
+    qdot: npt.NDArray[np.float64],
+    th: npt.NDArray[np.float64],
+    x: npt.NDArray[np.float64],
+    x0: npt.NDArray[np.float64],
+    has_x0: bool,
+) -> int:
     """Guards 1-4 and the interaction-torque guard of the package docstring for one period, on the
     `GuardState` record `guard`: cmd, q, qdot, th (tau_h) (dof,); x, x0 (3,). Writes the command to apply
     into u and this period's flags, filters and scalars (`guard_fields`).

@@ -8,6 +8,7 @@ clock. Must not import `sim` or `backend`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from typing import Any, ClassVar
 
@@ -137,7 +138,7 @@ class SafetyLimits:
             object.__setattr__(self, "pull_direction", tuple(int(v) for v in vals))
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> SafetyLimits:
+    def from_dict(cls, data: Mapping[str, Any] | None) -> SafetyLimits:
         """Build from a plain dict (API, scenario file); unknown keys are a ValueError naming them."""
         data = dict(data or {})
         known = {f.name for f in fields(cls)}
@@ -153,7 +154,7 @@ class SafetyLimits:
                 data[key] = tuple(data[key])
         return cls(**data)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in fields(self)
         }
@@ -189,7 +190,9 @@ SESSION_HEARTBEAT_MIN_S = 0.5
 
 
 def check_tighter(
-    requested: dict | None, base: SafetyLimits | None = None, rated: dict | None = None
+    requested: Mapping[str, Any] | None,
+    base: SafetyLimits | None = None,
+    rated: Mapping[str, Any] | None = None,
 ) -> SafetyLimits:
     """The one rule for the limits a session or a scenario file asks for: only tighter (`TIGHTEN`).
 

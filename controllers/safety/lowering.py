@@ -8,8 +8,10 @@ clock. Must not import `sim` or `backend`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers.safety.limits import _check_range
 
@@ -61,14 +63,14 @@ class PamLowering:
 
     def __init__(
         self,
-        desc,
+        desc: Any,
         *,
         ramp_v_per_s: float = PAM_RAMP_V_PER_S,
         governor_speed_rad_s: float = PAM_GOVERNOR_SPEED_RAD_S,
         vent_v_per_s: float = PAM_VENT_V_PER_S,
         blind_ramp_v_per_s: float = PAM_BLIND_RAMP_V_PER_S,
         pressure_max_mpa: float | None = None,
-        pull_direction=None,
+        pull_direction: npt.ArrayLike | None = None,
     ) -> None:
         dof = int(desc.dof)
         self.dof = dof
@@ -101,7 +103,7 @@ class PamLowering:
         self._q_min_l, self._q_max_l = self.q_min.tolist(), self.q_max.tolist()
         self._pull_l, self._stage_l = self.pull.tolist(), self.stage.tolist()
 
-    def enter(self, obs, last_applied) -> None:
+    def enter(self, obs: Any, last_applied: npt.ArrayLike) -> None:
         """Begin lowering from the present pressure (or the last applied command, (dof,) V)."""
         dof = self.dof
         p = getattr(obs, "actuator", None)
@@ -119,7 +121,7 @@ class PamLowering:
             start = np.where(np.isfinite(start), start, self.u_min)
         self.u = np.clip(start, self.u_min, self.u_max)
 
-    def _current_stage(self, lowering: list) -> int:
+    def _current_stage(self, lowering: list[bool]) -> int:
         current = None
         for j in range(self.dof):
             if lowering[j]:
@@ -127,7 +129,7 @@ class PamLowering:
                 current = st if current is None or st < current else current
         return 0 if current is None else current
 
-    def command(self, obs, dt: float) -> np.ndarray:
+    def command(self, obs: Any, dt: float) -> npt.NDArray[np.float64]:
         """(dof,) V for one period of dt s; falls back to `command_blind` if q or qdot is not finite."""
         dt = float(dt) if math.isfinite(dt) and dt > 0 else 0.0
         # Plain floats: three joints at 1 kHz, numpy's per-call overhead would dominate.
@@ -165,7 +167,7 @@ class PamLowering:
         self.u = np.array(u)
         return self.u.copy()
 
-    def command_blind(self, dt: float) -> np.ndarray:
+    def command_blind(self, dt: float) -> npt.NDArray[np.float64]:
         """(dof,) V with no usable q/qdot: hold the last finite command, ramp it down open-loop (staged)."""
         dt = float(dt) if math.isfinite(dt) and dt > 0 else 0.0
         u = self.u.tolist()

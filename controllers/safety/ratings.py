@@ -6,7 +6,11 @@ clock. Must not import `sim` or `backend`.
 
 from __future__ import annotations
 
+from typing import Any, TypedDict
+
 import numpy as np
+import numpy.typing as npt
+
 
 # ------------------------------------------------------------------------------ rated interaction torque
 # Per joint, the interaction torque |tau_h| (the patient's torque on the robot, N m) the device is rated for:
@@ -23,7 +27,15 @@ import numpy as np
 # stating its own (`desc.extra["interaction_torque_max_nm"]`) is taken at its word. An unknown motor device
 # gets INTERACTION_FRACTION_UNKNOWN of its torque limits; an unknown valve device none (no torque known: the
 # guard is off unless the session sets the limit).
-RATED_INTERACTION_TORQUE_NM: dict[str, dict] = {
+class DeviceRating(TypedDict):
+    """A row of RATED_INTERACTION_TORQUE_NM: the rating per joint, N m, and the drives' torque limits it
+    was derived for (None: not scaled with the limits)."""
+
+    rated_nm: tuple[float, ...]
+    nominal_u_abs: tuple[float, ...] | None
+
+
+RATED_INTERACTION_TORQUE_NM: dict[str, DeviceRating] = {
     "motor5": {"rated_nm": (8.0, 8.0, 9.0, 2.5, 2.5), "nominal_u_abs": (40.0, 40.0, 25.0, 6.0, 6.0)},
     "motor3": {"rated_nm": (8.0, 8.0, 9.0), "nominal_u_abs": (40.0, 40.0, 25.0)},
     "pam3": {"rated_nm": (17.0, 9.0, 3.0), "nominal_u_abs": None},
@@ -38,7 +50,7 @@ INTERACTION_WINDOW_S = 0.05
 INTERACTION_FILTER_TAU_S = 0.019
 
 
-def rated_interaction_torque_nm(desc) -> np.ndarray | None:
+def rated_interaction_torque_nm(desc: Any) -> npt.NDArray[np.float64] | None:
     """(dof,) N m the device is rated for (see RATED_INTERACTION_TORQUE_NM), or None when nothing is known."""
     dof = int(desc.dof)
     extra = getattr(desc, "extra", None) or {}
@@ -53,12 +65,14 @@ def rated_interaction_torque_nm(desc) -> np.ndarray | None:
     u_abs = np.minimum(np.abs(np.asarray(desc.u_min, float)), np.abs(np.asarray(desc.u_max, float))).reshape(
         dof
     )
-    row = RATED_INTERACTION_TORQUE_NM.get(getattr(desc, "device", None))
+    device = getattr(desc, "device", None)
+    row = RATED_INTERACTION_TORQUE_NM.get(device) if isinstance(device, str) else None  # the keys are names
     if row is not None and len(row["rated_nm"]) == dof:
         r = np.asarray(row["rated_nm"], float)
         if row["nominal_u_abs"] is not None and desc.actuator_kind == "motor_torque":
             r = r * np.minimum(1.0, u_abs / np.asarray(row["nominal_u_abs"], float))
         return r
     if desc.actuator_kind == "motor_torque" and np.all(u_abs > 0):
-        return INTERACTION_FRACTION_UNKNOWN * u_abs
+        unknown: npt.NDArray[np.float64] = INTERACTION_FRACTION_UNKNOWN * u_abs
+        return unknown
     return None

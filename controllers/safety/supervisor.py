@@ -8,8 +8,11 @@ clock. Must not import `sim` or `backend`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from controllers.safety.guards import (
     _BAD_BITS,
@@ -69,8 +72,11 @@ MOTOR_HOLD_FF_STILL_S = 0.1
 
 _F8 = np.dtype(np.float64)
 
+#: one event: {"t_s", "kind", "cause", "values"} (the package docstring)
+Event: TypeAlias = dict[str, Any]
 
-def _vec(v, n: int) -> np.ndarray:
+
+def _vec(v: Any, n: int) -> npt.NDArray[np.float64]:
     """(n,) contiguous float64 from an array or sequence (no copy when it already is one; a strided view
     would make numba compile another variant of the kernel in the middle of a session)."""
     if type(v) is np.ndarray and v.dtype is _F8 and v.shape == (n,) and v.strides[0] == 8:
@@ -85,7 +91,7 @@ class SafetySupervisor:
     `u_min`, `u_max`, `actuator_kind`, `qdot_max`, `extra`).
     """
 
-    def __init__(self, desc, limits: SafetyLimits | dict | None = None) -> None:
+    def __init__(self, desc: Any, limits: SafetyLimits | dict[str, Any] | None = None) -> None:
         if limits is None:
             limits = SafetyLimits()
         elif isinstance(limits, dict):
@@ -183,7 +189,7 @@ class SafetySupervisor:
         self._hold_u = np.zeros(dof)
         self._brake_only = False  # set by a non-finite fault: sensors suspect, brake only until reset()
         self._lowering_on = False
-        self._lower_key: tuple | None = None
+        self._lower_key: tuple[int, Any] | None = None  # (id, t_s) of the obs the safe command was taken for
         period = getattr(desc, "control_period_s", None)
         self._period_s = float(period) if isinstance(period, (int, float)) and 0 < period < 1 else 0.001
 
@@ -234,7 +240,7 @@ class SafetySupervisor:
         self.counts: dict[str, int] = {}
 
     @staticmethod
-    def ratings(desc) -> dict:
+    def ratings(desc: Any) -> dict[str, npt.NDArray[np.float64] | None]:
         """The device's per-joint ratings a session may only tighten (`check_tighter`'s `rated`):
         qdot_max_rad_s (rad/s) and interaction_torque_max_nm (N m); None where the device states none."""
         qdm = getattr(desc, "qdot_max", None)
@@ -249,16 +255,18 @@ class SafetySupervisor:
         if self.last_heartbeat_t_s is None or t_s > self.last_heartbeat_t_s:
             self.last_heartbeat_t_s = float(t_s)
 
-    def estop(self, t_s: float, cause: str = "e-stop requested", who: str | None = None) -> list[dict]:
+    def estop(self, t_s: float, cause: str = "e-stop requested", who: str | None = None) -> list[Event]:
         """Trip to the latched e-stop state; returns the event (empty if already e-stopped)."""
         if self.state == "estop":
             return []
-        values = {"previous_state": self.state}
+        values: dict[str, Any] = {"previous_state": self.state}
         if who is not None:
             values["who"] = who
         return [self._trip(t_s, "estop", "estop", cause, values)]
 
-    def trip(self, t_s: float, state: str, kind: str, cause: str, values: dict | None = None) -> list[dict]:
+    def trip(
+        self, t_s: float, state: str, kind: str, cause: str, values: dict[str, Any] | None = None
+    ) -> list[Event]:
         """Trip to one of SAFE_STATES from outside (e.g. a plant error); never to a milder state than the
         one in force (severity: estop > fault > stopped > paused), which keeps its cause."""
         if state not in SAFE_STATES:
@@ -267,7 +275,7 @@ class SafetySupervisor:
             return []
         return [self._trip(t_s, state, kind, cause, values or {})]
 
-    def reset(self, t_s: float, who: str | None = None) -> list[dict]:
+    def reset(self, t_s: float, who: str | None = None) -> list[Event]:
         """Clear a latched trip (explicit operator action). Also restarts the heartbeat clock."""
         self.last_heartbeat_t_s = float(t_s)
         self._brake_only = False
@@ -298,7 +306,7 @@ class SafetySupervisor:
     def tripped(self) -> bool:
         return self.state != "ok"
 
-    def safe_command(self, obs=None) -> np.ndarray:
+    def safe_command(self, obs: Any = None) -> npt.NDArray[np.float64]:
         """(dof,) the safe command. PAMs: the controlled lowering (`PamLowering`: hold, then a staged,
         speed-governed ramp-down, vented only at the lower stops), started from the present pressure or
         the last applied command and advanced one control period per new observation (asking twice for
@@ -308,7 +316,7 @@ class SafetySupervisor:
         the damping brake -b qdot (zero torque while qdot is not finite), until reset()."""
         if self._lowering is not None:
             if obs is not None:
-                return self._pam_safe(obs)
+                return self._pam_safe(self._lowering, obs)
             held = self._lowering.u if self._lowering_on else self._last
             return np.clip(np.where(np.isfinite(held), held, self.u_min), self.u_min, self.u_max)
         u = self._safe_base.copy()
@@ -326,7 +334,9 @@ class SafetySupervisor:
             return np.clip(-b * qdot, self.u_min, self.u_max)
         return self._motor_hold(obs, q, qdot)
 
-    def _motor_hold(self, obs, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+    def _motor_hold(
+        self, obs: Any, q: npt.NDArray[np.float64], qdot: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
         """Motors' safe command: hold the joints where the safe state began (`MOTOR_HOLD_*`).
 
         q, qdot (dof,) rad, rad/s, finite. q_hold (dof,) rad is latched at the first call of a safe
@@ -360,8 +370,8 @@ class SafetySupervisor:
         )
         return self._hold_u.copy()
 
-    def _pam_safe(self, obs) -> np.ndarray:
-        low = self._lowering
+    def _pam_safe(self, low: PamLowering, obs: Any) -> npt.NDArray[np.float64]:
+        """The PAM safe command for obs from the lowering `low` (the supervisor's own, `_lowering`)."""
         key = (id(obs), getattr(obs, "t_s", None))
         if self._lowering_on and key == self._lower_key:
             return low.u.copy()
@@ -374,7 +384,7 @@ class SafetySupervisor:
         except (TypeError, ValueError, AttributeError):  # malformed obs: no speed to govern with
             return low.command_blind(self._period_s)
 
-    def status(self) -> dict:
+    def status(self) -> dict[str, Any]:
         """JSON-ready summary for the stream: state, cause, guards acting this step, last deviation."""
         return {
             "state": self.state,
@@ -384,7 +394,9 @@ class SafetySupervisor:
         }
 
     # ------------------------------------------------------------------ the filter
-    def filter(self, t_s: float, obs, command, x0=None) -> tuple[np.ndarray, list[dict]]:
+    def filter(
+        self, t_s: float, obs: Any, command: npt.ArrayLike, x0: npt.ArrayLike | None = None
+    ) -> tuple[npt.NDArray[np.float64], list[Event]]:
         """One control period.
 
         t_s: s, the runtime's monotonic time base (for the watchdog and the events).
@@ -393,7 +405,7 @@ class SafetySupervisor:
         x0: (3,) m nearest point of the reference path, or None when the mode has no path.
         Returns (applied (dof,), events).
         """
-        events: list[dict] = []
+        events: list[Event] = []
         dof = self.dof
         # 1. NaN/Inf guard (also catches wrong shapes, which are a programming fault of the caller).
         try:
@@ -578,10 +590,15 @@ class SafetySupervisor:
         return u.copy(), events
 
     def _nonfinite(
-        self, t_s: float, bad: list[str], cmd, events: list, obs=None
-    ) -> tuple[np.ndarray, list[dict]]:
+        self,
+        t_s: float,
+        bad: list[str],
+        cmd: npt.NDArray[np.float64] | None,
+        events: list[Event],
+        obs: Any = None,
+    ) -> tuple[npt.NDArray[np.float64], list[Event]]:
         if self.state not in ("estop", "fault"):
-            values = {"fields": bad}
+            values: dict[str, Any] = {"fields": bad}
             if cmd is not None:
                 values["command"] = cmd
             events.append(self._trip(t_s, "fault", "nonfinite", "non-finite " + ", ".join(bad), values))
@@ -592,7 +609,7 @@ class SafetySupervisor:
         if sensors_bad:
             self._brake_only = True
         if self._lowering is not None:  # lowering, open-loop while q/qdot are not finite (PamLowering)
-            applied = self._pam_safe(obs)
+            applied = self._pam_safe(self._lowering, obs)
         elif sensors_bad:
             applied = self._safe_base.copy()  # qdot itself may be the bad value: no braking term
         else:
@@ -600,7 +617,9 @@ class SafetySupervisor:
         self._last[:] = applied
         return applied, events
 
-    def _excursions(self, t_s: float, q: np.ndarray, qdot: np.ndarray, events: list) -> None:
+    def _excursions(
+        self, t_s: float, q: npt.NDArray[np.float64], qdot: npt.NDArray[np.float64], events: list[Event]
+    ) -> None:
         """Latched (e-stop, fault): log the joints the kernel found beyond their range by more than
         range_trip_rad or over their trip speed, at most once per joint and kind per EXCURSION_REPORT_S, with
         the peak since the latch; the state is not touched."""
@@ -665,7 +684,13 @@ class SafetySupervisor:
             self._pending[key] = [False] * self.dof
         self._any_active = False
 
-    def _describe(self, kind: str, cmd, q, qdot):
+    def _describe(
+        self,
+        kind: str,
+        cmd: npt.NDArray[np.float64],
+        q: npt.NDArray[np.float64],
+        qdot: npt.NDArray[np.float64],
+    ) -> Callable[[int], str]:
         names, umin, umax = self.joint_names, self.u_min, self.u_max
         if kind == "saturation":
             return lambda j: f"{names[j]} command {cmd[j]:.3g} outside [{umin[j]:.3g}, {umax[j]:.3g}]"
@@ -678,7 +703,13 @@ class SafetySupervisor:
         return lambda j: f"{names[j]} at {qdot[j]:.2f} rad/s above {self._vsoft_l[j]:.2f} rad/s: command cut"
 
     @staticmethod
-    def _values(kind: str, cmd, q, qdot, u) -> dict:
+    def _values(
+        kind: str,
+        cmd: npt.NDArray[np.float64],
+        q: npt.NDArray[np.float64],
+        qdot: npt.NDArray[np.float64],
+        u: npt.NDArray[np.float64],
+    ) -> dict[str, Any]:
         if kind == "saturation":
             return {"asked": cmd, "applied": u}
         if kind == "joint_limit":
@@ -686,7 +717,7 @@ class SafetySupervisor:
         return {"qdot_rad_s": qdot, "asked": cmd, "applied": u}
 
     # ------------------------------------------------------------------ helpers
-    def _event(self, t_s: float, kind: str, cause: str, values: dict) -> dict:
+    def _event(self, t_s: float, kind: str, cause: str, values: dict[str, Any]) -> Event:
         self.counts[kind] = self.counts.get(kind, 0) + 1
         return {
             "t_s": float(t_s),
@@ -695,12 +726,20 @@ class SafetySupervisor:
             "values": {k: _jsonable(v) for k, v in values.items()},
         }
 
-    def _trip(self, t_s: float, state: str, kind: str, cause: str, values: dict) -> dict:
+    def _trip(self, t_s: float, state: str, kind: str, cause: str, values: dict[str, Any]) -> Event:
         self.state, self.cause, self.trip_t_s, self.trip_kind = state, cause, float(t_s), kind
         self._guard.passing[0] = False
         return self._event(t_s, kind, cause, {"state": state, **values})
 
-    def _edges(self, t_s, kind, now: list, events: list, describe, values: dict) -> None:
+    def _edges(
+        self,
+        t_s: float,
+        kind: str,
+        now: list[bool],
+        events: list[Event],
+        describe: Callable[[int], str],
+        values: dict[str, Any],
+    ) -> None:
         """Append one event per joint whose guard `kind` switched on this step. An onset within
         REPORT_QUIET_S of the last report is held back, and reported when the window ends if the guard is
         still acting then (one that stays on is never left out of the log)."""
@@ -722,7 +761,7 @@ class SafetySupervisor:
         self._active[kind] = now
 
 
-def _jsonable(v):
+def _jsonable(v: Any) -> Any:
     if isinstance(v, np.ndarray):
         return [float(x) if np.isfinite(x) else None for x in v.ravel()]
     if isinstance(v, (np.floating, float)):
