@@ -46,3 +46,33 @@ def test_cache_guard_looks_where_numba_caches(monkeypatch, tmp_path):
     monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
     d = _jit.cache_dir(modes.__file__)
     assert d.startswith(str(tmp_path))
+
+
+def test_every_kernel_state_declares_exactly_its_record_fields():
+    """`KernelState` sets a law's record fields as attributes at run time; each state class declares them for
+    the type checker. A field added to a `state_fields` without its declaration (or a declaration left behind
+    by a removed field, or one of the wrong dtype) fails here rather than typing a missing attribute."""
+    import re
+
+    from controllers import admittance, dim_ap, mfa_filter, mfasmc, pid, resistance
+    from controllers.safety.guards import GuardState
+
+    states = [
+        pid.PidState(3),
+        dim_ap.DimApState(dim_ap.DimApParams(), 3),
+        mfa_filter.MfaFilterState(3),
+        admittance.AdmittanceState(3),
+        resistance.ResistanceState(3),
+        mfasmc.MfasmcState(3),
+        modes.ActiveChainState(3),
+        GuardState(3),
+    ]
+    scalar = {"f": "float64", "b": "bool_", "i": "int64", "V": "void"}
+    for st in states:
+        dtype = st.record.dtype
+        declared = type(st).__annotations__
+        assert set(declared) == set(dtype.names), type(st).__name__
+        for name in dtype.names:
+            kind = dtype[name].base.kind
+            m = re.fullmatch(r"npt\.NDArray\[np\.(\w+)\]", declared[name])
+            assert m and m.group(1) == scalar[kind], (type(st).__name__, name, declared[name])
