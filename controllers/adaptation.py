@@ -272,9 +272,14 @@ class Adapter:
         self._last_dir = direction
         step = direction * self._d * (1.0 + beyond)
         old_values = self.values(t_s)
-        self._from = self.level(t_s)
+        now = self.level(t_s)
+        # the step goes from the target, unless the ramp toward it still runs the other way (a withdrawal at
+        # max_rate_per_min not done when the patient starts failing): then from where the level is, so that
+        # "increased" raises the assistance from now on instead of slowing its fall
+        base = now if (step > 0) == (now > self.target) and now != self.target else self.target
+        self._from = now
         self._t_change = t_s
-        self.target = min(1.0, max(0.0, self.target + step))
+        self.target = min(1.0, max(0.0, base + step))
         self._since_step = 0
         if self.target == self._from:
             return None

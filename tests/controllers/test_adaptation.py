@@ -123,3 +123,23 @@ def test_a_step_waits_for_a_window_of_new_balls():
     ad = Adapter(cfg)
     steps = [ad.on_ball(float(k), False) is not None for k in range(12)]
     assert steps == [False, False, False, True, False, False, False, True, False, False, False, True]
+
+
+def test_failing_while_a_withdrawal_still_ramps_raises_the_assistance_from_where_it_is():
+    """Successes withdraw the assistance at max_rate_per_min; failures before the ramp is done turn it round at
+    once: the level from the 'increased' event on never falls (before the fix, the new target was taken from the
+    old one, below the level, and the assistance went on falling while the event said it increased)."""
+    cfg = check_adaptation({"window_balls": 3, "max_rate_per_min": 20, "start_level": 1.0})
+    ad = Adapter(cfg)
+    for k in range(3):  # three quick successes: withdrawn, the ramp down takes minutes
+        ev = ad.on_ball(0.2 * (k + 1), True)
+    assert ev is not None and ev["values"]["level_to"] < 1.0
+    for k, touched in enumerate((False, True, False)):  # 1 of 3 in 0.5 s apart: the level has barely moved
+        ev = ad.on_ball(1.0 + 0.5 * k, touched)
+    assert ev is not None and "increased" in ev["cause"]
+    assert ev["values"]["level_to"] > ev["values"]["level_from"]
+    t = np.linspace(2.0, 60.0, 600)
+    a = np.array([ad.level(x) for x in t])
+    assert np.all(np.diff(a) >= -1e-12) and a[-1] == pytest.approx(ad.target)
+    new = ev["values"]["changes"]["support_pct"]
+    assert new["new"] > new["old"]
