@@ -10,8 +10,11 @@ tests/artifacts/). A session the deviation
 stop ended (motor5 active, K1 = 0, a hand force pushing off the path, deviation limit 50 mm, made through the
 API) says `safety_stop` and the guard with its value in the history and the review.
 
-Screenshots: docs/screenshots/plan-start.png, live-settings.png, review-dose.png, history-end-reasons.png (and
-tests/artifacts/).
+A plan with assist-as-needed made in the editor is said in words on its card, and its session shows the
+success against the band and the adapted support and guidance live.
+
+Screenshots: docs/screenshots/plan-start.png, live-settings.png, review-dose.png, history-end-reasons.png,
+plan-adaptation.png, live-adaptation.png (and tests/artifacts/).
 """
 
 from __future__ import annotations
@@ -384,3 +387,84 @@ def test_a_deviation_stop_says_safety_stop_and_the_guard_in_the_history_and_the_
     page.click("button:has-text('English')")
     assert errors == []
     page.close()
+
+
+def test_a_plan_with_assist_as_needed_adapts_its_session_and_shows_it_live(server, browser, api):
+    """Assist-as-needed set in the plan editor as a therapist does (the time per ball asked for before saving),
+    said in words on the plan card, and shown live on the session from the plan: the success over the window
+    against the band, the support and guidance in force, and the changes "by adaptation" in the events."""
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    sign_in(page, server)
+    patient = next(p for p in api.get("/patients").json()["items"] if p["name"] == "Demo Patient")
+    page.goto(f"{server.url}/patients/{patient['id']}/plans")
+    page.click("text=New plan")
+    page.wait_for_selector("form.plan-editor")
+    page.select_option("form.plan-editor [data-field=device] select", "motor3")
+    page.select_option("form.plan-editor [data-field=mode] select", "active")
+    page.fill("[data-field=minutes_per_session] input", "2")
+    page.check("[data-testid=adaptation-on]")
+    page.check("[data-testid=adapt-k1]")
+    page.fill("[data-field='adaptation.window_balls'] input", "3")
+    page.fill("[data-field='adaptation.K1_min'] input", "200")
+    page.click("form.plan-editor button[type=submit]")
+    err = page.locator("[data-field='game.ball_timeout_s'] .error")
+    err.wait_for()  # without a time per ball no ball is ever missed: asked for before sending
+    page.fill("[data-field='game.ball_timeout_s'] input", "2")
+    page.locator("[data-testid=adaptation]").scroll_into_view_if_needed()
+    keep(page, "plan-adaptation")
+    page.click("form.plan-editor button[type=submit]")
+    page.wait_for_selector("text=Plan saved.")
+    plan = api.get(f"/patients/{patient['id']}/plans").json()["items"][0]
+    assert plan["adaptation"] == {"adapt": ["support", "K1"], "window_balls": 3, "K1_min": 200}, plan
+    assert plan["game"] == {"ball_timeout_s": 2}
+    card = page.locator(f"article.plan-card[data-plan-id='{plan['id']}']")
+    words = card.locator("[data-testid=plan-adaptation]").inner_text()
+    assert words == (
+        "Assist-as-needed: support 0–100 %, guidance K₁ 200–800 N/m; success band 70–85 % over 3 balls; "
+        "2 s per ball"
+    ), words
+
+    card.locator("[data-testid=start-from-plan]").click()
+    page.wait_for_selector("[data-testid=start-plan-form]")
+    page.select_option(
+        "[data-testid=start-plan-form] [data-field='virtual_patient.profile'] select", "moderate"
+    )
+    page.click("[data-testid=start-plan-go]")
+    page.wait_for_url(re.compile(r"/sessions/\d+/live$"))
+    sid = int(re.search(r"/sessions/(\d+)/live", page.url).group(1))
+    try:
+        assert api.get(f"/sessions/{sid}").json()["config"]["adaptation"] == plan["adaptation"]
+        page.wait_for_selector("[data-testid=start]:not([disabled])", timeout=TIMEOUT_MS)
+        page.click("[data-testid=start]")
+        live = page.locator("[data-testid=adaptation-live]")
+        live.wait_for(timeout=TIMEOUT_MS)
+        assert "band 70–85 %" in live.inner_text()
+        page.wait_for_function(
+            "() => { const e = document.querySelector('[data-testid=adaptation-live]');"
+            " return e && e.dataset.success !== ''; }",
+            timeout=TIMEOUT_MS,
+        )
+        # the first step of the staircase, after a full window of balls: a change by adaptation, on the page too
+        deadline = time.monotonic() + 40
+        while time.monotonic() < deadline:
+            events = api.get(f"/sessions/{sid}/events").json()
+            events = events["items"] if isinstance(events, dict) else events
+            if any(e["kind"] == "adaptation" for e in events):
+                break
+            time.sleep(0.5)
+        step = next(e for e in events if e["kind"] == "adaptation")
+        assert "over the last 3 balls" in step["message"], step
+        page.wait_for_selector(
+            "[data-testid=adaptation-live]:has-text('over the last 3 balls')", timeout=TIMEOUT_MS
+        )  # the page draws the stream's newest frame every 0.2 s
+        text = live.inner_text()
+        assert re.search(r"success \d+ % over the last 3 balls", text), text
+        assert "arm-weight support" in text and "K₁" in text, text
+        page.wait_for_selector("[data-testid=live-events] li:has-text('adaptation')", timeout=TIMEOUT_MS)
+        page.evaluate("window.scrollTo(0, 0)")
+        keep(page, "live-adaptation", full_page=False)
+    finally:
+        api.post(f"/sessions/{sid}/stop")
+    assert not errors, errors

@@ -31,6 +31,19 @@ export interface Frame {
   game: GameState | null;
   params: Record<string, unknown>;
   params_version?: number;
+  /** assist-as-needed in force (null or absent: none) */
+  adaptation?: AdaptationStatus | null;
+}
+
+export interface AdaptationStatus {
+  success_rate: number | null;
+  balls_in_window: number;
+  window_balls: number;
+  target_success: number[];
+  adapt: string[];
+  /** the assistance now and where it ramps to, 0-1 of the therapist's range */
+  level: number;
+  target_level: number;
 }
 
 export interface SafetyStatus {

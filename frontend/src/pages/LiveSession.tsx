@@ -19,7 +19,7 @@ import { api, currentUser, token } from "../auth";
 import { ErrorBanner, Link, Spinner, StateBadge } from "../components";
 import { changedParams, checkGain, FG_AXES, FG_RANGE, fromSlider, gainsFor, hasFg, pidUnit, roundTo, SLIDER_STEPS, toSlider, validRangeText, type GainSpec } from "../gains";
 import { describeError, describeIssue, eventKindLabel, hasKey, formatNumber, formatQuantity, formatRange, jointLabel, lang, trimNum, useT, type Key } from "../i18n";
-import { controlsFor, FINAL_STATES, frameRow, rowsFromSamples, handForceFromKeys, HAND_KEYS, hud, isEstopKey, liveColumns, parseFrame, RingBuffer, safetyBanner, type Frame } from "../live/state";
+import { controlsFor, FINAL_STATES, frameRow, rowsFromSamples, handForceFromKeys, HAND_KEYS, hud, isEstopKey, liveColumns, parseFrame, RingBuffer, safetyBanner, type AdaptationStatus, type Frame } from "../live/state";
 import { explainCause, guardLabel } from "../live/explain";
 import { SessionStream, wsUrl, type ConnState } from "../live/stream";
 import { GameScene } from "../live/game2d";
@@ -558,6 +558,7 @@ export function LiveSession({ params }: { params: Record<string, string> }) {
               </div>
             </div>
           ) : null}
+          {frame?.adaptation ? <AdaptationCard status={frame.adaptation} params={liveParams} /> : null}
           <GainsPanel sessionId={session.id} mode={mode} controller={controller} device={session.device} liveParams={liveParams} armSupportN={sessionArmSupportN(session.config as Record<string, unknown>, liveParams)} paramsVersion={frame?.params_version ?? 0} enabled={controls.tune} lang={l} actuatorUnit={commandUnit(actuatorKind) === "V" ? "V" : "N·m"} dof={dof} />
           <HandPad stream={stream} enabled={controls.handForce && live} hasVirtualPatient={!!vp} />
           <DisplayLink sessionId={session.id} enabled={!final} />
@@ -891,6 +892,36 @@ function GainsPanel(props: { sessionId: number | string; mode: string; controlle
             </p>
           ) : null}
         </details>
+      ) : null}
+    </section>
+  );
+}
+
+/** Assist-as-needed as it runs: the success over the moving window against the band, and where the support
+ * and guidance it adapts stand (the changes themselves are in the events, by "adaptation"). */
+function AdaptationCard({ status, params }: { status: AdaptationStatus; params: Record<string, unknown> }) {
+  const tt = useT();
+  const [lo, hi] = status.target_success.map((v) => formatNumber(v * 100, 0));
+  const r = status.success_rate;
+  const inBand = r !== null && status.balls_in_window >= status.window_balls && r >= status.target_success[0] && r <= status.target_success[1];
+  const now: string[] = [];
+  if (status.adapt.includes("support") && typeof params.support_pct === "number") now.push(`${tt("aan_adapt_support")} ${formatNumber(params.support_pct, 0)} %`);
+  if (status.adapt.includes("K1") && typeof params.K1 === "number") now.push(`K₁ ${formatNumber(params.K1, 0)} N/m`);
+  const trend = status.target_level < status.level - 1e-3 ? " ↓" : status.target_level > status.level + 1e-3 ? " ↑" : "";
+  return (
+    <section class="card adaptation-live" aria-labelledby="aan-title" data-testid="adaptation-live" data-success={r ?? ""} data-in-band={inBand ? "true" : "false"}>
+      <h2 id="aan-title">{tt("aan_live_title")}</h2>
+      <p>
+        <span class={inBand ? "ok" : "muted"} data-testid="adaptation-success">
+          {r === null ? tt("aan_live_waiting", { n: status.window_balls }) : tt("aan_live_success", { r: formatNumber(r * 100, 0), n: status.balls_in_window })}
+        </span>
+        <span class="small muted"> · {tt("aan_live_band", { lo, hi })}</span>
+      </p>
+      {now.length ? (
+        <p class="small" data-testid="adaptation-now">
+          {tt("aan_live_now")}: {now.join(" · ")}
+          {trend}
+        </p>
       ) : null}
     </section>
   );

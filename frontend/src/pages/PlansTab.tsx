@@ -22,6 +22,8 @@ import { formToTraj, TRAJ_FIELD_LABELS, TRAJ_FIELDS, TRAJ_LABELS, trajToForm, ty
 import { useStore } from "../store";
 import { guidancePresets, presetInForce, turnsGuidanceOff } from "../clinical";
 import { ClinicalFields, presetLabel, type ClinicalValues } from "./ClinicalFields";
+import { AdaptationFields } from "./AdaptationFields";
+import { aanFromForm, aanText, aanToForm, type AanForm } from "../adaptation";
 import { narrowIssues } from "../sessionForm";
 
 export { controllersFor };
@@ -164,6 +166,12 @@ function PlanCard({ plan, number, patient, onEdit, disabled }: { plan: Plan; num
           <dt>{tt("f_dose")}</dt>
           <dd data-testid="plan-dose">{planDoseText(plan, l)}</dd>
         </div>
+        {plan.adaptation ? (
+          <div class="dl-row">
+            <dt>{tt("aan")}</dt>
+            <dd data-testid="plan-adaptation">{aanText(plan.adaptation, plan.game, l)}</dd>
+          </div>
+        ) : null}
         <div class="dl-row">
           <dt>{tt("f_sessions_done")}</dt>
           <dd data-testid="plan-sessions-done">{tt("sessions_done_of", { done: plan.sessions_done ?? 0, n: plan.sessions_prescribed })}</dd>
@@ -277,7 +285,7 @@ function planIssues(error: unknown, field: string): string[] {
   const own = serverIssues(error, field);
   if (error instanceof ApiError && error.kind === "validation") {
     for (const i of error.fieldErrors[""] ?? []) {
-      const m = /^(?:Value error,\s*)?(\w+):\s*(.*)$/.exec(i.msg);
+      const m = /^(?:Value error,\s*)?([\w.]+):\s*(.*)$/.exec(i.msg);
       if (m && m[1] === field) own.push(describeIssue({ ...i, msg: m[2] }));
     }
   }
@@ -309,6 +317,7 @@ function PlanEditor({ patient, plan, number, ranges, onDone }: { patient: Patien
   const [traj, setTraj] = useState<TrajForm>(trajToForm(plan?.trajectory ?? { kind: "line" }));
   // empty fields are left out: the mode then uses its own defaults for the device, shown as placeholders
   const [params, setParams] = useState<Record<string, string>>(() => paramsToForm(plan?.params ?? {}));
+  const [aan, setAan] = useState<AanForm>(() => aanToForm(plan?.adaptation, plan?.game));
   const [error, setError] = useState<unknown>(null);
   const [local, setLocal] = useState<Record<string, string>>({});
   const [busy, setBusy] = useState(false);
@@ -401,6 +410,11 @@ function PlanEditor({ patient, plan, number, ranges, onDone }: { patient: Patien
       else if (v < r.min || v > r.max) issues[f] = tt("v_out_of_range", { range: formatRange(r.min, r.max, f === "minutes_per_session" ? "min" : "") });
       else doseValues[f] = v;
     }
+    // assist-as-needed adapts support and guidance: the modes with the admittance law only
+    const adaptable = mode !== "passive";
+    const a = aanFromForm(adaptable ? aan : { ...aan, on: false }, plan?.game);
+    const aanWords = { number: tt("v_number"), pick: tt("aan_pick_one"), missing: tt("v_missing") };
+    for (const [k, v] of Object.entries(a.issues)) issues[k] = aanWords[v];
     const body = {
       device,
       mode,
@@ -411,6 +425,8 @@ function PlanEditor({ patient, plan, number, ranges, onDone }: { patient: Patien
       minutes_per_session: doseValues.minutes_per_session ?? null,
       target_repetitions: doseValues.target_repetitions ?? null,
       sessions_per_week: doseValues.sessions_per_week ?? null,
+      game: a.game,
+      adaptation: a.adaptation,
       notes: notes.trim() || null,
     } as PlanWrite;
     return { issues, body };
@@ -423,7 +439,7 @@ function PlanEditor({ patient, plan, number, ranges, onDone }: { patient: Patien
   useEffect(() => {
     if (Object.keys(local).length) setLocal((old) => narrowIssues(old, validate().issues));
     // eslint-disable-next-line react-hooks/exhaustive-deps -- re-checked when a field changes; local is what it narrows
-  }, [device, mode, controller, dose, traj, params, notes]);
+  }, [device, mode, controller, dose, traj, params, aan, notes]);
 
   async function submit(e: Event) {
     e.preventDefault();
@@ -543,6 +559,7 @@ function PlanEditor({ patient, plan, number, ranges, onDone }: { patient: Patien
         inherit={defaultPreset ? tt("guidance_default", { preset: tt(`guidance_${defaultPreset.name}` as Key) }) : tt("controller_default")}
         resistanceDefault={valueText(defaultsFor(mode, controller || ctrls[0], device).resistance_n)}
       />
+      {mode !== "passive" ? <AdaptationFields value={aan} onChange={setAan} errors={errs} /> : null}
       <details class="subgroup engineering" open={engineeringOpen} data-testid="engineering">
         <summary>{tt("engineering_plan")}</summary>
         <p class="hint">{pick({ en: "Leave a field empty to use the mode's default for this device (shown in grey).", zh: "留空则使用该设备此模式的默认值（灰色显示）。" })}</p>
