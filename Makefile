@@ -49,11 +49,14 @@ test: install
 bench: install
 	$(VENV)/bin/exo bench
 
-# ruff (lint, and the format ruff format writes); the web app's API types regenerated from the server's
+# mypy over the packages that pass it (controllers/ with the strict flags: pyproject.toml); ruff (lint, and the
+# format ruff format writes); the web app's API types regenerated from the server's
 # OpenAPI document (fails when the committed copy
 # differs: commit what scripts/gen-api.sh wrote); the web app's typecheck and ESLint (frontend/eslint.config.js,
 # its own toolchain in frontend/lint)
+MYPY_CLEAN := controllers exo_client backend/core backend/cli backend/bridge backend/broker sim/assess
 lint: install
+	$(VENV)/bin/mypy --follow-imports=silent $(MYPY_CLEAN)
 	$(VENV)/bin/ruff check backend sim controllers outcomes exo_client migrations tests benchmarks scripts
 	$(VENV)/bin/ruff format --check backend sim controllers outcomes exo_client migrations tests benchmarks scripts
 	PYTHON=$(PY) bash scripts/gen-api.sh
