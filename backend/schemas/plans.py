@@ -22,43 +22,20 @@ from pydantic import (
     model_validator,
 )
 
+from backend.core.models import CONTROLLER_CHOICES, DEVICE_CHOICES, MODE_CHOICES
 from backend.schemas.common import PublicModel, StrictModel, text, within_float_range
+from controllers.params import PARAMS
+from sim.trajectories.cartesian import CARTESIAN_KINDS
+from sim.trajectories.joint import JOINT_KINDS
 
-Device = Literal["pam3", "motor5", "motor3"]
-Mode = Literal["passive", "active", "resistance"]
-Controller = Literal["pid", "dim_ap", "mfasmc"]
-TRAJECTORY_KINDS = (
-    "decaying_sine",
-    "sine",
-    "triangle",
-    "multisine",
-    "hold",
-    "line",
-    "arc",
-    "figure8",
-    "waypoints",
-)
-#: Gains by the seeds' names (DESIGN section 4 `[params]`).
-PARAM_NAMES = (
-    "kp",
-    "ki",
-    "kd",
-    "gamma",
-    "n_operators",
-    "sigma",
-    "K1",
-    "K2",
-    "F_g",
-    "mu",
-    "eta",
-    "lambda",
-    "rho",
-    "q",
-    "epsilon",
-    "Gamma",
-    "resistance_n",
-    "support_pct",
-)
+Device = Literal[DEVICE_CHOICES]  # type: ignore[valid-type]
+Mode = Literal[MODE_CHOICES]  # type: ignore[valid-type]
+Controller = Literal[CONTROLLER_CHOICES]  # type: ignore[valid-type]
+#: the trajectory kinds the session core builds (sim.trajectories)
+TRAJECTORY_KINDS = (*JOINT_KINDS, *CARTESIAN_KINDS)
+#: Gains by the seeds' names (DESIGN section 4 `[params]`): the one parameter table's (controllers.params), so
+#: that a plan takes every setting a session takes.
+PARAM_NAMES = tuple(PARAMS)
 #: Controllers each mode may use: passive tracking is PID or DIM+AP (DIM+AP is for the PAM device only);
 #: active and resistance run the MFA filter -> admittance -> MFASMC chain.
 MODE_CONTROLLERS: dict[str, tuple[str, ...]] = {

@@ -237,3 +237,29 @@ def test_a_plans_assist_as_needed_that_could_not_run_is_refused_naming_the_key(
         "game": {},
         "adaptation": None,
     }
+
+
+@pytest.mark.parametrize("db_kind", ["sqlite"], indirect=True)
+def test_a_plan_takes_every_setting_a_session_takes(client, therapist_headers, make_patient):
+    """The plan's parameter names are the one parameter table's (controllers.params): DIM+AP's eps, which the
+    plan editor offers, was refused before (the plan schema kept a list of its own)."""
+    from controllers.params import PARAMS
+
+    c, h = client, therapist_headers
+    pid = make_patient(h)["id"]
+    doc = c.get("/openapi.json").json()["components"]["schemas"]["TrainingPlanCreate"]
+    assert set(doc["properties"]["params"]["propertyNames"]["enum"]) == set(PARAMS)
+    body = {
+        "device": "pam3",
+        "mode": "passive",
+        "controller": "dim_ap",
+        "params": {"gamma": 0.0005, "eps": 0.002},
+    }
+    r = c.post(f"{API}/patients/{pid}/plans", json={**body, "trajectory": TRAJ}, headers=h)
+    assert r.status_code == 201, r.text
+    r = c.post(f"{API}/sessions", json={"patient_id": pid, "plan_id": r.json()["id"]}, headers=h)
+    assert r.status_code == 201 and r.json()["config"]["params"] == body["params"], r.text
+    r = c.post(
+        f"{API}/patients/{pid}/plans", json={**body, "params": {"K9": 1}, "trajectory": TRAJ}, headers=h
+    )
+    assert r.status_code == 422 and "K9" in r.text
