@@ -163,11 +163,6 @@ def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(se
         page.wait_for_timeout(2000)
         page.evaluate("window.scrollTo(0, 0)")
         page.screenshot(path=str(SCREENSHOTS / "live-3d-view-zh.png"))
-        print(
-            "session state after",
-            "the language switch:",
-            api(server, token, "GET", f"/sessions/{sid}").json()["state"],
-        )
 
         page.focus("[data-testid=renderer-3d]")
         stops = tab_stops(page)
@@ -179,11 +174,12 @@ def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(se
         )  # the page took the keyboard back
         stops = tab_stops(page)
         assert "hand-pad" in stops and "gains" in stops, ", ".join(map(str, stops))
-        print(
-            "session state after",
-            "the Tab walks:",
-            api(server, token, "GET", f"/sessions/{sid}").json()["state"],
-        )
+        # the page drew the software-rendered 3D view through two loads and the Tab walks: its heartbeats (from a
+        # worker, not the drawing) kept the session running, with no watchdog pause
+        assert api(server, token, "GET", f"/sessions/{sid}").json()["state"] == "running"
+        events = api(server, token, "GET", f"/sessions/{sid}/events").json()
+        events = events["items"] if isinstance(events, dict) else events
+        assert not [e for e in events if e["kind"] == "safety.watchdog"], events
     finally:
         stop(server, token, sid)
         context.close()
