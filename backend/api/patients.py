@@ -60,6 +60,16 @@ def get_patient_for(db: Session, user: User, patient_id: int) -> Patient:
     return patient
 
 
+def get_writable_patient_for(db: Session, user: User, patient_id: int) -> Patient:
+    """`get_patient_for`, and 409 when the record is archived: what adds to a patient's record (a plan, a
+    clinical score) uses, so that an archived record takes no new entries anywhere alike (`PATCH {"archived":
+    false}` restores it)."""
+    patient = get_patient_for(db, user, patient_id)
+    if patient.archived:
+        raise HTTPException(status.HTTP_409_CONFLICT, detail=f"patient {patient.id} is archived")
+    return patient
+
+
 class FieldConflict(BaseModel):
     """A 409 about one field of the request: the value is taken by another record."""
 
@@ -405,9 +415,7 @@ def create_plan(
     patient_id: PatientId, body: TrainingPlanCreate, db: SessionDep, user: CurrentUser
 ) -> TrainingPlanPublic:
     """Prescribe a training plan for the patient."""
-    patient = get_patient_for(db, user, patient_id)
-    if patient.archived:
-        raise HTTPException(status.HTTP_409_CONFLICT, detail=f"patient {patient.id} is archived")
+    patient = get_writable_patient_for(db, user, patient_id)
     plan = TrainingPlan(patient_id=patient.id, created_by_id=user.id, **body.model_dump())
     db.add(plan)
     db.flush()

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from backend.api.common import ERROR_RESPONSES, PatientId, field_error
 from backend.api.deps import CurrentUser, SessionDep
-from backend.api.patients import get_patient_for
+from backend.api.patients import get_patient_for, get_writable_patient_for
 from backend.core import audit
 from backend.core.db import utcnow
 from backend.core.models import ClinicalScale, Patient, User
@@ -156,9 +156,7 @@ def create_scale(
     patient_id: PatientId, body: ClinicalScaleCreate, db: SessionDep, user: CurrentUser
 ) -> ClinicalScalePublic:
     """Record a score: FMA-UE or ARAT in points, or a Modified Ashworth grade for a joint, on a date."""
-    patient = get_patient_for(db, user, patient_id)
-    if patient.archived:
-        raise HTTPException(status.HTTP_409_CONFLICT, detail=f"patient {patient.id} is archived")
+    patient = get_writable_patient_for(db, user, patient_id)
     if patient.birth_date is not None and body.assessed_on < patient.birth_date:
         raise field_error(("body", "assessed_on"), "the assessment date is before the patient's birth date")
     points, grade = check_value(body.scale, body.value)
