@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import ast
 import re
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -32,7 +32,7 @@ def references(doc: Path) -> list[tuple[str, str | None]]:
     return [(m.group(1), m.group(2)) for m in REF.finditer(doc.read_text(encoding="utf-8"))]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _python_names(path: Path) -> dict:
     """name -> nested dict of the names defined in its body (classes), {} for functions and assignments."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))

@@ -611,7 +611,7 @@ def trunk_geoms(shoulder, upper_arm_m: float) -> tuple[list[GeomSpec], dict[str,
     return geoms, sides
 
 
-def affected_marks(sm: "SceneModel") -> list[GeomSpec]:
+def affected_marks(sm: SceneModel) -> list[GeomSpec]:
     """A ring of colour at each affected shoulder (none when the record does not say)."""
     h = max(float(np.linalg.norm(sm.shoulders["left"] - sm.shoulders["right"])) / SHOULDERS_PER_H, 0.5)
     return [

@@ -34,8 +34,9 @@ Must not import `backend`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import mujoco
 import numpy as np

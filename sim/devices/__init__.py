@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -79,7 +80,7 @@ class Sizing:
                 raise ValueError(f"Sizing.{f.name} must be in [{lo}, {hi}], got {v}")
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> "Sizing":
+    def from_dict(cls, d: dict[str, Any] | None) -> Sizing:
         """From a patient record or a scenario table; unknown keys are refused, missing ones default."""
         d = dict(d or {})
         names = {f.name for f in fields(cls)}
