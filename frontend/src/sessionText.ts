@@ -217,7 +217,8 @@ export function changeText(e: Pick<SessionEvent, "kind" | "data" | "user_id">, m
     what = t("change_mode", { mode: modeText(data.mode, l) }, l);
   } else return null;
   if (!what) return null;
-  const who = whoText(e.user_id, me, l);
+  // assist-as-needed's own changes carry no user: said as its, so a therapist tells them from a colleague's
+  const who = data.by === "adaptation" ? t("who_adaptation", undefined, l) : whoText(e.user_id, me, l);
   return who ? t("change_by", { what, who }, l) : what;
 }
 

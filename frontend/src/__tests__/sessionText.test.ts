@@ -52,6 +52,10 @@ describe("the dose", () => {
     expect(changeText(e, 1, "en", (n) => (n === "K1" ? "K₁" : n))).toBe("K₁ 800 → 200, F_g (0, 0, 0) → (0, 0, 5) (by you)");
     expect(changeText({ kind: "mode.changed", data: { mode: "passive" }, user_id: 5 }, 1, "en")).toBe("mode → Passive (by user 5)");
     expect(changeText({ kind: "game.touch", data: {}, user_id: null }, 1, "en")).toBeNull();
+    // assist-as-needed's own change: no user, said as its
+    const a = { kind: "params.changed", data: { by: "adaptation", changes: { support_pct: { old: 40, new: 36 } } }, user_id: null };
+    expect(changeText(a, 1, "en", (n) => (n === "support_pct" ? "arm-weight support" : n))).toBe("arm-weight support 40 → 36 (by assist-as-needed)");
+    expect(changeText(a, 1, "zh")).toBe("support_pct 40 → 36（按需辅助）");
   });
 });
 
