@@ -191,7 +191,7 @@ async def _level(base: str, token: str, patient_id: int, n: int) -> dict:
         ws_base = base.replace("http://", "ws://")
         tasks = [
             asyncio.create_task(_watch(f"{ws_base}/sessions/{sid}/stream?token={token}", stop, w))
-            for sid, w in zip(sids, watch)
+            for sid, w in zip(sids, watch, strict=True)
         ]
         await asyncio.sleep(RUN_S * 0.75)
         live = await asyncio.gather(*(c.get(f"/sessions/{sid}") for sid in sids))

@@ -155,7 +155,7 @@ def _plots(runs: dict, widths: dict) -> list[str]:
     files.append(f.name)
     # Fig. 12: open-loop loops, every joint, three frequencies
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
-    for ax, (label, rows) in zip(axes, widths.items()):
+    for ax, (label, rows) in zip(axes, widths.items(), strict=True):
         for f_hz, v in rows.items():
             ax.plot(v["u"], v["y"], lw=1.2, label=f"{f_hz} Hz: width {v['width_pct']:.0f} %")
         ax.set_title(label)

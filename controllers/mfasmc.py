@@ -144,7 +144,7 @@ class MfasmcParams:
             )
         lo = tuple(float(x) for x in check_vector("u_min", self.u_min, n, -1e4, 1e4))
         hi = tuple(float(x) for x in check_vector("u_max", self.u_max, n, -1e4, 1e4))
-        for i, (a, b) in enumerate(zip(lo, hi)):
+        for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
             if not a < b:
                 raise ValueError(f"u_min[{i}] = {a} must be below u_max[{i}] = {b}")
         object.__setattr__(self, "u_min", lo)
@@ -159,7 +159,7 @@ class MfasmcParams:
             if self.phi2_min is None
             else tuple(float(x) for x in check_vector("phi2_min", self.phi2_min, n))
         )
-        for i, (a, b) in enumerate(zip(pmin, p2)):
+        for i, (a, b) in enumerate(zip(pmin, p2, strict=True)):
             if not a < b:
                 raise ValueError(f"phi2_min[{i}] = {a} must be in [0, phi2_0[{i}] = {b})")
         object.__setattr__(self, "phi2_min", pmin)

@@ -517,7 +517,7 @@ def _segment_smoothness(t: np.ndarray, vel: np.ndarray, fs: float) -> dict:
 def _stretches(starts: Sequence[int], n: int) -> list[tuple[int, int]]:
     """[(lo, hi)) row ranges of the running stretches that begin at `starts` in n kept rows."""
     bounds = [int(b) for b in starts if 0 <= b < n] or [0]
-    return [(lo, hi) for lo, hi in zip(bounds, bounds[1:] + [n]) if hi > lo]
+    return [(lo, hi) for lo, hi in zip(bounds, bounds[1:] + [n], strict=True) if hi > lo]
 
 
 def _hand_kinematics(x: np.ndarray, dt: float, fs: float, step: int) -> tuple[np.ndarray, np.ndarray]:

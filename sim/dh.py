@@ -233,4 +233,4 @@ class DHChain:
     def joint_frames(self, q) -> list[np.ndarray]:
         """World (4, 4) frame of each joint (the row carrying it); its z axis is the joint axis."""
         fr = self.frames(q)
-        return [T for T, r in zip(fr, self.rows) if r.joint is not None]
+        return [T for T, r in zip(fr, self.rows, strict=True) if r.joint is not None]

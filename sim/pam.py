@@ -459,7 +459,7 @@ class PamActuation:
         self.u_max = np.array([v.u_max_v for v in self.valves], dtype=float)
         self._par = np.zeros((n, _NPAR))
         self._geo = np.zeros((n, 5))
-        for i, (m, g, v) in enumerate(zip(self.muscles, self.geometries, self.valves)):
+        for i, (m, g, v) in enumerate(zip(self.muscles, self.geometries, self.valves, strict=True)):
             self._geo[i] = g.as_row()
             self._par[i, : _DELTA + 1] = (
                 m.f1,
@@ -559,11 +559,13 @@ class PamActuation:
 
     def moment_arms(self, q: np.ndarray) -> np.ndarray:
         """Moment arms at q, (dof,) m."""
-        return np.array([g.moment_arm(float(qi)) for g, qi in zip(self.geometries, q)])
+        return np.array([g.moment_arm(float(qi)) for g, qi in zip(self.geometries, q, strict=True)])
 
     def contraction(self, q: np.ndarray) -> np.ndarray:
         """Muscle contraction at q, (dof,) m."""
-        return np.array([g.length(0.0) - g.length(float(qi)) + g.x0_m for g, qi in zip(self.geometries, q)])
+        return np.array(
+            [g.length(0.0) - g.length(float(qi)) + g.x0_m for g, qi in zip(self.geometries, q, strict=True)]
+        )
 
     def set_scales(self, force_scale: float | None = None, hysteresis_scale: float | None = None) -> None:
         if force_scale is not None:

@@ -49,7 +49,9 @@ def secret_entropy_bits(key: str) -> float:
         return 0.0
     per_symbol = _shannon_bits_per_symbol(key)
     if n > 1:
-        per_symbol = min(per_symbol, _shannon_bits_per_symbol(ord(b) - ord(a) for a, b in zip(key, key[1:])))
+        per_symbol = min(
+            per_symbol, _shannon_bits_per_symbol(ord(b) - ord(a) for a, b in zip(key, key[1:], strict=False))
+        )
     return abs(per_symbol * n)  # not -0.0
 
 

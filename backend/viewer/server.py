@@ -448,7 +448,7 @@ def body_meshes(geoms: list[GeomSpec]) -> list[tuple[np.ndarray, np.ndarray, tup
         out.append(
             (
                 np.concatenate([v for v, _ in parts]),
-                np.concatenate([f + np.uint32(o) for (_, f), o in zip(parts, offs)]),
+                np.concatenate([f + np.uint32(o) for (_, f), o in zip(parts, offs, strict=True)]),
                 color,
                 opacity,
             )
@@ -889,7 +889,7 @@ class ClientView:
         self.last_frame = frame
         sm = self.scene
         q = frame.get("q_rad") or []
-        for h, (wxyz, pos) in zip(self.frames, sm.poses(q)):
+        for h, (wxyz, pos) in zip(self.frames, sm.poses(q), strict=True):
             h.wxyz = tuple(wxyz)
             h.position = tuple(pos)
         x = frame.get("x_ee_m")

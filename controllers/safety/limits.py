@@ -250,7 +250,7 @@ def check_tighter(
             r = [float(x) for x in np.asarray(r, float).ravel()]
             if len(vals) != len(r):
                 raise SafetyLimitError(key, f"{key} needs {len(r)} values (one per joint), got {len(vals)}")
-            for i, (v, rv) in enumerate(zip(vals, r)):
+            for i, (v, rv) in enumerate(zip(vals, r, strict=True)):
                 if v > rv * (1 + 1e-9):
                     raise SafetyLimitError(
                         key,

@@ -175,7 +175,7 @@ def run_workspace(
     q_c = centre_pose(rig)
     rig.start(q_c)
     c = np.asarray(rig.obs.x_ee, float).copy()
-    dirs = [(f"{a} deg", np.array(u)) for a, u in zip(range(0, 360, 45), DIRECTIONS_8)]
+    dirs = [(f"{a} deg", np.array(u)) for a, u in zip(range(0, 360, 45), DIRECTIONS_8, strict=True)]
     dirs.append(("up", np.array([0.0, 0.0, 1.0])))
     trials, horiz, allpts = [], [c[None, :]], [c[None, :]]
     far = 0.6

@@ -168,7 +168,7 @@ class StrengthLimitedPatient:
         mujoco.mj_comPos(self._m, d)
         h = self._h
         h[:] = 0.0
-        for b, w in zip(self._bodies, self._w):
+        for b, w in zip(self._bodies, self._w, strict=True):
             mujoco.mj_jacBodyCom(self._m, d, self._jac, None, b)
             h += w * self._jac[2, : self.dof]
         return h

@@ -189,7 +189,7 @@ def _f(v) -> str:
 
 def _rod_inertia(points: list[np.ndarray], mass: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """(centre of mass (3,), inertia (3, 3) about it) of a uniform rod along a polyline (kg, m)."""
-    segs = [(a, b) for a, b in zip(points[:-1], points[1:]) if np.linalg.norm(b - a) > 1e-9]
+    segs = [(a, b) for a, b in zip(points[:-1], points[1:], strict=True) if np.linalg.norm(b - a) > 1e-9]
     if not segs:
         c = points[0].copy()
         return c, np.eye(3) * 0.4 * mass * radius**2
@@ -198,7 +198,7 @@ def _rod_inertia(points: list[np.ndarray], mass: float, radius: float) -> tuple[
     mids = np.array([(a + b) / 2 for a, b in segs])
     com = (ms[:, None] * mids).sum(0) / mass
     I = np.zeros((3, 3))
-    for (a, b), L, m, c in zip(segs, lens, ms, mids):
+    for (a, b), L, m, c in zip(segs, lens, ms, mids, strict=True):
         u = (b - a) / L
         Ic = (
             m * L**2 / 12.0 * (np.eye(3) - np.outer(u, u))
@@ -316,7 +316,7 @@ def build_mjcf(
             # a payload held at the hand point: a point mass added to the hand link
             mass, com, I = _combine(((mass, com, I), (payload_kg, local(4, hand_world), np.zeros((3, 3)))))
         lines.append(f"{pad}{ind}{_inertial_xml(com, mass, I)}")
-        for a, b in zip(link_pts[k][:-1], link_pts[k][1:]):
+        for a, b in zip(link_pts[k][:-1], link_pts[k][1:], strict=True):
             if np.linalg.norm(b - a) > 1e-6:
                 lines.append(f'{pad}{ind}<geom class="exo_visual" fromto="{_f(a)} {_f(b)}"/>')
         if k in segs:

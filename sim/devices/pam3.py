@@ -346,7 +346,7 @@ def build_spec(
     spec.geom("forearm_skin").fromto = [0, 0, c_fh, 0, 0, c_fh - L3]
 
     spec.site("hand").pos = [0.0, 0.0, -L3]
-    for name, damping in zip(JOINT_NAMES, JOINT_DAMPING_NMS):
+    for name, damping in zip(JOINT_NAMES, JOINT_DAMPING_NMS, strict=True):
         spec.joint(name).damping = [damping * joint_damping_scale, 0.0, 0.0]
     if payload_kg > 0:
         pl = link3.add_body(name="payload", pos=[0.0, 0.0, -L3])

@@ -27,7 +27,7 @@ def test_meta_describes_devices_modes_parameters_states_and_limits(client, thera
     assert {n: d["dof"] for n, d in devices.items()} == {"motor3": 3, "motor5": 5, "pam3": 3}
     pam = devices["pam3"]
     assert pam["actuator_kind"] == "valve_voltage" and pam["u_unit"] == "V" and len(pam["joint_names"]) == 3
-    assert all(lo < hi for lo, hi in zip(pam["q_min_deg"], pam["q_max_deg"]))
+    assert all(lo < hi for lo, hi in zip(pam["q_min_deg"], pam["q_max_deg"], strict=True))
     assert "dim_ap" in pam["defaults"]["passive"] and "dim_ap" not in devices["motor5"]["defaults"]["passive"]
     assert devices["motor5"]["defaults"]["active"]["mfasmc"]["K1"] == 800.0
     assert m["session_states"] == list(SESSION_STATES) and m["end_reasons"] == list(END_REASONS)

@@ -39,7 +39,7 @@ def test_static_pi_model_is_rate_independent():
     for samples_per_segment in (7, 70, 700):  # the same input path, 100x faster or slower
         model = dim_ap.PIModel(r, w)
         seg_end = []
-        for a, b in zip(turning[:-1], turning[1:]):
+        for a, b in zip(turning[:-1], turning[1:], strict=True):
             for x in np.linspace(a, b, samples_per_segment)[1:]:
                 y = model(x)
             seg_end.append(y)  # output at each turning point
@@ -119,7 +119,7 @@ def test_invalid_parameters_are_refused_naming_them(kwargs, name):
 def test_outputs_are_finite_and_within_limits(gamma, n, lo, span, refs, meas):
     p = dim_ap.DimApParams(theta_max_deg=[90.0], n_operators=n, gamma=gamma, u_min=lo, u_max=lo + span)
     s = dim_ap.init_state(p, 1)
-    for r, m in zip(refs, meas):
+    for r, m in zip(refs, meas, strict=False):
         s, u, tel = dim_ap.step(p, s, np.array([r]), np.array([m]), DT)
         assert np.isfinite(u[0]) and lo - 1e-9 <= u[0] <= lo + span + 1e-9
         assert np.all(np.isfinite(tel["w"]))
@@ -133,7 +133,7 @@ def test_update_is_eq36_exactly_previous_operators_and_previous_tracking_error()
     refs_deg, meas_deg = [10.0, 12.0, 15.0, 13.0], [9.0, 11.5, 16.0, 12.0]
     w, ur, e = np.full(4, 0.05), None, None
     r = p.r[0]
-    for th_d, th in zip(refs_deg, meas_deg):
+    for th_d, th in zip(refs_deg, meas_deg, strict=True):
         state, u, _ = dim_ap.step(p, state, np.radians([th_d]), np.radians([th]), 0.001)
         if ur is None:
             ur = dim_ap.play(np.full(4, th_d), r, np.zeros(4))  # eq. 32

@@ -131,7 +131,7 @@ def test_invalid_parameters_are_refused_naming_them(kwargs, name):
 def test_outputs_are_finite_and_within_limits(kp, ki, kd, lo, span, refs, meas):
     p = pid.PidParams(kp=kp, ki=ki, kd=kd, u_min=lo, u_max=lo + span)
     s = pid.init_state(p, 1)
-    for r, m in zip(refs, meas):
+    for r, m in zip(refs, meas, strict=False):
         s, u, tel = pid.step(p, s, np.array([r]), np.array([m]), DT)
         assert np.all(np.isfinite(u)) and lo - 1e-9 <= u[0] <= lo + span + 1e-9
         assert all(np.all(np.isfinite(v)) for v in tel.values() if isinstance(v, np.ndarray))

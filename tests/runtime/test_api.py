@@ -139,7 +139,7 @@ def test_session_runs_is_tuned_paused_resumed_stopped_and_every_step_is_on_recor
     samples = c.get(f"{API}/sessions/{sid}/samples", params={"format": "json"}, headers=h).json()
     assert final["flushed"] and final["steps"] == row["steps_run"] == samples["n"] > 500
     t = samples["data"]["t_s"]
-    assert t[0] == 0.0 and max(b - a for a, b in zip(t, t[1:])) == pytest.approx(0.001)
+    assert t[0] == 0.0 and max(b - a for a, b in zip(t, t[1:], strict=False)) == pytest.approx(0.001)
     states = samples["data"]["state"]
     assert 1 in states and states[-1] != 1  # paused rows are there, tagged
 

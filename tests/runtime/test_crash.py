@@ -193,7 +193,8 @@ def test_kill_9_of_server_and_session_process_loses_at_most_one_second(crash_db,
         # (100 steps of slack for the frames between the last one read and the kill)
         assert n_samples >= steps_seen - 1000 - 100, (n_samples, steps_seen)
         t = [float(line.split(",")[0]) for line in csv[1:]]
-        assert t[0] == 0.0 and max(b - a for a, b in zip(t, t[1:])) < 0.0015  # no gap inside the record
+        # no gap inside the record
+        assert t[0] == 0.0 and max(b - a for a, b in zip(t, t[1:], strict=False)) < 0.0015
     finally:
         server.kill()
         server.wait(10)

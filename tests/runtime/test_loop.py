@@ -191,7 +191,7 @@ def test_joint_limit_guard_vents_the_elbow():
     # the guard re-reports a joint at most once a second, however often it re-engages
     for j in {e["data"]["joint"] for e in ev}:
         t = [e["t_s"] for e in ev if e["data"]["joint"] == j]
-        assert all(b - a >= 1.0 for a, b in zip(t, t[1:]))
+        assert all(b - a >= 1.0 for a, b in zip(t, t[1:], strict=False))
 
 
 def test_deviation_stop_in_active_mode_from_a_hand_force():

@@ -89,7 +89,7 @@ def test_moment_arm_is_minus_dlength_dtheta(geometry, theta_max_deg):
 def test_pam3_geometry_keeps_the_seed_ranges():
     act = make_plant("pam3").actuation
     h = 1e-6
-    for i, (g, qmax) in enumerate(zip(act.geometries, Q_MAX)):
+    for i, (g, qmax) in enumerate(zip(act.geometries, Q_MAX, strict=True)):
         for th in np.linspace(0.0, qmax, 25):
             dl = (g.length(th + h) - g.length(max(th - h, 0.0))) / (th + h - max(th - h, 0.0))
             assert act.moment_arms(np.full(3, th))[i] == pytest.approx(abs(dl), rel=1e-4)
@@ -233,7 +233,7 @@ def test_damping_overrides_scale_the_joint_and_muscle_viscosity_and_default_to_t
     model = make_plant("pam3", plant_overrides={"joint_damping_scale": 2.5}).model
     assert np.allclose(model.dof_damping, 2.5 * base) and np.allclose(base, pam3.JOINT_DAMPING_NMS)
     act = pam3.pam_actuation(muscle_damping_scale=3.0)
-    for m, ref in zip(act.muscles, pam3.pam_actuation().muscles):
+    for m, ref in zip(act.muscles, pam3.pam_actuation().muscles, strict=True):
         assert (m.c1, m.c2) == pytest.approx((3.0 * ref.c1, 3.0 * ref.c2))
         assert (m.f2, m.k12, m.h1) == (ref.f2, ref.k12, ref.h1)  # only the viscous element
     for key, bad in (

@@ -66,7 +66,7 @@ def test_read_returns_copies_not_views(name):
     for arr in (a.q, a.qdot, a.actuator, a.tau_h, a.x_ee):
         arr[:] = 1e9
     b = p.read()
-    for before, after in zip(snapshot, (b.q, b.qdot, b.actuator, b.tau_h, b.x_ee)):
+    for before, after in zip(snapshot, (b.q, b.qdot, b.actuator, b.tau_h, b.x_ee), strict=True):
         np.testing.assert_array_equal(before, after)
     p.step()
     c = p.read()

@@ -34,7 +34,7 @@ def test_default_path_is_reachable_and_rising(kin, kind):
     assert tr.length_m > 0.2
     # every sample's IK solution is inside the joint range and reproduces the point within 1 mm
     assert np.all(tr.Q >= kin.q_min) and np.all(tr.Q <= kin.q_max)
-    err = max(np.linalg.norm(kin.fk(q) - p) for q, p in zip(tr.Q, tr.P))
+    err = max(np.linalg.norm(kin.fk(q) - p) for q, p in zip(tr.Q, tr.P, strict=True))
     assert err < 1e-3
     if kind != "figure8":
         assert tr.P[-1][2] > tr.P[0][2] + 0.1  # rising: the hand ends well above where it starts
