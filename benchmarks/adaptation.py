@@ -200,7 +200,7 @@ def _table(out: dict) -> str:
         "| final support % | final K1 (N/m) | support changes |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for key, r in out["results"].items():
+    for r in out["results"].values():
         unheld = PROFILES[r["profile"]][2]
         lines.append(
             f"| {r['profile']} | {100 * unheld:.0f} % | {'adaptive' if r['adaptation'] else 'fixed'} | "

@@ -199,7 +199,7 @@ def run() -> dict:
                 return False
 
         for base in bases.values():
-            wait(lambda: up(base), 60, "a replica")
+            wait(lambda base=base: up(base), 60, "a replica")
         time.sleep(1.0)
         a = httpx.Client(base_url=bases["a"] + "/api/v1", headers=h, timeout=120)
         b = httpx.Client(base_url=bases["b"] + "/api/v1", headers=h, timeout=120)

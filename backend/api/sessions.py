@@ -1145,7 +1145,7 @@ async def stream(ws: WebSocket, session_id: int) -> None:
         _done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         for t in pending:
             t.cancel()
-        for t, res in zip(tasks, await asyncio.gather(*tasks, return_exceptions=True)):
+        for res in await asyncio.gather(*tasks, return_exceptions=True):
             if isinstance(res, BaseException) and not isinstance(
                 res, (asyncio.CancelledError, WebSocketDisconnect, RuntimeError, OSError)
             ):

@@ -161,16 +161,16 @@ def recode(
         )
     )
     for sid in sessions:
-        todo = run(lambda c: _session_todo(c, sid, to_compact))
+        todo = run(lambda c, sid=sid: _session_todo(c, sid, to_compact))
         for b in range(0, len(todo), batch):
             if max_chunks is not None and stats.chunks >= max_chunks:
                 break
             part = {cid: (first, n) for cid, first, n in todo[b : b + batch]}
-            run(lambda c: _recode_batch(c, part, to_compact, stats))
+            run(lambda c, part=part: _recode_batch(c, part, to_compact, stats))
             if progress is not None:
                 progress(stats)
         else:
-            run(lambda c: _set_log_bytes(c, sid))
+            run(lambda c, sid=sid: _set_log_bytes(c, sid))
             stats.sessions += 1
             continue
         break

@@ -304,7 +304,7 @@ class SessionManager:
                 proc.terminate()
                 raise CommandRefused(
                     503, f"session {session_id} did not start within {START_TIMEOUT_S:.0f} s"
-                )
+                ) from None
             return info
 
     # ------------------------------------------------------------------ commands

@@ -66,7 +66,9 @@ def per_joint(spec: dict, key: str, default: Sequence[float] | float, dof: int) 
         try:
             arr = np.asarray(v, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise TrajectoryError(f"trajectory.{key} must be a number or a list of {dof} numbers, got {v!r}")
+            raise TrajectoryError(
+                f"trajectory.{key} must be a number or a list of {dof} numbers, got {v!r}"
+            ) from None
         if arr.shape != (dof,):
             raise TrajectoryError(f"trajectory.{key} must have {dof} entries (one per joint), got {len(arr)}")
     if not np.all(np.isfinite(arr)):
@@ -81,8 +83,10 @@ def joint_indices(spec: dict, dof: int) -> np.ndarray:
     try:
         idx = [int(j) for j in v]
     except (TypeError, ValueError):
-        raise TrajectoryError(f"trajectory.joints must be a list of joint indices 0..{dof - 1}, got {v!r}")
-    for j, raw in zip(idx, v):
+        raise TrajectoryError(
+            f"trajectory.joints must be a list of joint indices 0..{dof - 1}, got {v!r}"
+        ) from None
+    for j, raw in zip(idx, v, strict=True):
         if isinstance(raw, bool) or j != raw or not 0 <= j < dof:
             raise TrajectoryError(f"trajectory.joints entry {raw!r} is outside 0..{dof - 1}")
     if len(set(idx)) != len(idx):

@@ -34,7 +34,7 @@ def _vec3(spec: dict, key: str, default) -> np.ndarray:
     try:
         arr = np.asarray(v, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise TrajectoryError(f"trajectory.{key} must be a list of 3 numbers (m), got {v!r}")
+        raise TrajectoryError(f"trajectory.{key} must be a list of 3 numbers (m), got {v!r}") from None
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise TrajectoryError(f"trajectory.{key} must be a list of 3 finite numbers, got {v!r}")
     return arr
@@ -45,7 +45,7 @@ def _points(spec: dict, key: str, default, min_n: int, max_n: int | None = None)
     try:
         arr = np.asarray(v, dtype=float)
     except (TypeError, ValueError):
-        raise TrajectoryError(f"trajectory.{key} must be a list of [x, y, z] points (m), got {v!r}")
+        raise TrajectoryError(f"trajectory.{key} must be a list of [x, y, z] points (m), got {v!r}") from None
     if arr.ndim != 2 or arr.shape[1] != 3 or not np.all(np.isfinite(arr)):
         raise TrajectoryError(f"trajectory.{key} must be a list of [x, y, z] points (m), got {v!r}")
     n = arr.shape[0]
@@ -216,7 +216,7 @@ class CartesianPath(Trajectory):
 def _resample(P: np.ndarray, spacing_m: float) -> np.ndarray:
     """Insert points so that no segment is longer than spacing_m (corners are kept)."""
     out = [P[0]]
-    for a, b in zip(P[:-1], P[1:]):
+    for a, b in zip(P[:-1], P[1:], strict=True):
         n = max(1, int(math.ceil(np.linalg.norm(b - a) / spacing_m)))
         for k in range(1, n + 1):
             out.append(a + (b - a) * (k / n))

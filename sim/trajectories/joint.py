@@ -198,10 +198,10 @@ def make_joint(kind: str, spec: dict, device: Any, kin: Any, dof_hint: int | Non
                 f = np.asarray(spec["frequencies_hz"], float).reshape(-1)
                 a = np.asarray(spec["amplitudes_deg"], float).reshape(-1)
                 ph = np.asarray(spec.get("phases_deg", [0.0] * len(f)), float).reshape(-1)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError) as exc:
                 raise TrajectoryError(
                     "trajectory.frequencies_hz / amplitudes_deg / phases_deg must be number lists"
-                )
+                ) from exc
             if len(f) == 0 or len(a) != len(f) or len(ph) != len(f):
                 raise TrajectoryError(
                     f"trajectory.frequencies_hz ({len(f)}), amplitudes_deg ({len(a)}) and phases_deg "

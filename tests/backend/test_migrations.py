@@ -46,7 +46,7 @@ def test_every_revision_steps_down_and_up(fresh_url):
     script = ScriptDirectory.from_config(dbmod.alembic_config(fresh_url))
     revisions = [r.revision for r in script.walk_revisions("base", "heads")]
     dbmod.upgrade(fresh_url)
-    for rev in revisions:  # head first
+    for _ in revisions:  # head first
         dbmod.downgrade(fresh_url, "-1")
         dbmod.upgrade(fresh_url, "+1")
         dbmod.downgrade(fresh_url, "-1")

@@ -48,7 +48,7 @@ def test_sherman_morrison_inverse_stays_exact():
     rng = np.random.default_rng(1)
     s = init_state(p, p.n)
     y = np.zeros(5)
-    for k in range(3000):
+    for _ in range(3000):
         _, u, _ = step(p, s, y, rng.normal(size=5) * 0.5, 0.001)
         y = y + 0.001 * (u - 0.5 * y) / np.array([0.4, 0.6, 0.15, 0.02, 0.02]) + 1e-3 * rng.normal(size=5)
     assert np.allclose(s.Phi2_inv, np.linalg.inv(s.Phi2 + p.reg * np.eye(5)), rtol=1e-6, atol=1e-8)
@@ -147,7 +147,7 @@ def test_blocked_joint_does_not_wind_u_mfa_up_to_the_limit():
         _, u, _ = step(p, s, np.zeros(1), np.array([0.5]), 0.001)
     assert u[0] == 40.0  # saturated, pressing
     assert s.u_mfa[0] < 10.0  # ... but u_MFA stopped integrating (was 40)
-    for k in range(200):  # the target reverses
+    for k in range(200):  # noqa: B007 - the target reverses; k is read after the loop
         _, u, _ = step(p, s, np.zeros(1), np.array([-0.5]), 0.001)
         if u[0] < 5.0:
             break

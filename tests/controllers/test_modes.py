@@ -147,7 +147,7 @@ def test_passive_pid_tracks_a_joint_sine_on_motor5(setup):
     obs = plant.reset(ref.q_ref(0.0))
     m = make_mode("passive", "pid", desc, {}, u0=_hold_torque(plant))
     err = []
-    for k in range(3000):
+    for _ in range(3000):
         u, _ = m.step(obs, ref, 0.001)
         plant.write(u)
         plant.step()
