@@ -468,3 +468,28 @@ def test_a_plan_with_assist_as_needed_adapts_its_session_and_shows_it_live(serve
     finally:
         api.post(f"/sessions/{sid}/stop")
     assert not errors, errors
+
+
+def test_a_session_without_a_plan_takes_assist_as_needed_from_the_new_session_form(server, browser, api):
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    sign_in(page, server)
+    patient = next(p for p in api.get("/patients").json()["items"] if p["name"] == "Demo Patient")
+    page.goto(f"{server.url}/patients/{patient['id']}/sessions")
+    page.click("text=New session")
+    page.select_option("form.new-session [data-field=device] select", "motor3")
+    page.select_option("form.new-session [data-field=mode] select", "active")
+    page.check("form.new-session [data-testid=adaptation-on]")
+    page.click("text=Create and open the live page")
+    page.locator("form.new-session [data-field='game.ball_timeout_s'] .error").wait_for()
+    page.fill("form.new-session [data-field='game.ball_timeout_s'] input", "3")
+    page.fill("form.new-session [data-field='adaptation.support_pct_max'] input", "60")
+    page.click("text=Create and open the live page")
+    page.wait_for_url(re.compile(r"/sessions/\d+/live$"))
+    sid = int(re.search(r"/sessions/(\d+)/live", page.url).group(1))
+    cfg = api.get(f"/sessions/{sid}").json()["config"]
+    assert (
+        cfg["adaptation"] == {"adapt": ["support"], "support_pct_max": 60}
+        and cfg["game"]["ball_timeout_s"] == 3
+    )
+    api.post(f"/sessions/{sid}/cancel")
+    page.close()

@@ -20,6 +20,8 @@ import { ClinicalFields, type ClinicalValues } from "./ClinicalFields";
 import { guidancePresets, presetInForce, turnsGuidanceOff } from "../clinical";
 import { defaultsFor, paramMeta } from "../meta";
 import { valueText } from "../sessionText";
+import { AdaptationFields } from "./AdaptationFields";
+import { aanFromForm, aanText, aanToForm, type AanForm } from "../adaptation";
 
 export { VP_PROFILES };
 
@@ -199,6 +201,8 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
   const [busy, setBusy] = useState(false);
   const [clinical, setClinical] = useState<ClinicalValues>({ guidance: "", support_pct: "", resistance_n: "" });
   const [clinicalIssues, setClinicalIssues] = useState<Record<string, string>>({});
+  const [aan, setAan] = useState<AanForm>(() => aanToForm(null, null));
+  const [aanIssues, setAanIssues] = useState<Record<string, string>>({});
   const numbers = planNumbers(plans);
 
   useEffect(() => {
@@ -251,7 +255,11 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
     if (sIssue) return; // said next to the field; nothing silently replaced by a default
     const own = clinicalParams(clinical);
     setClinicalIssues(own.issues);
-    if (Object.keys(own.issues).length) return;
+    // assist-as-needed for a session without a plan (a plan's own is taken by the server)
+    const a = aanFromForm(!plan && mode !== "passive" ? aan : { ...aan, on: false }, null);
+    const aanWords = { number: tt("v_number"), pick: tt("aan_pick_one"), missing: tt("v_missing") };
+    setAanIssues(Object.fromEntries(Object.entries(a.issues).map(([k, v]) => [k, aanWords[v]])));
+    if (Object.keys(own.issues).length || Object.keys(a.issues).length) return;
     if (turnsGuidanceOff(own.params, baseParams) && !confirm(tt("k1_zero_confirm"))) return;
     setBusy(true);
     setError(null);
@@ -262,7 +270,7 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
       const params = Object.keys(own.params).length ? { params: own.params } : {};
       const body = (plan
         ? { patient_id: patient.id, plan_id: plan.id, virtual_patient, ...params }
-        : { patient_id: patient.id, device, mode, controller: controllersFor(mode, device)[0], trajectory: defaultTrajectory(mode), virtual_patient, ...params }) as SessionCreate;
+        : { patient_id: patient.id, device, mode, controller: controllersFor(mode, device)[0], trajectory: defaultTrajectory(mode), virtual_patient, ...params, ...(a.adaptation ? { adaptation: a.adaptation, game: a.game } : {}) }) as SessionCreate;
       const session = await api.createSession(body);
       navigate(`/sessions/${session.id}/live`);
     } catch (err) {
@@ -338,6 +346,13 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
         inherit={inherit}
         resistanceDefault={valueText(baseParams.resistance_n)}
       />
+      {plan?.adaptation ? (
+        <p class="hint" data-testid="new-session-adaptation">
+          {aanText(plan.adaptation, plan.game, l)}
+        </p>
+      ) : !plan && mode !== "passive" ? (
+        <AdaptationFields value={aan} onChange={setAan} errors={(f) => [...(aanIssues[f] ? [aanIssues[f]] : []), ...serverIssues(error, f)]} />
+      ) : null}
       <div class="actions">
         <button type="submit" class="btn btn-primary" disabled={busy}>
           {busy ? tt("saving") : tt("create_and_open")}
