@@ -35,15 +35,16 @@ run: install
 	$(VENV)/bin/exo demo
 	$(VENV)/bin/exo serve --host $(HOST) --port $(PORT)
 
-# the whole suite, in two runs (the budget is 15 minutes on 2 cores): the tests that touch neither a browser nor
-# the wall clock on TEST_WORKERS processes (pytest-xdist; each has its own databases, ports and NATS subjects),
-# then the browser and `realtime` tests one at a time, so that no other test's load stands in their frame rates
-# and latency bounds. Both run even if the first fails; the slowest tests of each are listed at its end.
+# the whole suite, in two runs (the budget is 15 minutes on 2 cores): every test but the `realtime` ones on
+# TEST_WORKERS processes (pytest-xdist, a test file per process at a time so that a module's server, browser and
+# offline runs are made once; every test has its own databases, ports and NATS subjects), then the `realtime`
+# tests one at a time, so that no other test's load stands in their latency bounds and frame rates. Both run even
+# if the first fails; the slowest tests of each are listed at its end.
 TEST_WORKERS ?= 2
 test: install
 	@rc=0; \
-	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not browser and not realtime" --durations=15 || rc=$$?; \
-	$(PY) -m pytest -q -m "browser or realtime" --durations=15 || rc=$$?; \
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not realtime" --durations=15 || rc=$$?; \
+	$(PY) -m pytest -q -m realtime --durations=10 || rc=$$?; \
 	exit $$rc
 
 bench: install

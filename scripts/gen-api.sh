@@ -10,6 +10,14 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 py="${PYTHON:-$root/.venv/bin/python}"
 cd "$root"
 mkdir -p frontend/src/generated
-"$py" -m backend.api.openapi_doc frontend/openapi.json
-"$py" scripts/openapi_ts.py frontend/openapi.json frontend/src/generated/api.ts
-"$py" -m backend.api.openapi_doc --meta frontend/src/__tests__/fixtures/meta.json     # /meta for the unit tests
+tmp="$(mktemp -d "$root/frontend/.gen-api.XXXXXX")"  # on the same file system: mv is a rename
+trap 'rm -rf "$tmp"' EXIT
+# each file is written to a temporary one and moved over the old only when it differs: a reader (the suite's
+# generated-client check, Vitest, a build on the other test process) never sees a half-written file
+put() { if cmp -s "$1" "$2"; then rm -f "$1"; else mv -f "$1" "$2"; fi; }
+"$py" -m backend.api.openapi_doc "$tmp/openapi.json"
+"$py" scripts/openapi_ts.py "$tmp/openapi.json" "$tmp/api.ts"
+"$py" -m backend.api.openapi_doc --meta "$tmp/meta.json"     # /meta for the unit tests
+put "$tmp/openapi.json" frontend/openapi.json
+put "$tmp/api.ts" frontend/src/generated/api.ts
+put "$tmp/meta.json" frontend/src/__tests__/fixtures/meta.json

@@ -6,6 +6,9 @@ Screenshots go to `tests/artifacts/` (git-ignored).
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import fcntl
 import os
 import re
 import shutil
@@ -13,6 +16,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -38,13 +42,27 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@contextlib.contextmanager
+def frontend_lock():
+    """Held while the web app is built or its own tests run: `make test` runs test files on two processes, and a
+    build (npm ci, vite) must not run under another build or under Vitest."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with open(ARTIFACTS / ".frontend.lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def ensure_built() -> None:
     """The web app as `make install` builds it (scripts/build-frontend.sh, a no-op when the sources have not
     changed since the last build), so that the browser tests never run an old build of edited sources. Without
     npm an existing build is used as it is."""
     if shutil.which("npm") is None and (STATIC / "index.html").is_file():
         return
-    subprocess.run(["bash", str(REPO / "scripts" / "build-frontend.sh")], check=True, timeout=900)
+    with frontend_lock():
+        subprocess.run(["bash", str(REPO / "scripts" / "build-frontend.sh")], check=True, timeout=900)
 
 
 def chromium_args(viewer_port: int | None = None) -> list[str]:
@@ -56,8 +74,38 @@ def chromium_args(viewer_port: int | None = None) -> list[str]:
     return args
 
 
+#: (database file, username, password) of the one `exo db upgrade` + `exo demo` of this test run
+_INSTALLED: list[tuple[Path, str, str]] = []
+
+
+def _fresh_install(target: Path, env: dict) -> tuple[str, str]:
+    """`exo db upgrade` and `exo demo` as a fresh install runs them, once per test run (into a directory of its
+    own); each server then starts on a copy of that database file, as fresh as if it had run them itself. Returns
+    the demo login."""
+    if not _INSTALLED:
+        first = Path(tempfile.mkdtemp(prefix="exo-demo-install-"))
+        atexit.register(shutil.rmtree, first, True)
+        env = {**env, "EXO_DATABASE_URL": f"sqlite:///{first / 'exo.db'}"}
+        exo = [sys.executable, "-m", "backend.cli"]
+        subprocess.run(
+            [*exo, "db", "upgrade"], cwd=first, env=env, check=True, capture_output=True, timeout=120
+        )
+        demo = subprocess.run(
+            [*exo, "demo"], cwd=first, env=env, check=True, capture_output=True, text=True, timeout=120
+        )
+        m = re.search(r"Demo login:\s*(\S+)\s*/\s*(\S+)", demo.stdout)
+        assert m, f"`exo demo` did not print the demo login: {demo.stdout!r}"
+        _INSTALLED.append((first / "exo.db", m.group(1), m.group(2)))
+    db, username, password = _INSTALLED[0]
+    for suffix in ("", "-wal", "-shm"):  # (exo demo has closed the database: its WAL is checkpointed, if any)
+        if Path(f"{db}{suffix}").exists():
+            shutil.copyfile(f"{db}{suffix}", f"{target}{suffix}")
+    return username, password
+
+
 class DemoServer:
-    """`exo db upgrade`, `exo demo` and `exo serve` on a fresh SQLite file, as a new user starts the service."""
+    """`exo serve` on a fresh SQLite file migrated and seeded by `exo db upgrade` and `exo demo` (run once per
+    test run, `_fresh_install`), as a new user starts the service."""
 
     def __init__(self, workdir: Path, env: dict | None = None) -> None:
         self.workdir = workdir
@@ -75,15 +123,7 @@ class DemoServer:
             }
         )
         exo = [sys.executable, "-m", "backend.cli"]
-        subprocess.run(
-            [*exo, "db", "upgrade"], cwd=workdir, env=self.env, check=True, capture_output=True, timeout=120
-        )
-        demo = subprocess.run(
-            [*exo, "demo"], cwd=workdir, env=self.env, check=True, capture_output=True, text=True, timeout=120
-        )
-        m = re.search(r"Demo login:\s*(\S+)\s*/\s*(\S+)", demo.stdout)
-        assert m, f"`exo demo` did not print the demo login: {demo.stdout!r}"
-        self.username, self.password = m.group(1), m.group(2)
+        self.username, self.password = _fresh_install(workdir / "exo.db", self.env)
         self.proc = subprocess.Popen(
             [*exo, "serve", "--host", "127.0.0.1", "--port", str(self.port)],
             cwd=workdir,

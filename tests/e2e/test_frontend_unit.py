@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.e2e.harness import frontend_lock
+
 FRONTEND = Path(__file__).resolve().parents[2] / "frontend"
 
 
@@ -19,15 +21,21 @@ FRONTEND = Path(__file__).resolve().parents[2] / "frontend"
     shutil.which("npm") is None, reason="npm is not installed (node 20 + npm are needed to build the web app)"
 )
 def test_vitest_suite_passes():
-    if not (FRONTEND / "node_modules" / ".bin" / "vitest").exists():
-        subprocess.run(
-            ["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"],
+    with frontend_lock():  # not while the other test process builds the web app
+        if not (FRONTEND / "node_modules" / ".bin" / "vitest").exists():
+            subprocess.run(
+                ["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"],
+                cwd=FRONTEND,
+                check=True,
+                timeout=600,
+            )
+        r = subprocess.run(
+            ["npm", "test", "--silent"],
             cwd=FRONTEND,
-            check=True,
-            timeout=600,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
         )
-    r = subprocess.run(
-        ["npm", "test", "--silent"], cwd=FRONTEND, capture_output=True, text=True, timeout=300, check=False
-    )
     assert r.returncode == 0, f"vitest failed:\n{r.stdout[-4000:]}\n{r.stderr[-2000:]}"
     assert "passed" in r.stdout
