@@ -181,11 +181,20 @@ def db_url(db_kind, request, tmp_path, sqlite_url) -> str:
     return url
 
 
+#: markers of the test files that take longest (a server, a browser, processes killed and restarted)
+LONG_MARKERS = ("browser", "slow")
+
+
 def pytest_collection_modifyitems(config, items) -> None:
     for item in items:
         callspec = getattr(item, "callspec", None)
         if callspec is not None and callspec.params.get("db_kind") == "postgres":
             item.add_marker(pytest.mark.postgres)
+    # the files that hold a browser or slow test first, each file's tests kept together and in order: `make test`
+    # hands files to its two processes in this order (pytest-xdist --dist loadfile), so the long ones start early
+    # and the many short ones even out the end
+    long_files = {item.path for item in items if any(item.get_closest_marker(m) for m in LONG_MARKERS)}
+    items.sort(key=lambda item: item.path not in long_files)  # stable: the order within each group is kept
 
 
 # --- the service --------------------------------------------------------------------------------------------

@@ -21,6 +21,7 @@ import time
 
 import httpx
 import pytest
+from playwright.sync_api import Error as PlaywrightError
 
 from tests.e2e.harness import REPO, DemoServer, ensure_built, view3d_scene
 
@@ -127,6 +128,10 @@ def tab_stops(page, n: int = 90) -> list:
     return page.evaluate("() => window.__stops.slice()")
 
 
+# realtime: besides the drawing it asserts that the server's heartbeat watchdog (5 s on the wall clock) never
+# paused the session while the page drew the 3D view in software WebGL, which only a machine given to this test
+# alone can hold it to (in one run beside the rest of the suite on 2 cores, the session was paused).
+@pytest.mark.realtime
 def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(server, token, browser):
     """The 3D view as a therapist with a GPU sees it (chosen by hand here): the arm, the path and the ball
     framed, the trunk with the demo patient's affected side (left) marked, none of viser's own controls or
@@ -153,13 +158,16 @@ def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(se
         page.click("button[lang=zh-CN]")
         page.wait_for_function("() => document.documentElement.lang === 'zh-CN'")
         deadline = time.monotonic() + LIVE_TIMEOUT_MS / 1000
-        while view3d_scene(page, server.viewer_port)[1] != "左侧（患侧）" and time.monotonic() < deadline:
-            page.wait_for_timeout(300)  # the view reloads in Chinese
-        frame, label = view3d_scene(page, server.viewer_port)
-        assert label == "左侧（患侧）"
-        page.wait_for_timeout(500)  # the reload that brought the Chinese label is done
-        frame, _ = view3d_scene(page, server.viewer_port)
-        assert frame.evaluate("document.documentElement.lang") == "zh-CN"
+        seen = (None, None)
+        while seen != ("左侧（患侧）", "zh-CN") and time.monotonic() < deadline:
+            page.wait_for_timeout(300)  # the view reloads in Chinese: its scene's words and its page
+            frame, label = view3d_scene(page, server.viewer_port)
+            try:
+                seen = (label, frame.evaluate("document.documentElement.lang"))
+            except PlaywrightError as exc:  # that frame was replaced meanwhile: look again
+                if "detached" not in str(exc):
+                    raise
+        assert seen == ("左侧（患侧）", "zh-CN"), seen
         page.wait_for_timeout(2000)
         page.evaluate("window.scrollTo(0, 0)")
         page.screenshot(path=str(SCREENSHOTS / "live-3d-view-zh.png"))
@@ -176,9 +184,11 @@ def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(se
         assert "hand-pad" in stops and "gains" in stops, ", ".join(map(str, stops))
         # the page drew the software-rendered 3D view through two loads and the Tab walks: its heartbeats (from a
         # worker, not the drawing) kept the session running, with no watchdog pause
-        assert api(server, token, "GET", f"/sessions/{sid}").json()["state"] == "running"
         events = api(server, token, "GET", f"/sessions/{sid}/events").json()
         events = events["items"] if isinstance(events, dict) else events
+        assert api(server, token, "GET", f"/sessions/{sid}").json()["state"] == "running", [
+            (e["t_s"], e["kind"], e["message"]) for e in events if not e["kind"].startswith("game.")
+        ]
         assert not [e for e in events if e["kind"] == "safety.watchdog"], events
     finally:
         stop(server, token, sid)

@@ -18,6 +18,9 @@ REACH_SHORT = {"repetitions": 1, "hold_s": (0.3, 0.4), "reach_max_s": 2.5, "retu
 WORKSPACE_SHORT = {"max_s": 3.5, "plateau_s": 0.6, "return_s": 2.5}
 ROM_SHORT = {"max_s": 3.0, "plateau_s": 0.6, "return_s": 1.5}
 
+# offline runs of whole protocols on two virtual patients: among the suite's longest (make test starts them early)
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def reaching():
