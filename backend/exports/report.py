@@ -41,6 +41,7 @@ from zoneinfo import ZoneInfo
 
 import numpy as np
 
+from controllers.adaptation import check_adaptation
 from outcomes.metrics import METRICS
 
 LANGS = ("en", "zh-CN")
@@ -128,6 +129,10 @@ STRINGS: dict[str, dict[str, str]] = {
         "sessions_done": "Sessions done",
         "done_of": "{done} of {n} prescribed (this one included)",
         "plan_gains": "Plan settings",
+        "aan": "Assist-as-needed",
+        "aan_text": "{what}; success band {lo}-{hi} % over {n} balls; {t} s per ball",
+        "aan_support": "support {a}-{b} %",
+        "aan_k1": "guidance K1 {a}-{b} N/m",
         "why": "Why it ended",
         "dose": "Dose given",
         "running_time": "Running time",
@@ -246,6 +251,10 @@ STRINGS: dict[str, dict[str, str]] = {
         "sessions_done": "已完成次数",
         "done_of": "{done} / {n}（处方次数，含本次）",
         "plan_gains": "方案设置",
+        "aan": "按需辅助",
+        "aan_text": "{what}；成功率区间 {lo}-{hi} %（最近 {n} 个球）；每球 {t} 秒",
+        "aan_support": "支撑 {a}-{b} %",
+        "aan_k1": "引导 K1 {a}-{b} N/m",
         "why": "结束原因",
         "dose": "训练剂量",
         "running_time": "运行时间",
@@ -1538,9 +1547,37 @@ def _plan_html(plan: Any, sessions_done: int | None, tr: _Tr) -> str:
         (tr("plan_dose"), sep.join(dose) or "—"),
         (tr("sessions_done"), done),
         (tr("plan_gains"), ("；" if tr.zh else "; ").join(settings) or "—"),
+        *([(tr("aan"), aan)] if (aan := _adaptation_text(plan, tr)) else []),
         (tr("notes"), _get(plan, "notes")),
     ]
     return _kv_table(rows)
+
+
+def _adaptation_text(plan: Any, tr: _Tr) -> str | None:
+    """The plan's assist-as-needed in words, its keys left out at the law's defaults (None without one)."""
+    table = _get(plan, "adaptation")
+    if not table:
+        return None
+    try:
+        c = check_adaptation(table)
+    except ValueError:
+        return None  # (a plan's table is checked when it is saved)
+    if c is None:
+        return None
+    what = []
+    if "support" in c.adapt:
+        what.append(tr("aan_support", a=fmt_number(c.support_pct_min), b=fmt_number(c.support_pct_max)))
+    if "K1" in c.adapt:
+        what.append(tr("aan_k1", a=fmt_number(c.K1_min), b=fmt_number(c.K1_max)))
+    timeout = (_get(plan, "game") or {}).get("ball_timeout_s")
+    return tr(
+        "aan_text",
+        what=("，" if tr.zh else ", ").join(what),
+        lo=fmt_number(c.target_success[0] * 100),
+        hi=fmt_number(c.target_success[1] * 100),
+        n=c.window_balls,
+        t=fmt_number(timeout) if timeout is not None else "—",
+    )
 
 
 def _patient_rows(patient: Any, tr: _Tr, ref_date: dt.date) -> list[tuple[str, Any]]:

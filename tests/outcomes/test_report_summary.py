@@ -352,3 +352,28 @@ def test_the_summary_lists_at_most_ten_events_that_matter():
 def test_generated_time_is_local():
     s = render({}, tz="Asia/Shanghai", generated_at=dt.datetime(2024, 5, 8, 23, 30, tzinfo=dt.UTC))
     assert "generated 9 May 2024, 07:30" in s
+
+
+def test_the_plans_assist_as_needed_is_in_the_report_in_both_languages():
+    plan = {
+        "id": 7,
+        "number": 2,
+        "mode": "active",
+        "device": "motor3",
+        "params": {},
+        "trajectory": {"kind": "line"},
+        "game": {"ball_timeout_s": 8},
+        "adaptation": {"adapt": ["support", "K1"], "support_pct_max": 60, "window_balls": 5},
+        "sessions_prescribed": 10,
+    }
+    en = html.unescape(report._plan_html(plan, 3, report._Tr("en")))
+    assert "Assist-as-needed" in en
+    assert "support 0-60 %, guidance K1 0-800 N/m; success band 70-85 % over 5 balls; 8 s per ball" in en
+    zh = html.unescape(report._plan_html(plan, 3, report._Tr("zh-CN")))
+    assert (
+        "按需辅助" in zh
+        and "支撑 0-60 %，引导 K1 0-800 N/m；成功率区间 70-85 %（最近 5 个球）；每球 8 秒" in zh
+    )
+    assert "Assist-as-needed" not in html.unescape(
+        report._plan_html({**plan, "adaptation": None}, 3, report._Tr("en"))
+    )
