@@ -186,9 +186,11 @@ def test_the_3d_view_is_framed_in_the_pages_language_and_lets_the_keyboard_go(se
         # worker, not the drawing) kept the session running, with no watchdog pause
         events = api(server, token, "GET", f"/sessions/{sid}/events").json()
         events = events["items"] if isinstance(events, dict) else events
-        assert api(server, token, "GET", f"/sessions/{sid}").json()["state"] == "running", [
-            (e["t_s"], e["kind"], e["message"]) for e in events if not e["kind"].startswith("game.")
-        ]
+        # on failure: the session's events and the page's heartbeat (where it runs, beats sent, the last answer)
+        assert api(server, token, "GET", f"/sessions/{sid}").json()["state"] == "running", (
+            [(e["t_s"], e["kind"], e["message"]) for e in events if not e["kind"].startswith("game.")],
+            page.evaluate("() => window.__exoHeartbeat"),
+        )
         assert not [e for e in events if e["kind"] == "safety.watchdog"], events
     finally:
         stop(server, token, sid)
