@@ -16,25 +16,13 @@ from typing import Annotated, Literal
 
 from pydantic import BeforeValidator, Field, StrictInt, StrictStr, ValidationInfo, field_validator
 
-from backend.core.scales import MAS_GRADES, POINTS_RANGE
+from backend.core.scales import MAS_GRADES, MAS_JOINTS, POINTS_RANGE, SCALE_CHOICES
 from backend.schemas.common import IsoDate, PublicModel, StrictModel, text
 
-Scale = Literal["fma_ue", "arat", "mas"]
-MasJoint = Literal[
-    "shoulder",
-    "elbow",
-    "wrist",
-    "fingers",
-    "shoulder_adductors",
-    "shoulder_internal_rotators",
-    "elbow_flexors",
-    "elbow_extensors",
-    "forearm_pronators",
-    "wrist_flexors",
-    "wrist_extensors",
-    "finger_flexors",
-]
-MasGrade = Literal["0", "1", "1+", "2", "3", "4"]
+# the scales, joints and grades as backend.core.scales lists them (the one list the routes and checks use too)
+Scale = Literal[SCALE_CHOICES]  # type: ignore[valid-type]
+MasJoint = Literal[MAS_JOINTS]  # type: ignore[valid-type]
+MasGrade = Literal[MAS_GRADES]  # type: ignore[valid-type]
 Note = text(0, 2000)
 Reason = text(1, 500)
 EARLIEST = dt.date(1900, 1, 1)
