@@ -5,7 +5,7 @@
  * again and answers 422 naming the key. No DOM, no fetch.
  */
 import { metaNow } from "./meta";
-import { t, trimNum, type Lang } from "./i18n";
+import { lang, t, trimNum, type Lang } from "./i18n";
 import type { Meta } from "./api";
 
 export interface AanForm {
@@ -32,8 +32,16 @@ export function aanDefault(key: string, m: Meta | null = metaNow()): unknown {
   return (m?.adaptation_defaults as Table | undefined)?.[key];
 }
 
-const num = (v: unknown): string => (typeof v === "number" && Number.isFinite(v) ? trimNum(v) : "");
-const pct = (v: unknown): string => (typeof v === "number" && Number.isFinite(v) ? trimNum(Math.round(v * 1000) / 10) : "");
+/** A number as the form shows it ("" when there is none); a share (0-1) in %. */
+export const num = (v: unknown): string => (typeof v === "number" && Number.isFinite(v) ? trimNum(v) : "");
+export const pct = (v: unknown): string => (typeof v === "number" && Number.isFinite(v) ? trimNum(Math.round(v * 1000) / 10) : "");
+
+export type AanIssue = "number" | "pick" | "missing";
+
+/** An issue `aanFromForm` found, in words. */
+export function aanIssueText(issue: AanIssue, l: Lang = lang.get()): string {
+  return t(issue === "number" ? "v_number" : issue === "pick" ? "aan_pick_one" : "v_missing", undefined, l);
+}
 
 /** A plan's or session's tables as the form. */
 export function aanToForm(adaptation: Table | null | undefined, game: Table | null | undefined): AanForm {
@@ -58,8 +66,8 @@ export function aanToForm(adaptation: Table | null | undefined, game: Table | nu
 
 /** The form as `{adaptation, game}` to send, with the issues found before sending (by field: `adaptation`,
  * `adaptation.target_success`, `game.ball_timeout_s`, ...). Empty fields are left out (the server's default). */
-export function aanFromForm(f: AanForm, gameBefore: Table | null | undefined): { adaptation: Table | null; game: Table; issues: Record<string, "number" | "pick" | "missing"> } {
-  const issues: Record<string, "number" | "pick" | "missing"> = {};
+export function aanFromForm(f: AanForm, gameBefore: Table | null | undefined): { adaptation: Table | null; game: Table; issues: Record<string, AanIssue> } {
+  const issues: Record<string, AanIssue> = {};
   const game: Table = { ...(gameBefore ?? {}) };
   const read = (raw: string, field: string): number | undefined => {
     const s = raw.trim().replace(",", ".");

@@ -1,11 +1,8 @@
 /** Assist-as-needed in the plan editor: on or off, what it adapts (support, guidance or both), the success band,
  * the ranges it keeps to and the time per ball that measures success (src/adaptation.ts holds the rules). */
 import { Field } from "../components";
-import { trimNum, useT } from "../i18n";
-import { aanDefault, type AanForm } from "../adaptation";
-
-const pctOf = (v: unknown) => (typeof v === "number" ? trimNum(Math.round(v * 1000) / 10) : "");
-const numOf = (v: unknown) => (typeof v === "number" ? trimNum(v) : "");
+import { useT } from "../i18n";
+import { aanDefault, num as numOf, pct as pctOf, type AanForm } from "../adaptation";
 
 export function AdaptationFields({ value, onChange, errors }: { value: AanForm; onChange: (v: AanForm) => void; errors: (field: string) => string[] }) {
   const tt = useT();

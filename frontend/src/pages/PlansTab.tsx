@@ -23,7 +23,7 @@ import { useStore } from "../store";
 import { guidancePresets, presetInForce, turnsGuidanceOff } from "../clinical";
 import { ClinicalFields, presetLabel, type ClinicalValues } from "./ClinicalFields";
 import { AdaptationFields } from "./AdaptationFields";
-import { aanFromForm, aanText, aanToForm, type AanForm } from "../adaptation";
+import { aanFromForm, aanIssueText, aanText, aanToForm, type AanForm } from "../adaptation";
 import { narrowIssues } from "../sessionForm";
 
 export { controllersFor };
@@ -413,8 +413,7 @@ function PlanEditor({ patient, plan, number, ranges, onDone }: { patient: Patien
     // assist-as-needed adapts support and guidance: the modes with the admittance law only
     const adaptable = mode !== "passive";
     const a = aanFromForm(adaptable ? aan : { ...aan, on: false }, plan?.game);
-    const aanWords = { number: tt("v_number"), pick: tt("aan_pick_one"), missing: tt("v_missing") };
-    for (const [k, v] of Object.entries(a.issues)) issues[k] = aanWords[v];
+    for (const [k, v] of Object.entries(a.issues)) issues[k] = aanIssueText(v);
     const body = {
       device,
       mode,

@@ -21,7 +21,7 @@ import { guidancePresets, presetInForce, turnsGuidanceOff } from "../clinical";
 import { defaultsFor, paramMeta } from "../meta";
 import { valueText } from "../sessionText";
 import { AdaptationFields } from "./AdaptationFields";
-import { aanFromForm, aanText, aanToForm, type AanForm } from "../adaptation";
+import { aanFromForm, aanIssueText, aanText, aanToForm, type AanForm } from "../adaptation";
 
 export { VP_PROFILES };
 
@@ -257,8 +257,7 @@ function NewSession({ patient, plans, initialPlan, onCancel }: { patient: Patien
     setClinicalIssues(own.issues);
     // assist-as-needed for a session without a plan (a plan's own is taken by the server)
     const a = aanFromForm(!plan && mode !== "passive" ? aan : { ...aan, on: false }, null);
-    const aanWords = { number: tt("v_number"), pick: tt("aan_pick_one"), missing: tt("v_missing") };
-    setAanIssues(Object.fromEntries(Object.entries(a.issues).map(([k, v]) => [k, aanWords[v]])));
+    setAanIssues(Object.fromEntries(Object.entries(a.issues).map(([k, v]) => [k, aanIssueText(v)])));
     if (Object.keys(own.issues).length || Object.keys(a.issues).length) return;
     if (turnsGuidanceOff(own.params, baseParams) && !confirm(tt("k1_zero_confirm"))) return;
     setBusy(true);
