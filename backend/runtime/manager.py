@@ -51,8 +51,11 @@ HEARTBEAT_MIN_INTERVAL_S = 0.2
 DEFAULT_SESSION_NICE = -10
 #: ... and first of all the real-time class SCHED_FIFO at this priority (see `worker.raise_priority`).
 DEFAULT_SESSION_RT_PRIORITY = 10
-#: Live sessions per CPU core the manager accepts (benchmarks/live_sessions.py measures what a core holds).
-MAX_LIVE_PER_CORE = 8
+#: Live sessions per CPU core the manager accepts: what a core holds with every stream watched and p99 lateness
+#: under 5 ms (benchmarks/live_sessions.py: 12 sessions on two cores passed three ramps of four, 10 failed the
+#: fourth at 116-147 us of CPU per step; 16 on two cores held once). A clinic's IT can set another figure with
+#: EXO_MAX_LIVE_SESSIONS after measuring its own machine.
+MAX_LIVE_PER_CORE = 6
 #: Environment variables handed to every session process as the server has them when the session starts.
 ENV_PREFIX = "EXO_"
 START_TIMEOUT_S = 180.0  # the first start waits for the fork server to load and compile everything
