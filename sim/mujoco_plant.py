@@ -358,6 +358,26 @@ class MujocoPlant:
         drives' dynamic braking until the next non-zero command (`MotorActuation.safe_command`)."""
         return np.asarray(self._act.safe_command(), dtype=float).copy()
 
+    def holding_command(self) -> np.ndarray | None:
+        """The command that holds the arm at rest where it stands, (dof,), or None where no command does until
+        the actuators are filled (valves: vented muscles hold no pose). Motors: the joints' gravity and passive
+        torque at rest (`qfrc_bias - qfrc_passive`: the arm's and the patient's segments), saturated to the
+        drives' range - what the drives held the arm with when it was placed there."""
+        if self._desc.actuator_kind != "motor_torque":
+            return None
+        mujoco.mj_forward(self.model, self.data)
+        tau = self.data.qfrc_bias[: self._dof] - self.data.qfrc_passive[: self._dof]
+        return np.clip(tau, self._u_lo, self._u_hi)
+
+    def restart_clock(self) -> None:
+        """Plant time restarts at 0 where the arm is now (the arm, the actuators and the sensor noise carry on):
+        a run whose arm was placed before it (`sim.session.placement`) starts its clock, and the virtual
+        patient's, there."""
+        self.data.time = 0.0
+        self._steps = 0
+        if self._patient is not None and callable(getattr(self._patient, "reset", None)):
+            self._patient.reset()
+
     def close(self) -> None:
         self._patient = None
 

@@ -4,7 +4,7 @@
     pose = "rest"        # default: how each device waits for a run - a PAM arm vented on its lower stops
                          # (vented valves cannot hold a pose), a motor arm held at the reference's first point
     pose = "path"        # at the reference's start, as a therapist places the arm before starting (a PAM
-                         # arm then starts there with its muscles vented: it sinks until the mode fills them)
+                         # arm is brought there and its muscles filled first: `sim.session.placement`)
     pose = "joints"      # at q0_deg (one angle per joint, deg), within the joints' ranges
     q0_deg = [10, 20, 30]
 

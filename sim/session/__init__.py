@@ -3,6 +3,7 @@
     core.py       SessionCore: plant + mode + safety supervisor + game + the sample row, clock-free
     parts.py      Factories (where each part comes from), SpecError (the part a spec got wrong)
     reference.py  SessionReference: the trajectory on the session's reference clock, approaches to it
+    placement.py  placing a simulated arm before its run: what holds it there (motor torque, filled muscles)
     game.py       the touch-the-ball game of seed 001 section 3
     states.py     the session states and end reasons
 

@@ -34,7 +34,9 @@ at its planned `duration_s` of running time (`completed`), by a command, or by a
 command is then held for `settle_s` more (logged), and `done` is set.
 
 Start pose: `start` (`sim.start`): by default a motor arm at the reference's first point, a PAM arm on its
-stops. A device that cannot be placed (`describe().extra["supports_reset"]` False: hardware behind the bridge)
+stops. A placed motor arm starts on its drives' holding torque, and a PAM arm placed at a pose is first brought
+there with its muscles filled, its clock restarted (`sim.session.placement`); the mode takes over from that
+command. A device that cannot be placed (`describe().extra["supports_reset"]` False: hardware behind the bridge)
 starts where it is, and a passive mode's joint reference first moves from the measured pose to the trajectory's
 start (`SessionReference.start_from`). A device that does not answer its set-up is a `SpecError` on "device"
 (a refusal naming it). A plant the device clocks (`device_clocked`) is paced by its own `step()`.
@@ -59,6 +61,7 @@ from controllers.adaptation import Adapter
 from outcomes.columns import SAFETY_CODES, STATE_CODES, columns_for
 from sim.plant import PlantError
 from sim.session.parts import Factories, SpecError, build_parts, resolve, stage
+from sim.session.placement import place
 from sim.session.states import FINAL_STATES, LIVE_STATES
 from sim.start import start_pose
 
@@ -181,6 +184,16 @@ class SessionCore:
                     'placed; it starts where it is (pose "rest")',
                 )
             q0 = None
+        # a valve-driven arm cannot be put at a pose (vented muscles hold none): it starts on its stops and is
+        # brought there before the run (`sim.session.placement`)
+        place_q0 = None
+        if (
+            self.assessment is None
+            and self.desc.actuator_kind == "valve_voltage"
+            and start.get("pose", "rest") != "rest"
+            and q0 is not None
+        ):
+            place_q0, q0 = q0, None
         try:
             self.obs = self.plant.reset(q0)
         except (PlantError, ValueError, OSError) as exc:
@@ -215,7 +228,7 @@ class SessionCore:
         self.done = False
         self.hand_force = np.zeros(3)
         self._hand_force_until = -1.0
-        self._ramp_from = self.supervisor.safe_command(self.obs)
+        self._ramp_from = self._held_command(place_q0)
         self._ramp_t0 = 0.0
         self.last_cmd = np.zeros(self.dof)
         self.last_applied = self._ramp_from.copy()
@@ -234,6 +247,26 @@ class SessionCore:
         self.estop_latency_ms: float | None = None
         self._pending_events: list[dict] = []
         self._set_up_adapter()
+
+    def _held_command(self, place_q0: np.ndarray | None) -> np.ndarray:
+        """The command the arm is held with when the session starts, which the mode takes over from: a PAM arm
+        placed at `place_q0` the command that brought it there; a motor arm the plant placed (simulation) the
+        drives' holding torque (`sim.session.placement`); otherwise the supervisor's safe command."""
+        self.placement: dict | None = None
+        if place_q0 is not None:
+            try:
+                self.obs, u, info = place(self.plant, self.supervisor, self.obs, place_q0, self.patient)
+            except PlantError as exc:
+                raise SpecError("start", f"start.pose: the arm could not be placed: {exc}") from exc
+            except ValueError as exc:
+                raise SpecError("start", str(exc)) from exc
+            self.placement = {"pose": (self.spec.get("start") or {}).get("pose"), **info}
+            return np.asarray(u, float)
+        hold = getattr(self.plant, "holding_command", None) if self.supports_reset else None
+        held = hold() if callable(hold) else None
+        if held is not None:
+            return np.clip(np.asarray(held, float), self.supervisor.u_min, self.supervisor.u_max)
+        return self.supervisor.safe_command(self.obs)
 
     def _set_up_adapter(self) -> None:
         """Assist-as-needed (`controllers.adaptation`), when the spec has an `adaptation` table: the adapter starts
@@ -334,6 +367,7 @@ class SessionCore:
                 "mode": self.mode_name,
                 "controller": self.controller,
                 "params": _jsonable(self.mode.params_dict()),
+                **({"placement": self.placement} if self.placement else {}),
             },
             user_id,
         )

@@ -27,6 +27,35 @@ def test_a_pam_arm_starts_on_its_stops_by_default_and_on_the_path_when_asked():
     assert first_deviation_m(path) < 0.01
 
 
+def test_a_pam_arm_placed_on_the_path_is_filled_first_and_trains_without_a_stop():
+    """Vented muscles hold no pose: a PAM arm put on the path fell 0.1 m off it and the deviation stop ended
+    the session 0.155 s in. Placed, it is brought there with its muscles filled before the run."""
+    res = run_scenario(
+        {**PAM_ACTIVE, "duration_s": 1.5, "start": {"pose": "path"}, "patient": {"profile": "moderate"}}
+    )
+    assert res.metrics["completed"], res.metrics["safety_events"]
+    assert not res.metrics["safety_events"]
+    assert first_deviation_m(res) < 0.005
+    assert float(np.max(res.samples["deviation_m"])) < 0.05
+    assert res.samples["t_s"][0] == 0.0  # the run's clock starts once the arm is there
+    start = next(e for e in res.events if e["kind"] == "state.running")
+    assert start["data"]["placement"]["pose"] == "path"
+    assert 0 <= start["data"]["placement"]["error_deg"] < 3.0
+
+
+def test_a_motor_arm_placed_is_held_by_its_drives_until_the_mode_takes_over():
+    """A placed motor arm starts on the torque that holds it (gravity), not on zero torque: it fell for 40 ms
+    at up to 0.8 rad/s while the mode's bumpless start held a zero command."""
+    res = run_scenario(
+        {"device": "motor5", "mode": "active", "duration_s": 0.1, "trajectory": {"kind": "line"}}
+    )
+    s = res.samples
+    assert float(np.max(np.abs(s["qdot"]))) < 0.02
+    assert float(np.max(np.abs(s["x_ee"] - s["x_ee"][0]))) < 2e-4
+    np.testing.assert_allclose(s["u_applied"][0], s["u_applied"][1], atol=1e-9)  # held, not ramped from 0
+    assert float(np.max(np.abs(s["u_applied"][0]))) > 1.0  # a 5-joint arm's gravity torque, N m
+
+
 def test_joints_pose_starts_at_q0_deg_and_a_bad_start_names_the_key():
     res = run_scenario(
         {
@@ -99,6 +128,8 @@ def test_metrics_from_s_sets_the_window_and_the_json_says_it():
         "mode": "passive",
         "duration_s": 1.0,
         "trajectory": {"kind": "sine", "frequency_hz": 0.5, "amplitude_deg": 10, "offset_deg": 30},
+        # 5 deg off the reference's start: the passive mode's approach to it is a start transient
+        "start": {"pose": "joints", "q0_deg": [25, 25, 25]},
     }
     whole = run_scenario(base).metrics
     late = run_scenario({**base, "metrics_from_s": 0.5}).metrics
