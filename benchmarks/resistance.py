@@ -10,7 +10,9 @@ patient achieves in resistance mode without trying harder.
 
 Devices: motor5 and motor3 (seed 001 arm, the Fig. 11/12 reach), and pam3 - where the active chain itself
 goes beyond both seeds (valve-driven PAMs that only pull): its path deviation and velocity tracking are
-printed too. Results: benchmarks/results/resistance.{json,md}.
+printed too. Each run is a session of the session core (`benchmarks.seed001_fig11_12.simulate`), the arm placed
+at the path's start (a PAM arm brought there with its muscles filled, `sim.session.placement`). Results:
+benchmarks/results/resistance.{json,md}.
 """
 
 from __future__ import annotations
@@ -34,12 +36,6 @@ CASES = {  # device: (resistance_n, patient force_n, sizing or None for the seed
 
 def _run(device, mode, strength, res_n, force_n, sizing):
     params = {} if mode == "active" else {"resistance_n": res_n}
-    path = None
-    if sizing is not None:  # pam3: its default reach
-        from sim.devices import Sizing, kinematics
-        from sim.trajectories import make_trajectory
-
-        path = make_trajectory({"kind": "line"}, device, kinematics(device, Sizing(**sizing)))
     r = simulate(
         device,
         params,
@@ -47,7 +43,7 @@ def _run(device, mode, strength, res_n, force_n, sizing):
         profile="moderate",
         duration_s=DURATION_S,
         seed=11,
-        path=path,
+        trajectory=None if sizing is None else {"kind": "line"},  # pam3: its default reach
         sizing=sizing,
         patient_kw={**PATIENT, "force_n": force_n, "strength": strength},
     )

@@ -11,8 +11,10 @@ q = 900, eps = 10, Gamma = diag(85, 25, 3, 1, 2) (diag(85, 25, 3) for motor3).
 Our set-up: the seed's arm (table 1 lengths: upper arm 277 mm, forearm 220 + 79 mm), a 75 kg patient's arm in
 it, joint friction of seed eq. 2, force-sensor noise; the `seed_fig10` virtual patient (irregular intent
 along the path with tremor, pauses and jumps, stopping at 4.5 s) instead of the seed's recorded torques; the
-reference is a forward reach rising 8 deg, 0.35 m long (the seed does not give its path). The arm starts
-at rest at the path's start, held by the previous mode (u_MFA starts at the holding torque).
+reference is a forward reach rising 8 deg, 0.35 m long (the seed does not give its path). Each run is a
+session of the session core (`sim.session.SessionCore`, as `exo simulate` and a live session run it, safety
+supervisor included), stepped as fast as it goes: the arm placed at the path's start (`start.pose = "path"`),
+held there by its drives' gravity torque, which the mode takes over from (`sim.session.placement`).
 
 Checks printed and kept: the orderings, the return-and-stop after 4.5 s (within 5 mm of the path and slower
 than 1 mm/s within 1 s), the K1 = 0 stop (loosely: under a tenth of its speed while pushed; and to the K1 > 0
@@ -42,41 +44,16 @@ PATH_LENGTH_M = 0.35
 WINDOW_S = 0.2  # speed = net displacement over this window (averages sensor noise)
 
 
-def bench_path(kin, device: str):
-    """The reference of the reproduction: a 0.35 m forward reach rising 8 deg from a low, near pose."""
-    from sim.trajectories import make_trajectory
-
-    dof = kin.dof
-    pa = kin.fk(np.radians(PATH_START_POSE_DEG[:dof]))
+def bench_points(kin) -> list:
+    """The reference of the reproduction: a 0.35 m forward reach rising 8 deg from a low, near pose (its two
+    points, m)."""
+    pa = kin.fk(np.radians(PATH_START_POSE_DEG[: kin.dof]))
     th = math.radians(PATH_RISE_DEG)
     pb = pa + PATH_LENGTH_M * np.array([math.cos(th), 0.0, math.sin(th)])
-    return make_trajectory(
-        {"kind": "line", "points_m": [pa.tolist(), pb.tolist()], "speed_m_s": 0.05}, device, kin
-    )
+    return [pa.tolist(), pb.tolist()]
 
 
-def hold_command(plant, mode_factory, q, hold_s: float = 2.0):
-    """The command that holds the arm at q: gravity torque on motors; on pam3 the valve voltages a passive
-    PID settles on after hold_s (the previous mode held the arm there), with no patient attached yet.
-    Returns (obs, command)."""
-    desc = plant.describe()
-    obs = plant.reset(q)
-    if desc.actuator_kind == "motor_torque":
-        return obs, plant.data.qfrc_bias.copy()
-    from sim.trajectories import make_trajectory
-
-    ref = make_trajectory({"kind": "hold", "angles_deg": np.degrees(q).tolist()}, desc)
-    pm = mode_factory("passive", "pid", desc, {})
-    u = np.zeros(desc.dof)
-    for _ in range(int(hold_s / DT)):
-        u, _ = pm.step(obs, ref, DT)
-        plant.write(u)
-        plant.step()
-        obs = plant.read()
-    return obs, u
-
-
-def simulate(
+def spec_of(
     device: str,
     params: dict,
     *,
@@ -85,78 +62,97 @@ def simulate(
     patient_kw: dict | None = None,
     duration_s: float = DURATION_S,
     seed: int = 7,
-    path=None,
-    record: bool = True,
+    trajectory: dict | None = None,
     sizing: dict | None = None,
 ) -> dict:
-    """One closed-loop run; returns time series (arrays) and the loop's wall time."""
-    from controllers.modes import make_mode
-    from sim.devices import Sizing, kinematics, make_plant
-    from sim.patient import VirtualPatient
+    """The session spec of one run (`sim.session.SessionCore`, the spec a live session's `backend.runtime.spec`
+    builds): the arm placed at the path's start (`start.pose = "path"`), no game, no heartbeat watchdog (no
+    client to watch), the supervisor's other limits as a live session's. path_points_m: the line's two points
+    (default `bench_points`)."""
+    from sim.devices import Sizing, kinematics
 
-    sizing = Sizing(**(SEED_SIZING if sizing is None else sizing))
-    kin = kinematics(device, sizing)
-    plant = make_plant(device, sizing=sizing, seed=seed)
-    desc = plant.describe()
-    path = path if path is not None else bench_path(kin, device)
+    sizing = dict(SEED_SIZING if sizing is None else sizing)
+    if trajectory is None:
+        points = bench_points(kinematics(device, Sizing(**sizing)))
+        trajectory = {"kind": "line", "points_m": points, "speed_m_s": 0.05}
     pkw = {"stop_after_s": STOP_S} if profile == "seed_fig10" else {}
     pkw.update(patient_kw or {})
-    patient = VirtualPatient(profile, desc.dof, path, seed=seed, **pkw)
-    obs, hold = hold_command(plant, make_mode, path.q_start())
-    plant.set_patient(patient)
-    m = make_mode(mode, "mfasmc", desc, params, kinematics=kin)
-    m.start(obs, hold)
-    t_hold = obs.t_s
-    n = int(round(duration_s / DT))
-    dof = desc.dof
-    t = np.zeros(n)
-    X = np.zeros((n, 3))
-    S = np.zeros(n)
-    DEV = np.zeros(n)
-    QD = np.zeros((n, dof))
-    QDD = np.zeros((n, dof))
-    TAU = np.zeros((n, dof))
-    TAUF = np.zeros((n, dof))
-    TRUE_TAU = np.zeros((n, dof))
-    U = np.zeros((n, dof))
+    return {
+        "device": device,
+        "mode": mode,
+        "controller": "mfasmc",
+        "trajectory": trajectory,
+        "params": params,
+        "sizing": sizing,
+        "virtual_patient": {"profile": profile, **pkw},
+        "safety": {"heartbeat_timeout_s": None},
+        "game": {"enabled": False},
+        "start": {"pose": "path"},
+        "duration_s": duration_s,
+        "seed": seed,
+        "settle_s": 0.0,
+    }
+
+
+def simulate(device: str, params: dict, *, record: bool = True, **spec_kw) -> dict:
+    """One closed-loop run of the session core (`sim.session.SessionCore`, as `exo simulate` and a live session
+    run it), stepped as fast as it goes; returns its samples' time series (arrays, from the core's own rows:
+    `outcomes.columns`), what the rows do not hold (F_g along the path, the patient's true torque), and the
+    loop's wall time."""
+    from outcomes.columns import signals
+    from sim.session import SessionCore
+
+    spec = spec_of(device, params, **spec_kw)
+    core = SessionCore(spec)
+    plant = core.plant
+    n = int(round(spec["duration_s"] / DT))
+    dof = core.dof
     FGT = np.zeros(n)
-    t0 = time.perf_counter()
-    for k in range(n):
-        u, tel = m.step(obs, path, DT)
-        plant.write(u)
-        plant.step()
-        if record:
-            t[k] = obs.t_s - t_hold
-            X[k] = tel["x"]
-            S[k] = tel["s_m"][0]
-            DEV[k] = tel["deviation_m"][0]
-            QD[k] = obs.qdot
-            QDD[k] = tel["qdot_d"]
-            TAU[k] = obs.tau_h
-            TAUF[k] = tel["tau_h_filtered"]
-            U[k] = u
-            FGT[k] = tel["F_g"] @ tel["tangent"]
-            TRUE_TAU[k] = plant.true_tau_h()
-        obs = plant.read()
-    wall = time.perf_counter() - t0
-    resets = int(tel["mfasmc_resets"][0])
-    plant.close()
+    TRUE_TAU = np.zeros((n, dof))
+    tel: dict = {}
+    try:
+        t0 = time.perf_counter()
+        core.start()
+        k = 0
+        while not core.done and k < n:
+            core.step()
+            if record:
+                tel = core.last_telemetry
+                FGT[k] = tel["F_g"] @ tel["tangent"]
+                TRUE_TAU[k] = plant.true_tau_h()
+            k += 1
+        wall = time.perf_counter() - t0
+        core.flush()
+        rows = np.concatenate([r for _, r in core.take_chunks()])
+        events = core.take_events()
+        resets = int(core.last_telemetry["mfasmc_resets"][0])
+        path = core.trajectory
+    finally:
+        core.close()
+    stops = [e for e in events if e["kind"].startswith("safety.")]
+    if len(rows) != n or core.end_reason != "completed":
+        raise RuntimeError(
+            f"{device} {spec['mode']} {params}: the run ended early ({core.end_reason}): {stops}"
+        )
+    sig = signals(core.columns, rows)
+    t = sig["t_s"] - sig["t_s"][0]
     return {
         "t": t,
-        "x": X,
-        "s": S,
-        "dev": DEV,
-        "qdot": QD,
-        "qdot_d": QDD,
-        "tau_h": TAU,
-        "tau_f": TAUF,
-        "tau_true": TRUE_TAU,
-        "u": U,
-        "fg_t": FGT,
+        "x": sig["x_ee"],
+        "s": sig["s_m"],
+        "dev": sig["deviation_m"],
+        "qdot": sig["qdot"],
+        "qdot_d": sig["qdot_d"],
+        "tau_h": sig["tau_h"],
+        "tau_f": sig["tau_h_f"],
+        "tau_true": TRUE_TAU[: len(t)],
+        "u": sig["u_applied"],
+        "fg_t": FGT[: len(t)],
         "wall_s": wall,
         "path": path,
         "resets": resets,
         "dof": dof,
+        "safety_events": stops,
     }
 
 
