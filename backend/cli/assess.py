@@ -1,5 +1,6 @@
 """`exo assess --device DEV --protocol rom|workspace|reaching --patient PROFILE [--seed N] [--json]
-[--figure PATH]`: one robotic assessment offline on a virtual patient (DESIGN section 6; sim.assess).
+[--figure PATH]`: one robotic assessment offline on a virtual patient (DESIGN section 6; sim.assess: an
+assessment session run in the session core as fast as it goes, the same as a live one of the same settings).
 
 Prints a short summary, or with `--json` one JSON object `{"protocol", "device", "results": {...},
 "trials": [...], ...}`. `--figure PATH` (workspace) writes a PNG of the reach hulls against the device's
@@ -55,7 +56,9 @@ def main(args: argparse.Namespace) -> int:
             f"{out.protocol} on {out.device}, patient {out.patient} (seed {out.seed}): {len(out.trials)} trials, "
             f"{out.simulated_s:.1f} s simulated in {out.wall_s:.1f} s"
         )
-        if out.protocol == "rom":
+        if not out.results:
+            print("  nothing measured: the run ended before the protocol began")
+        elif out.protocol == "rom":
             for t in out.trials:
                 print(
                     f"  {t['joint']:20s} {t['min_deg']:7.1f} .. {t['max_deg']:7.1f} deg  ROM {t['rom_deg']:6.1f} deg"

@@ -8,8 +8,13 @@ The robot is transparent: active mode (seed 001's MFA filter -> admittance -> MF
 compensation force (F_g = 0), no guidance (K1 = 0) and the mode's K2, so the arm goes where the patient
 pushes it and the patient holds their own arm up (sim.assess.rig: the virtual patient's strength against the
 arm's weight is what ends a weak patient's reach). Every protocol starts at the same centre posture of the
-device (`protocols.centre_pose`) and runs the Plant protocol's cycle with the safety supervisor, like
-`sim.scenario.run_scenario`; the deviation stop is off (no training path to leave).
+device (`protocols.centre_pose`); the deviation stop is off (no training path to leave).
+
+One driver: an offline assessment is an assessment session (`assessment_spec`: the spec's `assessment` table,
+`sim.assess.live`) run in the session core (`sim.session.SessionCore`: plant, mode, safety supervisor, the
+protocol's steps), started and stepped to its end as fast as it goes, as `sim.scenario.run_scenario` steps a
+training session. A live assessment session runs the same core paced to the clock; the same settings (device,
+sizing, patient, seed, options) give the same results to the last digit, live and offline.
 
 Protocols (defaults are the clinical protocol; every number can be shortened for tests):
 
@@ -67,13 +72,23 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sim.assess.rig import AssessmentError, Rig
+from sim.assess.rig import AssessmentError
 
-__all__ = ["PROTOCOLS", "AssessmentError", "AssessmentResult", "check_options", "run_assessment"]
+if TYPE_CHECKING:
+    from sim.session import SpecError
+
+__all__ = [
+    "PROTOCOLS",
+    "AssessmentError",
+    "AssessmentResult",
+    "assessment_spec",
+    "check_options",
+    "run_assessment",
+]
 
 PROTOCOLS = ("rom", "workspace", "reaching")
 
@@ -179,22 +194,49 @@ def settings_of(rig: Any, options: dict) -> dict:
     }
 
 
-def run_assessment(
+def assessment_spec(
     device: str,
     protocol: str,
-    patient: str = "moderate",
+    patient: str,
     *,
     seed: int = 0,
-    figure: str | Path | None = None,
     params: dict | None = None,
     sizing: dict | None = None,
     patient_overrides: dict | None = None,
-    **options: Any,
-) -> AssessmentResult:
-    """Run one protocol offline. device: a registered device; protocol: rom | workspace | reaching; patient: a
-    sim.patient profile; seed: the patient's, the plant's and the protocol's randomness; figure: a PNG path
-    (workspace); params: active-mode gains over the transparent defaults (K1 = 0, F_g = 0); options: the
-    protocol's settings (see the module docstring). Raises AssessmentError naming a bad argument."""
+    options: dict | None = None,
+) -> dict:
+    """The session core's spec of an offline assessment: an assessment session (`sim.assess.live`) as a live one
+    is built (`backend.runtime.spec`), the virtual patient `patient` with `patient_overrides`, and what an
+    offline run has no use for: no game, no heartbeat watchdog (no client to watch), no safe command held after
+    the end (no device to hand over)."""
+    from sim.assess.live import transparent_params
+
+    return {
+        "device": device,
+        "mode": "active",
+        "controller": "mfasmc",
+        "trajectory": None,
+        "params": transparent_params(params),
+        "sizing": dict(sizing or {}),
+        "virtual_patient": {"profile": patient, **(patient_overrides or {})},
+        "safety": {"heartbeat_timeout_s": None},
+        "game": {"enabled": False},
+        "seed": int(seed),
+        "settle_s": 0.0,
+        "assessment": {"protocol": protocol, "options": dict(options or {})},
+    }
+
+
+def _check_arguments(
+    device: str,
+    protocol: str,
+    patient: str,
+    seed: Any,
+    figure: str | Path | None,
+    overrides: dict | None,
+    options: dict,
+) -> None:
+    """run_assessment's arguments: AssessmentError naming the bad one."""
     from sim.devices import registered_devices
     from sim.patient import PROFILES
 
@@ -207,46 +249,114 @@ def run_assessment(
         raise AssessmentError(f"patient = {patient!r} is not one of {', '.join(PROFILES)}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**32:
         raise AssessmentError(f"seed = {seed!r} must be an integer in [0, 2^32)")
+    if "profile" in (overrides or {}):
+        raise AssessmentError("patient_overrides: the profile is the patient argument, not an override")
     check_options(protocol, options)
     if figure is not None and protocol != "workspace":
         raise AssessmentError(f"figure: only the workspace protocol draws a figure, not {protocol}")
+
+
+def _assessment_error(exc: SpecError) -> AssessmentError:
+    """A SpecError of the session core as an AssessmentError naming run_assessment's argument."""
+    msg = exc.message
+    if exc.field.startswith("assessment"):  # a protocol option: "assessment.options: distance_m = 0.3: ..."
+        return AssessmentError(msg.removeprefix("assessment.options: "))
+    arg = {"virtual_patient": "patient_overrides"}.get(exc.field, exc.field)
+    if arg == "patient_overrides":
+        msg = msg.removeprefix("patient: ")
+    return AssessmentError(msg if msg.startswith(arg) else f"{arg}: {msg}")
+
+
+def run_assessment(
+    device: str,
+    protocol: str,
+    patient: str = "moderate",
+    *,
+    seed: int = 0,
+    figure: str | Path | None = None,
+    params: dict | None = None,
+    sizing: dict | None = None,
+    patient_overrides: dict | None = None,
+    **options: Any,
+) -> AssessmentResult:
+    """Run one protocol offline: an assessment session in the session core (`assessment_spec`), started and
+    stepped to its end as fast as it goes. device: a registered device; protocol: rom | workspace | reaching;
+    patient: a sim.patient profile; seed: the patient's, the plant's and the protocol's randomness; figure: a PNG
+    path (workspace); params: active-mode gains over the transparent defaults (K1 = 0, F_g = 0); sizing: the
+    device's sizing (`sim.devices.Sizing` fields); patient_overrides: the virtual patient's keys over its
+    profile; options: the protocol's settings (see the module docstring). Raises AssessmentError naming a bad
+    argument, and what the protocol's own steps raise."""
+    from sim.assess import protocols as P
+    from sim.session import SessionCore, SpecError
+
+    _check_arguments(device, protocol, patient, seed, figure, patient_overrides, options)
     seed = int(seed)
     t_wall = time.perf_counter()
-    rig = Rig(
+    spec = assessment_spec(
         device,
+        protocol,
         patient,
         seed=seed,
-        params=dict(params or {}),
-        sizing=dict(sizing or {}),
-        patient_overrides=dict(patient_overrides or {}),
-        joint_space=(protocol == "rom"),
+        params=params,
+        sizing=sizing,
+        patient_overrides=patient_overrides,
+        options=options,
     )
-    from sim.assess import protocols as P
-
+    try:
+        core = SessionCore(spec)
+    except SpecError as exc:
+        raise _assessment_error(exc) from None
+    try:
+        events = _run_to_end(core, P.longest_s(protocol, options, core.dof))
+        simulated_s = float(core.obs.t_s)
+    finally:
+        core.close()
+    a = core.assessment
+    if a.exception is not None:
+        raise a.exception
+    out = a.result or {}
+    if out.get("error"):
+        raise RuntimeError(out["error"])
     fig_path = None
-    if protocol == "rom":
-        results, trials = P.run_rom(rig, **options)
-    elif protocol == "workspace":
-        results, trials, data = P.run_workspace(rig, **options)
-        if figure is not None:
-            from sim.assess.figure import workspace_figure
+    if figure is not None and a.data is not None:
+        from sim.assess.figure import workspace_figure
 
-            fig_path = str(workspace_figure(figure, data, device=device, patient=patient, results=results))
-    else:
-        results, trials = P.run_reaching(rig, reaching_rng(seed), **options)
-    events = rig.safety_events()
-    settings = settings_of(rig, options)
+        drawn = workspace_figure(figure, a.data, device=device, patient=patient, results=out["results"])
+        fig_path = str(drawn)
     return AssessmentResult(
         protocol=protocol,
         device=device,
         patient=patient,
         seed=seed,
-        results=results,
-        trials=trials,
-        settings=settings,
+        results=out.get("results") or {},
+        trials=out.get("trials") or [],
+        settings=out.get("settings") or {},
         safety_events=events[:50],
-        completed=rig.ok,
-        simulated_s=float(rig.t),
+        completed=bool(out.get("completed")),
+        simulated_s=simulated_s,
         wall_s=time.perf_counter() - t_wall,
         figure=fig_path,
     )
+
+
+def _run_to_end(core: Any, longest_s: float) -> list[dict]:
+    """Start the assessment session and step it until it is done; returns the supervisor's events ({t_s, kind,
+    cause}). Nobody resumes an offline run: a session the supervisor paused (interaction torque over the rating)
+    is stopped, and so is one still running after `longest_s` of plant time (a protocol that never ends); the
+    protocol then returns what it measured (`completed` False)."""
+    cap = int(math.ceil(longest_s / core.dt)) + 1
+    core.start()
+    while not core.done:
+        if core.state == "paused":
+            cause = "paused by the supervisor: nobody resumes an offline assessment"
+            core.apply({"op": "stop", "cause": cause})
+        elif core.steps >= cap and core.state == "running":
+            core.apply({"op": "stop", "cause": f"still running after {longest_s:g} s, its longest"})
+        core.step()
+        if core.chunks:  # the session's sample rows: the protocol keeps the samples it needs itself
+            core.take_chunks()
+    return [
+        {"t_s": e["t_s"], "kind": e["kind"][len("safety.") :], "cause": e["message"]}
+        for e in core.take_events()
+        if e["kind"].startswith("safety.")
+    ]

@@ -1,31 +1,34 @@
-"""A robotic assessment run live, inside the session core (`sim.session.core.SessionCore`).
+"""A robotic assessment inside the session core (`sim.session.core.SessionCore`): the one driver of its protocol.
 
 A session whose spec has an `assessment` table is an assessment session:
 
     "assessment": {"protocol": "rom" | "workspace" | "reaching", "options": {...}}
 
-(`options`: the protocol's settings, as `exo assess` takes them: `sim.assess.check_options`). It runs the same
-protocol steps as the offline run (`sim.assess.protocols`: one source), driven one control period at a time by
-the session core instead of by `Rig.run`:
+(`options`: the protocol's settings, as `exo assess` takes them: `sim.assess.check_options`). The session core
+drives the protocol's steps (`sim.assess.protocols`) through `LiveAssessment`, one control period at a time: a
+live assessment session paced to the clock (`backend.runtime`), or an offline one stepped as fast as it goes
+(`sim.assess.run_assessment`, `exo assess`). Both build the same spec, so both give the same results:
 
-- the robot is transparent, as offline: active mode, controller mfasmc, K1 = 0 and F_g = 0 under the session's
-  own params (`transparent_params`); the deviation stop is not armed (no training path);
+- the robot is transparent: active mode, controller mfasmc, K1 = 0 and F_g = 0 under the session's own params
+  (`transparent_params`); the deviation stop is not armed (no training path);
 - the arm starts at the protocol's centre posture (`protocols.centre_pose_for`): a motor arm is placed there; a
   PAM arm, which cannot be placed (its vented muscles hold no pose), starts on its stops and is brought there
-  first as offline (`rig.Approach`: passive pid along a minimum-jerk path, then held while its muscles fill;
+  first (`rig.Approach`: passive pid along a minimum-jerk path, then held while its muscles fill;
   instruction "start"), the active chain then taking over from the command applied last;
 - the patient's goal (`rig.Goal`, or `rig.JointGoal` for ROM) is the mode's reference and, in the simulation,
-  the virtual patient's target: the same strength-limited patient as offline (`rig.make_assessment_patient`),
-  from the session's `virtual_patient` table (`profile` and the patient's keys). Without one (a real patient on
-  the device) nobody is simulated; the instructions on screen are what the patient follows;
+  the virtual patient's target: the strength-limited patient of `rig.make_assessment_patient`, from the
+  session's `virtual_patient` table (`profile` and the patient's keys). Without one (a real patient on the
+  device) nobody is simulated; the instructions on screen are what the patient follows;
 - each `Run` step is a phase: its samples (t, q, x_ee of the session's own rows, at the control rate) are
-  collected while the session runs, the phase's stop rule is asked every `check_every` samples as offline, and
-  at its end the phase goes back to the protocol, which sets the next goal at that same step boundary;
+  collected while the session runs, the phase's stop rule is asked every `check_every` samples, and at its
+  end the phase goes back to the protocol, which sets the next goal at that same step boundary;
 - `status()` is the instruction in force for the stream frames (`frame()["assessment"]`): the step (move,
   reach, return, hold, go), which joint and limit, direction or target, the trial, and since when;
 - when the protocol returns, `result` holds {"protocol", "results", "trials", "settings", "completed"} and the
-  session ends as completed. A session that ends before (a stop, an e-stop, a guard) ends the protocol with
-  what it has measured (`abort`): `completed` False.
+  session ends as completed; `data` keeps what else the protocol returned (the workspace protocol's points, for
+  its figure: `sim.assess.figure`). A session that ends before (a stop, an e-stop, a guard) ends the protocol
+  with what it has measured (`abort`): `completed` False. Steps that raise end the session as faulted
+  (`fail`); `exception` keeps what they raised.
 
 While the session is paused the phase collects no samples (the goal's timing is plant time and runs on: a trial
 interrupted by a pause is measured as it is). Must not import `backend`.
@@ -129,6 +132,10 @@ class LiveAssessment:
         self._ok = True
         self.done = False
         self.result: dict | None = None
+        #: what else the protocol returned besides results and trials (workspace: its points, for the figure)
+        self.data: Any = None
+        #: what the protocol's steps raised, if they did (the session then faults: `fail`)
+        self.exception: Exception | None = None
         self.instruction: dict = {"step": "start"}
         self.instruction_t_s = 0.0
         self.phase_index = -1
@@ -186,7 +193,11 @@ class LiveAssessment:
 
         self._obs = obs
         self._begun = True
-        req = next(self._steps)
+        try:
+            req = next(self._steps)
+        except Exception as exc:
+            self.exception = exc
+            raise
         if not isinstance(req, Start):  # every protocol starts at its centre posture
             raise AssessmentError(f"{self.protocol}: the protocol did not begin at its centre posture")
         if self.joint_space:
@@ -218,7 +229,12 @@ class LiveAssessment:
         if k >= self._n:
             how = "time"
         elif self._req.stop is not None and k % self._req.check_every == 0:
-            if self._req.stop(Phase(self._T[:k], self._Q[:k], self._X[:k]), k):
+            try:
+                stop = self._req.stop(Phase(self._T[:k], self._Q[:k], self._X[:k]), k)
+            except Exception as exc:
+                self.exception = exc
+                raise
+            if stop:
                 how = "rule"
         if how is None:
             return []
@@ -273,9 +289,13 @@ class LiveAssessment:
             self._req = None
             self.done = True
             self.result = self._package(end.value, completed=self._ok)
+            self.data = end.value[2] if isinstance(end.value, tuple) and len(end.value) > 2 else None
             self.instruction = {"step": "done"}
             self.instruction_t_s = self.t
             return [self._instruction_event()]
+        except Exception as exc:
+            self.exception = exc
+            raise
         if not isinstance(req, Run):
             raise AssessmentError(f"{self.protocol}: a protocol starts once, at its centre posture")
         self._req = req

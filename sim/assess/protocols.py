@@ -3,14 +3,15 @@
 Each protocol is written once, as a generator of steps (`rom_steps`, `workspace_steps`, `reaching_steps`): it
 yields `Start` (the centre posture) and then `Run` requests (a phase: its time limit, its stop rule and the
 instruction the patient is given), receives each phase's samples (`rig.Phase`) back, and returns its results
-and trials. Two drivers run the same steps: `drive` on the offline rig (`sim.assess.rig.Rig`: `exo assess`), and
-the live session core (`sim.assess.live.LiveAssessment`, stepped one control period at a time by
-`sim.session.core.SessionCore`). So a live assessment and an offline one of the same settings compute their
-metrics with the same code from samples taken the same way.
+and trials. One driver runs them: the session core (`sim.session.core.SessionCore`), through
+`sim.assess.live.LiveAssessment`, one control period at a time; a live assessment session paces that core to the
+clock, `sim.assess.run_assessment` (`exo assess`) steps it as fast as it goes. So a live assessment and an
+offline one of the same settings run the same code on the same samples, and give the same results.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
@@ -26,19 +27,16 @@ from outcomes.metrics import (
     path_length_ratio,
     sparc,
 )
-from sim.assess.rig import AssessmentError, Phase, Rig, RigLike, angle_between_deg, fk_grid
+from sim.assess.rig import APPROACH_S, SETTLE_S, AssessmentError, Phase, RigLike, angle_between_deg, fk_grid
 
 __all__ = [
     "Run",
     "Start",
     "centre_pose",
     "centre_pose_for",
-    "drive",
+    "longest_s",
     "reaching_steps",
     "rom_steps",
-    "run_reaching",
-    "run_rom",
-    "run_workspace",
     "summarise",
     "workspace_steps",
 ]
@@ -80,20 +78,6 @@ class Run:
 Steps = Generator["Start | Run", Any, Any]
 
 
-def drive(rig: Rig, steps: Steps) -> Any:
-    """Run a protocol's steps on the offline rig (`Rig.start`, `Rig.run`); returns what the steps return."""
-    try:
-        req = next(steps)
-        while True:
-            if isinstance(req, Start):
-                rig.start(req.q0)
-                req = steps.send(None)
-            else:
-                req = steps.send(rig.run(req.max_s, req.stop, req.check_every))
-    except StopIteration as done:
-        return done.value
-
-
 def centre_pose(rig: RigLike) -> np.ndarray:
     """The centre posture of the rig's device (rad): `centre_pose_for(rig.desc)`."""
     return centre_pose_for(rig.desc)
@@ -105,6 +89,30 @@ def centre_pose_for(d: Any) -> np.ndarray:
         return np.radians(_CENTRE_DEG[d.device])
     f = np.resize(np.asarray(_CENTRE_FRACTIONS), d.dof)
     return d.q_min + f * (d.q_max - d.q_min)
+
+
+def longest_s(protocol: str, options: dict, dof: int) -> float:
+    """The longest a protocol can run (s of plant time) with these options (`sim.assess.check_options`) on an
+    arm of `dof` joints: every phase to its time limit, and a PAM arm's approach first. A driver's bound for a
+    protocol that never ends."""
+    steps: dict[str, Callable[..., Steps]] = {
+        "rom": rom_steps,
+        "workspace": workspace_steps,
+        "reaching": reaching_steps,
+    }
+    o = {
+        k: p.default
+        for k, p in inspect.signature(steps[protocol]).parameters.items()
+        if p.kind is p.KEYWORD_ONLY
+    }
+    o.update(options)
+    if protocol == "rom":  # per joint: toward each limit, then back
+        s = dof * (2 * o["max_s"] + o["return_s"])
+    elif protocol == "workspace":  # 8 directions and up, each there and back
+        s = (len(DIRECTIONS_8) + 1) * (o["max_s"] + o["return_s"])
+    else:  # per trial: the hold, the reach, the return
+        s = len(DIRECTIONS_8) * o["repetitions"] * (max(o["hold_s"]) + o["reach_max_s"] + o["return_s"])
+    return float(s) + APPROACH_S + SETTLE_S
 
 
 def _stats(values: list) -> dict:
@@ -152,11 +160,6 @@ def _return_to(rig: RigLike, x_centre: np.ndarray, max_s: float, pace_s: float, 
 
 
 # ---------------------------------------------------------------------------------------------------------- rom
-def run_rom(rig: Rig, **options: Any) -> tuple[dict, list[dict]]:
-    """`rom_steps` on the offline rig."""
-    return drive(rig, rom_steps(rig, **options))
-
-
 def rom_steps(
     rig: RigLike,
     *,
@@ -253,11 +256,6 @@ def _plateau_joint(rig: RigLike, j: int, plateau_s: float, tol_rad: float):
 
 
 # ---------------------------------------------------------------------------------------------------- workspace
-def run_workspace(rig: Rig, **options: Any) -> tuple[dict, list[dict], dict]:
-    """`workspace_steps` on the offline rig."""
-    return drive(rig, workspace_steps(rig, **options))
-
-
 def workspace_steps(
     rig: RigLike,
     *,
@@ -375,11 +373,6 @@ REACH_KEYS = (
     "sparc",
     "speed_maxima_count",
 )
-
-
-def run_reaching(rig: Rig, rng: np.random.Generator, **options: Any) -> tuple[dict, list[dict]]:
-    """`reaching_steps` on the offline rig."""
-    return drive(rig, reaching_steps(rig, rng, **options))
 
 
 def reaching_steps(

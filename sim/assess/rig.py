@@ -1,12 +1,12 @@
-"""The assessment rig: one device in active mode, transparent, with a virtual patient who holds their own arm.
+"""What an assessment's protocol steps run on: the patient's goals, the phases' samples, the strength-limited
+virtual patient, and the approach that brings a PAM arm to the start pose.
 
-Built from the parts of a session (`sim.scenario.load_scenario` validates the settings and
-`sim.scenario.build_scenario_parts` makes the plant, the kinematics, the mode and the safety supervisor, as
-for any session: `sim.session.parts`), then driven
-phase by phase: each phase gives the patient a goal (`Goal`: a Cartesian point reached at the patient's
-pace, or `JointGoal`: a joint pose) and runs the Plant protocol's cycle (read -> mode.step ->
-supervisor.filter -> write -> step) until the phase's stop rule or its time limit. Samples (t, q, x_ee) are
-kept per phase at the full control rate.
+There is no loop here: the session core (`sim.session.core.SessionCore`) steps the plant, the transparent
+active mode and the safety supervisor of an assessment session (spec `assessment`, `sim.assess.live`), as of
+any session, for the live runtime and for `sim.assess.run_assessment` alike. Each phase of a protocol gives the
+patient a goal (`Goal`: a Cartesian point reached at the patient's pace, or `JointGoal`: a joint pose), which is
+also the mode's reference; its samples (t, q, x_ee at the control rate) go back to the protocol as a `Phase`.
+`RigLike` is what the protocols' steps read of their driver (`sim.assess.live.LiveAssessment`).
 
 The robot is transparent: active mode (seed 001's admittance + MFASMC chain) with no compensation force
 (F_g = 0), no guidance (K1 = 0 unless asked) and the mode's K2. The deviation stop is not armed: an
@@ -34,8 +34,7 @@ Must not import `backend`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import mujoco
@@ -48,7 +47,6 @@ __all__ = [
     "Goal",
     "JointGoal",
     "StrengthLimitedPatient",
-    "Rig",
     "Approach",
     "Phase",
     "HEALTHY_MVC_NM",
@@ -214,9 +212,12 @@ class _MinJerk:
 
 class Approach:
     """A PAM arm brought from where it is (q_from, on its stops) to q0 (rad): passive `pid` along a minimum-jerk
-    path of APPROACH_S from t0_s, then SETTLE_S held at q0 while the muscles fill (`Rig.start`, and the live
-    assessment, `sim.assess.live`). `command(obs, dt)` is the passive mode's command for one control period;
-    `steps` how many periods it takes."""
+    path of APPROACH_S from t0_s, then SETTLE_S held at q0 while the muscles fill. A PAM arm cannot be placed at
+    a pose: its vented muscles do not hold one (placed at the centre posture it falls, the elbow past the
+    4.5 rad/s overspeed trip within 0.3 s), so it starts on its stops and is brought there the way a therapist
+    would; the session core steps this before the protocol begins, then hands the arm to the active chain from
+    the command applied last (`sim.assess.live`). Not part of the measurement. `command(obs, dt)` is the
+    passive mode's command for one control period; `steps` how many periods it takes."""
 
     def __init__(self, desc: Any, q_from: np.ndarray, q0: np.ndarray, t0_s: float):
         from controllers.modes import make_mode
@@ -241,8 +242,8 @@ class Phase:
 
 
 class RigLike(Protocol):
-    """What the protocols' steps read of whoever runs them: the offline `Rig`, or the live session core's
-    `sim.assess.live.LiveAssessment`."""
+    """What the protocols' steps read of whoever runs them: `sim.assess.live.LiveAssessment`, which the session
+    core drives (a test may hand the steps a stand-in)."""
 
     desc: Any
     dt: float
@@ -290,168 +291,6 @@ def make_assessment_patient(
     return StrengthLimitedPatient(
         vp, model, desc.joint_names, strength_fraction(vp.params.force_n, vp.params.strength)
     )
-
-
-@dataclass
-class Rig:
-    """Plant + transparent active mode + supervisor + strength-limited patient (see the module docstring)."""
-
-    device: str
-    profile: str
-    seed: int = 0
-    params: dict = field(default_factory=dict)
-    sizing: dict = field(default_factory=dict)
-    patient_overrides: dict = field(default_factory=dict)
-    joint_space: bool = False  # the patient's goals are joint poses (ROM) instead of points
-
-    def __post_init__(self) -> None:
-        from sim.scenario import ScenarioError, build_scenario_parts, load_scenario
-
-        params = {"K1": 0.0, "F_g": [0.0, 0.0, 0.0]}
-        params.update(self.params)
-        try:
-            scn = load_scenario(
-                {
-                    "device": self.device,
-                    "mode": "active",
-                    "controller": "mfasmc",
-                    "seed": self.seed,
-                    "params": params,
-                    "sizing": self.sizing,
-                    "game": {"enabled": False},
-                }
-            )
-            b = build_scenario_parts(scn)
-        except ScenarioError as exc:
-            raise AssessmentError(str(exc)) from None
-        self.plant, self.kin, self.mode, self.sup = b.plant, b.kin, b.mode, b.supervisor
-        self.desc = self.plant.describe()
-        self.dt = float(self.desc.control_period_s)
-        self.goal: Any = JointGoal(np.zeros(self.desc.dof)) if self.joint_space else Goal(np.zeros(3))
-        self.patient = make_assessment_patient(
-            self.profile,
-            self.desc,
-            self.plant.model,
-            self.goal,
-            self.seed,
-            self.patient_overrides,
-            self.joint_space,
-        )
-        self.vp = self.patient.vp
-        self.plant.set_patient(self.patient)
-        # the mode's reference: the patient's goal (a segment; a fixed point for joint goals)
-        self.ref: Any = self.goal if not self.joint_space else Goal(np.zeros(3))
-        self.events: list[dict] = []
-        self.plant_error: str | None = None
-        self._obs: Observation | None = None  # the newest reading, from start() on
-
-    @property
-    def obs(self) -> Observation:
-        """The plant's newest reading; a RuntimeError before `start()`."""
-        if self._obs is None:
-            raise RuntimeError("the assessment rig has not started: call start(q0) first")
-        return self._obs
-
-    # ------------------------------------------------------------------ lifecycle
-    def start(self, q0: np.ndarray) -> None:
-        """Bring the arm to q0 (rad) and hand it to the transparent active chain, bumpless.
-
-        A motor arm is placed at q0 and held there. A PAM arm cannot be placed: its vented muscles do not hold
-        a pose (placed at q0 it falls, the elbow past the 4.5 rad/s overspeed trip within 0.3 s), so it starts
-        on its stops and is driven to q0 the way a therapist would bring it there, in passive mode (`pid`)
-        along a minimum-jerk path of `APPROACH_S`, then held for `SETTLE_S` while the muscles fill; the active
-        chain then takes over from the command applied last. That approach is not part of the measurement."""
-        q0 = np.clip(np.asarray(q0, float), self.desc.q_min, self.desc.q_max)
-        if self.desc.actuator_kind == "valve_voltage":
-            self._obs = self.plant.reset(None)
-            u_last = self._approach(q0)
-        else:
-            self._obs = self.plant.reset(q0)
-            u_last = self.plant.safe_state()
-        if hasattr(self.mode, "start"):
-            self.mode.start(self.obs, u_last)
-        x = np.asarray(self.obs.x_ee, float)
-        if self.joint_space:
-            self.goal.q[:] = self.obs.q  # q0, or where the approach brought a PAM arm (within ~0.3 deg)
-            self.ref.hold(x)
-        else:
-            self.goal.hold(x)
-
-    def _approach(self, q0: np.ndarray) -> np.ndarray:
-        """Passive `pid` from where the arm is to q0 (minimum jerk, APPROACH_S), then SETTLE_S at q0, with the
-        supervisor on; returns the command applied last. AssessmentError when the arm cannot be brought there."""
-        approach = Approach(self.desc, np.asarray(self.obs.q, float), q0, float(self.obs.t_s))
-        obs, u = self.obs, self.plant.safe_state()
-        for _ in range(approach.steps):
-            command = approach.command(obs, self.dt)
-            u, evs = self.sup.filter(obs.t_s, obs, command, None) if self.sup is not None else (command, [])
-            if evs:
-                self.events.extend(evs)
-            if not self.ok:
-                raise AssessmentError(
-                    f"the {self.device} arm could not be brought to the start pose: "
-                    f"{self.events[-1].get('cause') if self.events else 'safety stop'}"
-                )
-            self.plant.write(u)
-            self.plant.step()
-            obs = self.plant.read()
-        self._obs = obs
-        return np.asarray(u, float).copy()
-
-    @property
-    def t(self) -> float:
-        return float(self.obs.t_s)
-
-    @property
-    def ok(self) -> bool:
-        return self.plant_error is None and not (self.sup is not None and self.sup.tripped)
-
-    def run(
-        self, max_s: float, stop: Callable[[Phase, int], bool] | None = None, check_every: int = 20
-    ) -> Phase:
-        """Run up to max_s seconds; `stop(phase_so_far, n)` is asked every `check_every` steps (n samples kept)."""
-        n = max(1, int(round(max_s / self.dt)))
-        dof = self.desc.dof
-        T = np.empty(n)
-        Q = np.empty((n, dof))
-        X = np.empty((n, 3))
-        plant, mode, sup, ref, dt = self.plant, self.mode, self.sup, self.ref, self.dt
-        how = "time"
-        k = 0
-        obs = self.obs
-        while k < n:
-            if not self.ok:
-                how = "safety" if self.plant_error is None else "plant_error"
-                break
-            command, _ = mode.step(obs, ref, dt)
-            if sup is not None:
-                applied, evs = sup.filter(obs.t_s, obs, command, None)
-                if evs:
-                    self.events.extend(evs)
-            else:
-                applied = command
-            plant.write(applied)
-            try:
-                plant.step()
-            except Exception as exc:  # PlantError: the run ends here, reported
-                self.plant_error = str(exc)
-                self.events.append({"t_s": obs.t_s, "kind": "plant_error", "cause": str(exc)})
-                how = "plant_error"
-                break
-            obs = plant.read()
-            T[k] = obs.t_s
-            Q[k] = obs.q
-            X[k] = obs.x_ee
-            k += 1
-            if stop is not None and k % check_every == 0:
-                if stop(Phase(T[:k], Q[:k], X[:k]), k):
-                    how = "rule"
-                    break
-        self._obs = obs
-        return Phase(T[:k].copy(), Q[:k].copy(), X[:k].copy(), how)
-
-    def safety_events(self) -> list[dict]:
-        return [{"t_s": e.get("t_s"), "kind": e.get("kind"), "cause": e.get("cause")} for e in self.events]
 
 
 def fk_grid(

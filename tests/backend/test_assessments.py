@@ -18,10 +18,9 @@ SHORT = {
     "workspace": {"max_s": 0.8, "plateau_s": 0.4, "return_s": 0.6},
     "reaching": {"repetitions": 1, "hold_s": [0.3, 0.4], "reach_max_s": 1.2, "return_s": 0.8},
 }
-# live and offline run the same protocol steps on the same plant, patient and seed; they differ only in the hand-over
-# to the active chain (the supervisor's safe command, the plant's offline): measured worst differences rom 8e-6 deg,
-# workspace 5e-8, reaching 3e-5 (of any summary number)
-TOL = 1e-3
+# live and offline are the same assessment session in the same session core (`sim.assess.assessment_spec`), the one
+# paced to the clock, the other stepped as fast as it goes: the same plant, patient, seed and protocol steps give the
+# same numbers to the last digit
 
 
 def _body(patient_id: int, protocol: str, **extra) -> dict:
@@ -97,8 +96,9 @@ def test_live_assessments_store_results_equal_to_offline(client, therapist_heade
         )
         live_n, off_n = _numbers(item["results"]), _numbers(offline.to_json()["results"])
         assert set(live_n) == set(off_n), protocol
-        worst = max(abs(live_n[k] - off_n[k]) for k in off_n)
-        assert worst <= TOL, (protocol, worst)
+        differ = {k: (live_n[k], off_n[k]) for k in off_n if live_n[k] != off_n[k]}
+        assert not differ, (protocol, differ)
+        assert item["trials"] == offline.to_json()["trials"], protocol
     assert page["items"][0]["results"]  # and the protocols' own keys (DESIGN section 6)
     by = {i["protocol"]: i["results"] for i in page["items"]}
     assert set(by["rom"]["rom_deg"]) == {"shoulder_abduction", "shoulder_flexion", "elbow_flexion"}

@@ -113,8 +113,11 @@ def test_workspace_weak_tremor_reaches_less(workspace):
 def test_rom_within_device_ranges(device, least_deg):
     """On the PAM arm too: it is brought from its stops to the start pose in passive mode and handed over
     (placed there vented, it fell past the overspeed trip within 0.3 s and the assessment ended empty)."""
+    from sim.assess.protocols import longest_s
+
     out = run_assessment(device, "rom", "moderate", seed=1, **ROM_SHORT)
     assert out.completed and not [e for e in out.safety_events if e["kind"] == "overspeed"]
+    assert out.simulated_s < longest_s("rom", ROM_SHORT, 3)
     names = ["shoulder_abduction", "shoulder_flexion", "elbow_flexion"]
     assert list(out.results["rom_deg"]) == names
     assert [t["joint"] for t in out.trials] == names
@@ -133,6 +136,28 @@ def test_bad_arguments_name_the_argument():
         run_assessment("motor3", "reaching", "moderate", repetitions=0)
     with pytest.raises(AssessmentError, match="unknown option 'distance_m' for rom"):
         run_assessment("motor3", "rom", "moderate", distance_m=0.1)
+    # what the session core refuses (a SpecError) comes out naming run_assessment's argument
+    with pytest.raises(AssessmentError, match="^params: unknown parameter 'K9'"):
+        run_assessment("motor3", "rom", "moderate", params={"K9": 1.0})
+    with pytest.raises(AssessmentError, match="^sizing: .*body_mass_kg"):
+        run_assessment("motor3", "rom", "moderate", sizing={"body_mass_kg": 5.0})
+    with pytest.raises(AssessmentError, match="^patient_overrides: unknown patient key 'bogus'"):
+        run_assessment("motor3", "rom", "moderate", patient_overrides={"bogus": 1})
+    with pytest.raises(AssessmentError, match="^patient_overrides: the profile"):
+        run_assessment("motor3", "rom", "moderate", patient_overrides={"profile": "weak_tremor"})
+    with pytest.raises(AssessmentError, match="^distance_m = 0.3: .*outside the pam3 workspace"):
+        run_assessment("pam3", "reaching", "moderate", distance_m=0.3)
+
+
+def test_a_protocol_still_running_past_its_longest_is_stopped(monkeypatch):
+    """The session core is stepped at most the protocol's longest (`protocols.longest_s`): then stopped, the
+    protocol returns what it measured."""
+    import sim.assess.protocols as P
+
+    monkeypatch.setattr(P, "longest_s", lambda protocol, options, dof: 1.0)
+    out = run_assessment("motor3", "rom", "moderate", seed=1, **ROM_SHORT)
+    assert not out.completed and out.simulated_s == pytest.approx(1.0, abs=0.01)
+    assert [t["joint"] for t in out.trials] == ["shoulder_abduction"]
 
 
 @pytest.mark.parametrize(
@@ -157,10 +182,11 @@ def test_cli_bad_arguments_exit_2(argv, word, capsys):
 
 
 def test_cli_json(capsys, monkeypatch):
-    import sim.assess.protocols as P
+    import sim.assess
 
-    real = P.run_rom
-    monkeypatch.setattr(P, "run_rom", lambda rig: real(rig, **ROM_SHORT))  # the clinical defaults take longer
+    real = sim.assess.run_assessment
+    # the clinical defaults take longer
+    monkeypatch.setattr(sim.assess, "run_assessment", lambda *a, **kw: real(*a, **kw, **ROM_SHORT))
     assert (
         exo(["assess", "--device", "motor3", "--protocol", "rom", "--patient", "weak_tremor", "--json"]) == 0
     )

@@ -1,10 +1,8 @@
-"""An assessment run inside the session core (`sim.assess.live`, spec `assessment`): the same protocol steps as the
-offline run (`sim.assess.protocols`), stepped one control period at a time; its instructions for the stream, its
-result event, its refusals. Short settings: about 2 s of CPU."""
+"""An assessment run inside the session core (`sim.assess.live`, spec `assessment`), stepped one control period at a
+time as a live session steps it: the same results as the offline run (`sim.assess.run_assessment`, which runs this
+same core), its instructions for the stream, its result event, its refusals. Short settings: about 2 s of CPU."""
 
 from __future__ import annotations
-
-import math
 
 import pytest
 
@@ -41,16 +39,20 @@ def _run(spec: dict, stop_after_s: float | None = None) -> tuple[SessionCore, li
     return core, events
 
 
+def _same(live: dict, offline) -> bool:
+    """The live result (the `assessment.result` event's data) and the offline one hold the same numbers."""
+    off = offline.to_json()
+    return all(live[k] == off[k] for k in ("results", "trials", "settings", "completed"))
+
+
 def test_live_rom_equals_offline_and_publishes_its_instructions():
     core, events = _run(SPEC)
     assert core.end_reason == "completed"
     (result,) = [e["data"] for e in events if e["kind"] == "assessment.result"]
     offline = run_assessment("motor3", "rom", "moderate", seed=3, **ROM)
     assert result["completed"] and result["protocol"] == "rom"
-    for joint, rom in offline.results["rom_deg"].items():
-        # the same steps on the same plant, patient and seed: only the hand-over to the active chain differs
-        # (the supervisor's safe command instead of the plant's); measured within 1e-5 deg
-        assert math.isclose(result["results"]["rom_deg"][joint], rom, abs_tol=1e-3), joint
+    # offline is this same session in the same core (`sim.assess.assessment_spec`): equal to the last digit
+    assert _same(result, offline)
     assert len(result["trials"]) == 3
     steps = [e["data"] for e in events if e["kind"] == "assessment.instruction"]
     assert [s["step"] for s in steps[:3]] == ["move", "move", "return"]
@@ -68,16 +70,15 @@ def test_live_rom_equals_offline_and_publishes_its_instructions():
 
 def test_live_rom_on_a_pam_arm_is_approached_then_equals_offline():
     """A PAM arm cannot be placed at the centre posture: live as offline it starts on its stops and is brought
-    there (passive, `rig.Approach`, 5 s) before the active chain takes over; the results are the same (measured:
-    equal to the last digit)."""
+    there (passive, `rig.Approach`, 5 s) before the active chain takes over; offline runs this same session: the
+    results are equal to the last digit."""
     core, events = _run({**SPEC, "device": "pam3"})
     assert core.end_reason == "completed"
     steps = [e["data"] for e in events if e["kind"] == "assessment.instruction"]
     assert steps[0]["step"] == "start" and steps[1]["step"] == "move" and steps[1]["since_s"] >= 5.0
     (result,) = [e["data"] for e in events if e["kind"] == "assessment.result"]
     offline = run_assessment("pam3", "rom", "moderate", seed=3, **ROM)
-    for joint, rom in offline.results["rom_deg"].items():
-        assert math.isclose(result["results"]["rom_deg"][joint], rom, abs_tol=1e-3), joint
+    assert result["completed"] and _same(result, offline)
 
 
 def test_a_stopped_assessment_keeps_what_it_measured():
