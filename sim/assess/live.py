@@ -13,7 +13,7 @@ live assessment session paced to the clock (`backend.runtime`), or an offline on
   (`transparent_params`); the deviation stop is not armed (no training path);
 - the arm starts at the protocol's centre posture (`protocols.centre_pose_for`): a motor arm is placed there; a
   PAM arm, which cannot be placed (its vented muscles hold no pose), starts on its stops and is brought there
-  first (`rig.Approach`: passive pid along a minimum-jerk path, then held while its muscles fill;
+  first (`sim.session.placement.Approach`: passive pid along a minimum-jerk path, then held while its muscles fill;
   instruction "start"), the active chain then taking over from the command applied last;
 - the patient's goal (`rig.Goal`, or `rig.JointGoal` for ROM) is the mode's reference and, in the simulation,
   the virtual patient's target: the strength-limited patient of `rig.make_assessment_patient`, from the

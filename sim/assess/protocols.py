@@ -27,7 +27,8 @@ from outcomes.metrics import (
     path_length_ratio,
     sparc,
 )
-from sim.assess.rig import APPROACH_S, SETTLE_S, AssessmentError, Phase, RigLike, angle_between_deg, fk_grid
+from sim.assess.rig import AssessmentError, Phase, RigLike, angle_between_deg, fk_grid
+from sim.session.placement import APPROACH_S, SETTLE_S
 
 __all__ = [
     "Run",

@@ -41,6 +41,7 @@ import mujoco
 import numpy as np
 
 from sim.plant import Observation
+from sim.session.placement import Approach
 
 __all__ = [
     "AssessmentError",
@@ -188,47 +189,12 @@ class StrengthLimitedPatient:
         return self._out.copy()
 
 
-APPROACH_S = 3.0  # a PAM arm's way from its stops to the start pose (passive, minimum jerk)
-SETTLE_S = 2.0  # then held there while its muscles fill, before the active chain takes over
-
-
-class _MinJerk:
-    """A joint-space reference from a to b (rad) along a minimum-jerk profile of T s from t0 (s), then b."""
-
-    def __init__(self, a: np.ndarray, b: np.ndarray, t0_s: float, T: float):
-        self.a, self.d, self.t0, self.T = a, b - a, t0_s, float(T)
-
-    def _u(self, t_s: float) -> float:
-        return min(max((t_s - self.t0) / self.T, 0.0), 1.0)
-
-    def q_ref(self, t_s: float) -> np.ndarray:
-        u = self._u(t_s)
-        return self.a + self.d * (u * u * u * (10.0 + u * (-15.0 + 6.0 * u)))
-
-    def qdot_ref(self, t_s: float) -> np.ndarray:
-        u = self._u(t_s)
-        return self.d * (30.0 * u * u * (1.0 - u) ** 2 / self.T)
-
-
-class Approach:
-    """A PAM arm brought from where it is (q_from, on its stops) to q0 (rad): passive `pid` along a minimum-jerk
-    path of APPROACH_S from t0_s, then SETTLE_S held at q0 while the muscles fill. A PAM arm cannot be placed at
-    a pose: its vented muscles do not hold one (placed at the centre posture it falls, the elbow past the
-    4.5 rad/s overspeed trip within 0.3 s), so it starts on its stops and is brought there the way a therapist
-    would; the session core steps this before the protocol begins, then hands the arm to the active chain from
-    the command applied last (`sim.assess.live`). Not part of the measurement. `command(obs, dt)` is the
-    passive mode's command for one control period; `steps` how many periods it takes."""
-
-    def __init__(self, desc: Any, q_from: np.ndarray, q0: np.ndarray, t0_s: float):
-        from controllers.modes import make_mode
-
-        self.mode = make_mode("passive", "pid", desc, {})
-        self.path = _MinJerk(np.asarray(q_from, float).copy(), np.asarray(q0, float), float(t0_s), APPROACH_S)
-        self.steps = int(round((APPROACH_S + SETTLE_S) / float(desc.control_period_s)))
-
-    def command(self, obs: Observation, dt: float) -> np.ndarray:
-        command, _ = self.mode.step(obs, self.path, dt)
-        return np.asarray(command, float)
+# A PAM arm cannot be placed at a pose: its vented muscles do not hold one (placed at the centre posture it falls,
+# the elbow past the 4.5 rad/s overspeed trip within 0.3 s), so it starts on its stops and is brought there the
+# way a therapist would (`Approach`: passive pid along a minimum-jerk path of APPROACH_S, then SETTLE_S held while
+# the muscles fill); the session core steps it before the protocol begins, then hands the arm to the active
+# chain from the command applied last (`sim.assess.live`). Not part of the measurement. One source with the
+# session's own placement (`sim.session.placement`).
 
 
 @dataclass
