@@ -62,6 +62,8 @@ USER_SYSTEM = "urn:exorehab:user"
 SESSION_SYSTEM = "urn:exorehab:session"
 ASSESSMENT_SYSTEM = "urn:exorehab:fhir:assessment"  # local code system of the robotic assessments' figures
 ASSESSMENT_ID_SYSTEM = "urn:exorehab:assessment"
+#: The training outcome metrics an assessment session's bundle keeps (see `session_bundle`).
+ASSESSMENT_SESSION_METRICS = ("duration_s",)
 OBS_CATEGORY = "http://terminology.hl7.org/CodeSystem/observation-category"
 DATA_ABSENT = "http://terminology.hl7.org/CodeSystem/data-absent-reason"
 _NAMESPACE = uuid.UUID("6f1b7c1e-3d2a-4c5e-9a8b-0e7d2f4c1a90")  # uuid5 namespace for stable fullUrls
@@ -396,7 +398,10 @@ def session_bundle(
     same field names; metrics: `outcomes.metrics.compute_session_metrics` output (None before the session ended:
     then only the Patient, Practitioner, Device and Procedure are exported). An assessment session's Procedure
     is coded as its protocol's assessment; `assessment`: its stored result, exported after the Procedure as the
-    patient bundle exports it (`assessment_observation`) and listed in the panel.
+    patient bundle exports it (`assessment_observation`) and listed in the panel. An assessment session carries
+    none of the training outcome metrics but its duration (`ASSESSMENT_SESSION_METRICS`): they measure tracking
+    of a training path the assessment does not have, and two of them share names with its own figures
+    (path_length_ratio, sparc) while measuring something else; its dose stays.
     """
     sid = _get(session, "id")
     pid = _get(patient, "id")
@@ -505,7 +510,7 @@ def session_bundle(
         unavailable = metrics.get("unavailable") or {}
         members = list(assessment_member)
         for name in METRICS:
-            if name not in metrics:
+            if name not in metrics or (protocol and name not in ASSESSMENT_SESSION_METRICS):
                 continue
             obs = _metric_observation(name, metrics[name], joint_names, unavailable.get(name), base)
             obs["id"] = f"{sid}-{name.replace('_', '-')}"

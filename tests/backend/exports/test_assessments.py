@@ -285,6 +285,15 @@ def test_an_assessment_sessions_fhir_bundle_is_an_assessment(client, therapist_h
     assert obs["effectiveDateTime"] == "2024-05-15T09:00:00Z"
     panel = next(o for o in observations(b) if o["id"].endswith("-panel"))
     assert panel["hasMember"][0]["reference"] == fhir._urn("assessment", obs["identifier"][0]["value"])
+    # no training outcome beside it (a training path's tracking, the game's balls, a second "path length ratio"
+    # measured another way): its duration and its dose only
+    ids = {o["id"] for o in observations(b)}
+    assert ids == {f"{sid}-panel", obs["id"], f"{sid}-duration-s", f"{sid}-exercise-duration", f"{sid}-dose"}
+    assert {m["reference"] for m in panel["hasMember"]} == {
+        e["fullUrl"]
+        for e in b["entry"]
+        if e["resource"]["resourceType"] == "Observation" and e["resource"]["id"] != panel["id"]
+    }
     # the patient bundle names the same session and the same result alike
     pb = client.get(f"/api/v1/patients/{assessed['pid']}/fhir", headers=therapist_headers).json()
     same = {e["fullUrl"]: e["resource"] for e in pb["entry"]}
