@@ -50,6 +50,7 @@ from backend.core.models import (
     User,
 )
 from backend.exports import fhir, report
+from backend.exports.assessments import is_assessment
 from backend.runtime.dose import store_dose
 from backend.runtime.samples import decode_chunk
 from backend.schemas.common import MAX_ID, ErrorResponse
@@ -635,7 +636,8 @@ def patient_progress(
     """Outcome metrics across the patient's ended sessions, oldest first, with the metric definitions; each
     session's date, plan, end reason and dose (running time, repetitions); the patient's plans with their
     targets (minutes per session, repetitions, sessions a week); the clinical scale scores, oldest first.
-    `mode` / `device` keep only the sessions in that mode / on that device (the plans and scales stay whole)."""
+    `mode` / `device` keep only the sessions in that mode / on that device (the plans and scales stay whole).
+    Assessment sessions are not training: they are left out (their results: `GET /patients/{id}/assessments`)."""
     from backend.api.scales import scale_rows
 
     patient = get_patient_for(db, user, patient_id)
@@ -648,9 +650,9 @@ def patient_progress(
         stmt = stmt.where(TrainingSession.mode == mode)
     if device is not None:
         stmt = stmt.where(TrainingSession.device == device)
-    rows = db.scalars(
-        stmt.order_by(TrainingSession.created_at.desc(), TrainingSession.id.desc()).limit(limit)
-    ).all()
+    rows = _training_rows(
+        db, stmt.order_by(TrainingSession.created_at.desc(), TrainingSession.id.desc()), limit
+    )
     items = []
     for row in reversed(rows):
         metrics = ensure_metrics(db, row, request) or {}
@@ -683,6 +685,20 @@ def patient_progress(
         "plans": [plan_brief(p) for p in plans],
         "scales": scales,
     }
+
+
+def _training_rows(db: Session, stmt: Any, limit: int) -> list[TrainingSession]:
+    """Up to `limit` rows of `stmt` (newest first) that are training sessions, not assessments (kind assessment:
+    a config with an `assessment` table, which SQL cannot test alike on SQLite and PostgreSQL)."""
+    out: list[TrainingSession] = []
+    offset = 0
+    while len(out) < limit:
+        page = db.scalars(stmt.limit(limit).offset(offset)).all()
+        out.extend(r for r in page if not is_assessment(r))
+        if len(page) < limit:
+            break
+        offset += limit
+    return out[:limit]
 
 
 SummaryDate = Annotated[dt.date | None, Query(description="YYYY-MM-DD, a local date in `tz`")]
@@ -824,6 +840,8 @@ def patient_summary(
     ).all()
     truncated = len(rows) > SUMMARY_MAX_SESSIONS
     rows = rows[:SUMMARY_MAX_SESSIONS]
+    if mode is not None:  # an assessment runs in no training mode (its results are the assessments' section)
+        rows = [r for r in rows if not is_assessment(r)]
     sessions = [{"session": r, "metrics": ensure_metrics(db, r, request)} for r in rows]
     ids = [r.id for r in rows]
     events: Sequence[SessionEvent] = []
@@ -907,6 +925,8 @@ def patient_summary(
         truncated=truncated,
         author=user.full_name or user.username,
         assessments=assessments,
+        mode=mode,
+        device=device,
     )
     audit.record(
         db,

@@ -91,6 +91,13 @@ SUMMARY_STRINGS: dict[str, dict[str, str]] = {
         "s_title": "Training summary",
         "s_period": "{a} – {b}",
         "s_generated": "ExoRehab · patient {pid} · generated {when} by {who} · dates and times in {tz}",
+        "s_filtered": "Only the sessions {what}: the counts, times and outcomes below cover these alone.",
+        "s_filter_mode": "in {mode}",
+        "s_filter_device": "on {device}",
+        "s_filter_assess": (
+            "The robotic assessments are shown whatever the mode: they run with the robot transparent, in no "
+            "training mode."
+        ),
         "overview": "Overview",
         "period": "Period",
         "n_sessions": "Sessions",
@@ -148,6 +155,10 @@ SUMMARY_STRINGS: dict[str, dict[str, str]] = {
         "s_title": "训练总结",
         "s_period": "{a} 至 {b}",
         "s_generated": "ExoRehab · 第 {pid} 号患者 · {who} 生成于 {when} · 日期和时间为 {tz}",
+        "s_filtered": "仅含{what}的训练：以下次数、时间和结果只统计这些训练。",
+        "s_filter_mode": "{mode}",
+        "s_filter_device": "在 {device} 上",
+        "s_filter_assess": "机器人评估不受模式筛选：评估时机器人为透明模式，不属于任何训练模式。",
         "overview": "概况",
         "period": "期间",
         "n_sessions": "训练次数",
@@ -673,6 +684,22 @@ def _safety_html(
     return f"<table>{head}{body}</table>{tail}"
 
 
+def _filter_notes(mode: str | None, device: str | None, tr: Any) -> tuple[str, str]:
+    """The line under the title naming the filter the sessions were chosen by, and the assessments section's
+    note under a mode filter ("" when there is none)."""
+    parts = []
+    if mode is not None:
+        parts.append(tr("s_filter_mode", mode=tr.pick(MODES.get(mode), mode)))
+    if device is not None:
+        parts.append(tr("s_filter_device", device=device))
+    if not parts:
+        return "", ""
+    what = ("" if tr.zh else " ").join(parts)
+    line = f"<p class='meta filter' data-testid='summary-filter'>{e(tr('s_filtered', what=what))}</p>"
+    note = f"<p class='meta'>{e(tr('s_filter_assess'))}</p>" if mode is not None else ""
+    return line, note
+
+
 def render_summary(
     *,
     patient: Any,
@@ -690,8 +717,11 @@ def render_summary(
     author: str | None = None,
     generated_at: dt.datetime | None = None,
     assessments: Sequence[Any] = (),
+    mode: str | None = None,
+    device: str | None = None,
 ) -> str:
-    """The summary page, HTML5 (UTF-8). sessions: [{"session": row, "metrics": {...} | None}] oldest first;
+    """The summary page, HTML5 (UTF-8). mode / device: the filter the sessions were chosen by (None: all), said
+    under the title so that a reader knows what the totals cover. sessions: [{"session": row, "metrics": {...} | None}] oldest first;
     events: the safety events of those sessions (dicts with session_id, kind, message, data, user_id,
     created_at, and `at`: when it happened, the session's start plus its session time, where known); scales: the clinical scale rows assessed in the range, oldest first; plans: the patient's plans
     shown (their `sessions_done` by id); users: {id: name}; date_from / date_to: the range's local days;
@@ -732,6 +762,7 @@ def render_summary(
         tz=_zone_name(zone, dt.datetime.combine(date_from, dt.time(12), zone)),
     )
     note = f"<p class='meta'>{e(tr('truncated', n=len(sessions)))}</p>" if truncated else ""
+    filtered, assess_note = _filter_notes(mode, device, tr)
     title = f"{tr('s_title')} - {_get(patient, 'name')} - {period}"
     html_lang = "zh-CN" if tr.zh else "en"
     return f"""<!DOCTYPE html>
@@ -742,7 +773,7 @@ def render_summary(
 <body>
 <p class="noprint"><button onclick="window.print()">{e(tr("print"))}</button></p>
 <h1>{e(tr("s_title"))} · {e(period)}</h1>
-<p class="meta">{e(generated)}</p>
+<p class="meta">{e(generated)}</p>{filtered}
 <div class="grid">
 <section><h2>{e(tr("patient"))}</h2>{_kv_table(_patient_rows(patient, tr, date_to))}</section>
 <section data-testid="summary-overview"><h2>{e(tr("overview"))}</h2>{
@@ -755,7 +786,7 @@ def render_summary(
     }</section>
 <section><h2>{e(tr("trends"))}</h2>{trend_html}{_first_last_table(training, tr, zone)}</section>
 <section data-testid="summary-scales"><h2>{e(tr("scales_h"))}</h2>{_scales_html(scales, users, tr)}</section>
-<section data-testid="summary-assessments"><h2>{e(assess.STRINGS[tr.lang]["over_time"])}</h2>{
+<section data-testid="summary-assessments"><h2>{e(assess.STRINGS[tr.lang]["over_time"])}</h2>{assess_note}{
         assess.history_html(assessments, tr, zone, before=date_from)
     }</section>
 <section class="keep" data-testid="summary-safety"><h2>{e(tr("safety_h"))}</h2>{

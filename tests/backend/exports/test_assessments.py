@@ -113,6 +113,36 @@ def test_summary_device_filter_keeps_the_devices_assessments(client, therapist_h
     assert "No robotic assessment on record." in section(r.text, "summary-assessments")
 
 
+def test_summary_mode_filter_says_so_and_leaves_the_assessment_sessions_out(
+    client, therapist_headers, assessed
+):
+    url = f"/api/v1/patients/{assessed['pid']}/summary"
+    q = {"from": "2024-05-01", "to": "2024-05-31", "tz": "UTC"}
+    whole = client.get(url, params=q, headers=therapist_headers).text
+    assert 'data-testid="summary-filter"' not in whole and "data-testid='summary-filter'" not in whole
+    assert "robotic assessment" in section(whole, "summary-sessions")
+    page = client.get(url, params={**q, "mode": "active"}, headers=therapist_headers)
+    assert page.status_code == 200, page.text
+    # the assessment sessions ran in active mode with the robot transparent: not active training
+    assert "robotic assessment" not in section(page.text, "summary-sessions")
+    assert "Only the sessions in active training" in text_of(page.text)
+    results = section(page.text, "summary-assessments")
+    assert "whatever the mode" in results and "ROM · shoulder abduction" in results
+    zh = client.get(
+        url, params={**q, "mode": "passive", "device": "motor3", "lang": "zh-CN"}, headers=therapist_headers
+    )
+    assert "仅含被动训练在 motor3 上的训练" in text_of(zh.text)
+
+
+def test_progress_leaves_the_assessment_sessions_out(client, therapist_headers, assessed):
+    """The training curves of the progress tab: an assessment session is not a training point."""
+    r = client.get(f"/api/v1/patients/{assessed['pid']}/progress", headers=therapist_headers)
+    assert r.status_code == 200, r.text
+    assert r.json()["items"] == []
+    listed = client.get(f"/api/v1/patients/{assessed['pid']}/sessions", headers=therapist_headers)
+    assert listed.json()["total"] == 7  # they are still the patient's sessions
+
+
 @pytest.mark.parametrize("lang", ["en", "zh-CN"])
 def test_an_assessment_sessions_report_says_its_protocol_and_result(
     client, therapist_headers, assessed, lang
