@@ -115,6 +115,7 @@ describe("the session history and the review say why a session ended and what it
   const sessions = [
     { ...base, id: 11, device: "motor5", mode: "active", state: "stopped", plan_id: null, end_reason: "safety_stop", end_detail: { guard: "deviation_stop", deviation_m: 0.112, limit_m: 0.1 }, dose: null },
     { ...base, id: 12, device: "motor3", mode: "active", state: "created", plan_id: 3, started_at: null, ended_at: null, end_reason: null, end_detail: null, dose: null },
+    { ...base, id: 14, kind: "assessment", protocol: "reaching", device: "motor3", mode: "active", state: "stopped", plan_id: null, end_reason: "completed", end_detail: null, dose: null, metrics: { duration_s: 30, path_rmse_m: 0.05, sparc: -2.5, balls_touched: 0 } },
     { ...base, id: 13, device: "motor3", mode: "active", state: "stopped", plan_id: 3, end_reason: "completed", end_detail: { cause: "planned duration 30 s reached" }, dose: { running_s: 30, running_s_by_mode: { active: 30 }, gains: { K1: { mean: 533.3, min: 200, max: 800 }, K2: { mean: 2, min: 2, max: 2 }, sigma: { mean: 0.05, min: 0.05, max: 0.05 } }, balls_touched: 9, balls_missed: 2, patient_work_j: 1.2, robot_work_j: 20.5, changes: 2 } },
   ];
   const plan = { id: 3, patient_id: 7, device: "motor3", mode: "active", controller: null, params: {}, trajectory: { kind: "line" }, sessions_prescribed: 10, minutes_per_session: 0.5, target_repetitions: 12, sessions_per_week: 3, sessions_done: 1, notes: null, archived: false, created_by_id: 1, created_at: "2026-01-01T10:00:00Z", updated_at: "2026-01-01T10:00:00Z" };
@@ -126,10 +127,10 @@ describe("the session history and the review say why a session ended and what it
       if (url.endsWith("/cancel")) return json({ ...sessions[1], state: "cancelled", end_reason: "cancelled", end_detail: { user_id: 1 } });
       if (url.includes("/plans")) return json({ items: [plan], total: 1 });
       if (url.includes("/progress")) return json({});
-      if (url.includes("/patients/7/sessions")) return json({ items: sessions, total: 3 });
+      if (url.includes("/patients/7/sessions")) return json({ items: sessions, total: sessions.length });
       if (url.includes("/sessions/13/events")) return json({ items: [{ seq: 5, t_s: 10, kind: "params.changed", message: "changed K1 800 -> 200", data: { changes: { K1: { old: 800, new: 200 } } }, user_id: 4, created_at: "2026-01-03T10:00:10Z" }], total: 1 });
       if (url.includes("/sessions/13/samples")) return json({ columns: ["t_s"], n: 0, data: { t_s: [] } });
-      if (url.includes("/sessions/13")) return json(sessions[2]);
+      if (url.includes("/sessions/13")) return json(sessions.find((s) => s.id === 13));
       return json(patient);
     });
   }
@@ -143,6 +144,12 @@ describe("the session history and the review say why a session ended and what it
     expect(root.querySelector("tr[data-session-id='11'] [data-testid=end-reason]")!.textContent).toBe("Stopped by the safety supervisor: the hand left the path by 112 mm (limit 100 mm)");
     expect(root.querySelector("tr[data-session-id='13'] [data-testid=end-reason]")!.textContent).toBe("Completed: the planned 0.5 min were reached");
     expect(root.querySelector("tr[data-session-id='13']")!.textContent).toContain("Plan 1");
+    // an assessment ran no training path and no game: no training outcome in its row, where its results are
+    const assess = root.querySelector("tr[data-session-id='14']")!;
+    expect(assess.querySelector("[data-testid=session-assessment]")!.textContent).toBe("Assessment: reaching");
+    expect(assess.querySelector("[data-testid=assessment-metrics-note]")!.textContent).toBe("Results on the Progress tab (training outcomes do not apply)");
+    expect(assess.querySelectorAll("td.num").length).toBe(0);
+    expect(root.querySelector("tr[data-session-id='13']")!.querySelectorAll("td.num").length).toBe(5);
     root.querySelector<HTMLButtonElement>("tr[data-session-id='12'] [data-testid=cancel-session]")!.click();
     await until(() => root.querySelector("tr[data-session-id='12'] [data-testid=end-reason][data-reason=cancelled]") !== null);
     expect(posts).toEqual(["/api/v1/sessions/12/cancel"]);

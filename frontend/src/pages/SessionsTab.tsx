@@ -158,9 +158,14 @@ export function SessionsTab({ patient }: { patient: Patient }) {
                       ) : null}
                     </td>
                     <td>{ended || s.started_at ? formatDuration(sessionDuration(s)) : tt("not_set")}</td>
-                    {KEY_METRICS.filter((k) => k !== "duration_s").map((k) => (
-                      <td class="num">{formatMetric(k, m[k], l)}</td>
-                    ))}
+                    {s.kind === "assessment" ? (
+                      // an assessment runs no training path and no game: its results are the protocol's
+                      <td colSpan={KEY_METRICS.length - 1} class="small muted" data-testid="assessment-metrics-note">
+                        {tt("as_results_elsewhere")}
+                      </td>
+                    ) : (
+                      KEY_METRICS.filter((k) => k !== "duration_s").map((k) => <td class="num">{formatMetric(k, m[k], l)}</td>)
+                    )}
                     <td class="row-actions">
                       {s.state === "created" ? (
                         <>
