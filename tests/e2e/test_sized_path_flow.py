@@ -4,7 +4,9 @@ pressed Start on its live page and run to its result; in a new plan, "Size to th
 plan's trajectory with an arc inside 80 % of the measured reach and draws it over the measured workspace; the
 saved plan starts a session that runs on that path.
 
-Screenshots: docs/screenshots/assessment-new.png, plan-sized-path.png."""
+Then the sessions tab (the assessment's row says where its results are) and the printable summary filtered to
+active sessions. Screenshots: docs/screenshots/assessment-new.png, plan-sized-path.png,
+sessions-with-assessment.png, summary-filtered.png."""
 
 from __future__ import annotations
 
@@ -126,6 +128,21 @@ def test_assessment_from_the_page_sizes_a_plan_whose_session_runs_on_it(server, 
         page.wait_for_selector("[data-testid=end-reason][data-reason=completed]", timeout=TIMEOUT_MS)
         t = api.get(f"/sessions/{tid}").json()
         assert t["state"] == "stopped" and t["end_reason"] == "completed", t
+        # --- back on the sessions tab: the training row has its outcomes, the assessment's says where its are
+        page.goto(f"{server.url}/patients/{pid}/sessions")
+        note = page.wait_for_selector(
+            f"tr[data-session-id='{sid}'] [data-testid=assessment-metrics-note]", timeout=TIMEOUT_MS
+        )
+        assert "Progress tab" in note.inner_text()
+        assert page.locator(f"tr[data-session-id='{tid}'] td.num").count() == 5
+        assert page.locator(f"tr[data-session-id='{sid}'] td.num").count() == 0
+        keep(page, "sessions-with-assessment")
+        # --- the printable summary of active sessions says it is filtered and lists no assessment as training
+        html = api.get(f"/patients/{pid}/summary", params={"mode": "active", "tz": "UTC"}).text
+        page.set_content(html)
+        assert "Only the sessions in active training" in page.inner_text("[data-testid=summary-filter]")
+        assert "robotic assessment" not in page.inner_text("[data-testid=summary-sessions]")
+        keep(page, "summary-filtered")
         assert not errors, errors
     finally:
         context.close()
