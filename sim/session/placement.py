@@ -83,8 +83,11 @@ def place(
     u = np.asarray(supervisor.safe_command(obs), float)
     try:
         for _ in range(approach.steps):
-            # the supervisor's clock runs up to 0, where the session's starts
-            u, _ = supervisor.filter(float(obs.t_s) - t_end, obs, approach.command(obs, dt), None)
+            # the supervisor's clock runs up to 0, where the session's starts; the placement is the server's
+            # own doing, before any client watches, so the watchdog is fed (every other guard acts)
+            t = float(obs.t_s) - t_end
+            supervisor.heartbeat(t)
+            u, _ = supervisor.filter(t, obs, approach.command(obs, dt), None)
             if supervisor.tripped:
                 raise ValueError(
                     f"start.pose: the {desc.device} arm could not be brought to its start pose: "

@@ -43,6 +43,38 @@ def test_a_pam_arm_placed_on_the_path_is_filled_first_and_trains_without_a_stop(
     assert 0 <= start["data"]["placement"]["error_deg"] < 3.0
 
 
+def test_placing_a_pam_arm_feeds_the_watchdog_and_a_trip_is_a_refusal_naming_start():
+    """The placement runs before any client can send a heartbeat: a live session's short watchdog must not
+    stop it. A guard that does trip (here the overspeed guard of joints rated very slow) refuses the session
+    on its `start`, naming the guard, not with a server error."""
+    spec = {
+        "device": "pam3",
+        "mode": "active",
+        "controller": "mfasmc",
+        "trajectory": {"kind": "line"},
+        "params": {},
+        "start": {"pose": "path"},
+        "safety": {"heartbeat_timeout_s": 1.0},
+        "game": {"enabled": False},
+        "virtual_patient": {"profile": "moderate"},
+    }
+    core = SessionCore(spec)
+    try:
+        assert core.placement is not None and core.placement["error_deg"] < 3.0
+        core.start()
+        for _ in range(200):
+            core.step()
+        assert core.state == "running"  # the session's own watchdog starts at its start
+    finally:
+        core.close()
+    # joints rated at 0.02 rad/s: the way from the stops trips the overspeed guard, and the session is refused
+    slow = {"heartbeat_timeout_s": 1.0, "qdot_max_rad_s": [0.02] * 3, "overspeed_trip_factor": 1.0}
+    with pytest.raises(SpecError) as err:
+        SessionCore({**spec, "safety": slow})
+    assert err.value.field == "start"
+    assert "could not be brought to its start pose" in err.value.message and "rad/s" in err.value.message
+
+
 def test_a_motor_arm_placed_is_held_by_its_drives_until_the_mode_takes_over():
     """A placed motor arm starts on the torque that holds it (gravity), not on zero torque: it fell for 40 ms
     at up to 0.8 rad/s while the mode's bumpless start held a zero command."""
