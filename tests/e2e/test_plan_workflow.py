@@ -328,8 +328,10 @@ def test_a_deviation_stop_says_safety_stop_and_the_guard_in_the_history_and_the_
     ).json()
     token = api.headers["Authorization"].split()[1]
     ws_url = server.url.replace("http", "ws") + f"/api/v1/sessions/{s['id']}/stream"
+    # started first, then watched, as the live page does: a stream opened on a session not yet live is told
+    # it has ended (hello, end), which raced the start under load
+    api.post(f"/sessions/{s['id']}/start").raise_for_status()
     with Stream(ws_url, token) as stream:
-        api.post(f"/sessions/{s['id']}/start").raise_for_status()
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
             try:  # the stream closes once the session has ended
