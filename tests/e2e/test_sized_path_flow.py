@@ -136,6 +136,10 @@ def test_assessment_from_the_page_sizes_a_plan_whose_session_runs_on_it(server, 
         assert "Progress tab" in note.inner_text()
         assert page.locator(f"tr[data-session-id='{tid}'] td.num").count() == 5
         assert page.locator(f"tr[data-session-id='{sid}'] td.num").count() == 0
+        # the table is wider than the page and scrolls; each row's Review stays inside the window
+        for row in (sid, tid):
+            box = page.locator(f"tr[data-session-id='{row}'] .row-actions a").bounding_box()
+            assert box is not None and box["x"] + box["width"] <= 1280, box
         keep(page, "sessions-with-assessment")
         # --- the printable summary of active sessions says it is filtered and lists no assessment as training
         html = api.get(f"/patients/{pid}/summary", params={"mode": "active", "tz": "UTC"}).text
