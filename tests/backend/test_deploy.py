@@ -141,3 +141,46 @@ def test_compose_file_runs_app_after_healthy_postgres():
     assert env["EXO_ENVIRONMENT"].startswith("${EXO_ENVIRONMENT:-production")
     assert "8000:8000" in app["ports"]
     assert (REPO / "scripts/start.sh").stat().st_mode & 0o111
+
+
+def _exo_names_read_by_the_code() -> set[str]:
+    """EXO_* names the service reads: `Settings` fields (EXO_ + the field upper-cased), the names the code and
+    the start script read by hand, and those the broker's configuration takes from its environment."""
+    import re
+
+    from backend.core.config import Settings
+
+    names = {f"EXO_{f.upper()}" for f in Settings.model_fields}
+    for path in [*REPO.glob("backend/**/*.py"), REPO / "scripts" / "start.sh", REPO / "deploy" / "nats.conf"]:
+        names |= set(re.findall(r"EXO_[A-Z0-9_]+", path.read_text(encoding="utf-8")))
+    return names
+
+
+def test_compose_services_run_real_exo_commands_with_variables_the_code_reads():
+    """docker cannot run here: what the compose file hands each container is checked against the program
+    instead - every `exo` command parses with the real command line, and every EXO_ variable is one the
+    service reads (a misspelt one would be ignored without a word)."""
+    from backend.cli import build_parser
+
+    services = yaml.safe_load((REPO / "docker-compose.yml").read_text())["services"]
+    known = _exo_names_read_by_the_code()
+    exo_services = 0
+    for name, svc in services.items():
+        env = svc.get("environment") or {}
+        unknown = sorted(k for k in env if k.startswith("EXO_") and k not in known)
+        assert not unknown, f"{name}: {unknown} are read by nothing"
+        cmd = svc.get("command") or []
+        if cmd[:1] == ["exo"]:
+            exo_services += 1
+            build_parser().parse_args(cmd[1:])  # SystemExit on an unknown command or option
+        elif name.startswith("app"):
+            assert cmd == ["bash", "scripts/start.sh"], (name, cmd)
+    assert exo_services >= 2  # the second replica and the runner
+    runner = next(s for n, s in services.items() if n.startswith("runner"))
+    args = build_parser().parse_args(runner["command"][1:])
+    assert args.broker.startswith("nats://nats:") and runner["environment"]["EXO_BROKER_USER"] == "exo-runner"
+    # every replica talks to the broker as the API user of deploy/nats.conf
+    conf = (REPO / "deploy" / "nats.conf").read_text()
+    for n, s in services.items():
+        if n.startswith("app"):
+            assert s["environment"]["EXO_BROKER_USER"] == "exo-api" and "exo-api" in conf, n
