@@ -94,7 +94,7 @@ def spec_of(
     }
 
 
-def simulate(device: str, params: dict, *, record: bool = True, **spec_kw) -> dict:
+def simulate(device: str, params: dict, **spec_kw) -> dict:
     """One closed-loop run of the session core (`sim.session.SessionCore`, as `exo simulate` and a live session
     run it), stepped as fast as it goes; returns its samples' time series (arrays, from the core's own rows:
     `outcomes.columns`), what the rows do not hold (F_g along the path, the patient's true torque), and the
@@ -109,17 +109,15 @@ def simulate(device: str, params: dict, *, record: bool = True, **spec_kw) -> di
     dof = core.dof
     FGT = np.zeros(n)
     TRUE_TAU = np.zeros((n, dof))
-    tel: dict = {}
     try:
         t0 = time.perf_counter()
         core.start()
         k = 0
         while not core.done and k < n:
             core.step()
-            if record:
-                tel = core.last_telemetry
-                FGT[k] = tel["F_g"] @ tel["tangent"]
-                TRUE_TAU[k] = plant.true_tau_h()
+            tel = core.last_telemetry
+            FGT[k] = tel["F_g"] @ tel["tangent"]
+            TRUE_TAU[k] = plant.true_tau_h()
             k += 1
         wall = time.perf_counter() - t0
         core.flush()
@@ -145,9 +143,9 @@ def simulate(device: str, params: dict, *, record: bool = True, **spec_kw) -> di
         "qdot_d": sig["qdot_d"],
         "tau_h": sig["tau_h"],
         "tau_f": sig["tau_h_f"],
-        "tau_true": TRUE_TAU[: len(t)],
+        "tau_true": TRUE_TAU,
         "u": sig["u_applied"],
-        "fg_t": FGT[: len(t)],
+        "fg_t": FGT,
         "wall_s": wall,
         "path": path,
         "resets": resets,

@@ -721,7 +721,8 @@ def render_summary(
     device: str | None = None,
 ) -> str:
     """The summary page, HTML5 (UTF-8). mode / device: the filter the sessions were chosen by (None: all), said
-    under the title so that a reader knows what the totals cover. sessions: [{"session": row, "metrics": {...} | None}] oldest first;
+    under the title so that a reader knows what the totals cover. sessions: [{"session": row, "metrics":
+    {...} | None}] oldest first;
     events: the safety events of those sessions (dicts with session_id, kind, message, data, user_id,
     created_at, and `at`: when it happened, the session's start plus its session time, where known); scales: the clinical scale rows assessed in the range, oldest first; plans: the patient's plans
     shown (their `sessions_done` by id); users: {id: name}; date_from / date_to: the range's local days;

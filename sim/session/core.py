@@ -228,6 +228,7 @@ class SessionCore:
         self.done = False
         self.hand_force = np.zeros(3)
         self._hand_force_until = -1.0
+        self.placement: dict | None = None  # what placing the arm did (`sim.session.placement`), if it was
         self._ramp_from = self._held_command(place_q0)
         self._ramp_t0 = 0.0
         self.last_cmd = np.zeros(self.dof)
@@ -252,7 +253,6 @@ class SessionCore:
         """The command the arm is held with when the session starts, which the mode takes over from: a PAM arm
         placed at `place_q0` the command that brought it there; a motor arm the plant placed (simulation) the
         drives' holding torque (`sim.session.placement`); otherwise the supervisor's safe command."""
-        self.placement: dict | None = None
         if place_q0 is not None:
             try:
                 self.obs, u, info = place(self.plant, self.supervisor, self.obs, place_q0, self.patient)

@@ -12,10 +12,10 @@ A simulated arm can be put at a pose by fiat (`plant.reset(q0)`), but what holds
   (`plant.restart_clock`): the run begins with the arm at q0 and its muscles filled, and its mode takes over
   from the command applied last.
 
-`place(plant, supervisor, obs, q0, patient)` does the second and returns the observation, the command that holds the arm
-and what it did (`placed_s`, `error_deg`: the largest joint's distance from q0). It is a ValueError naming the
-start pose when the arm cannot be brought there (a supervisor trip, a plant error, or more than
-`PLACE_TOLERANCE_DEG` away at the end).
+`place(plant, supervisor, obs, q0, patient)` does the second and returns the observation, the command that
+holds the arm and what it did (`placed_s`, `error_deg`: the largest joint's distance from q0). It is a
+ValueError naming the start pose when the arm cannot be brought there (a supervisor trip, or more than
+`PLACE_TOLERANCE_DEG` away at the end); a plant error is the plant's own (`PlantError`).
 
 Imports numpy and `controllers.modes` (the passive pid); never `backend`.
 """
@@ -72,7 +72,8 @@ def place(
     plant: Any, supervisor: Any, obs: Any, q0: np.ndarray, patient: Any = None
 ) -> tuple[Any, np.ndarray, dict]:
     """Bring a valve-driven arm from where it is (`obs`, on its stops) to q0 (rad) before its run (see the module
-    docstring); `patient`, the virtual patient attached to the plant, is detached meanwhile. Returns (obs at q0 with plant time 0, the command applied last, {"placed_s", "error_deg"})."""
+    docstring); `patient`, the virtual patient attached to the plant, is detached meanwhile. Returns (obs at q0
+    with plant time 0, the command applied last, {"placed_s", "error_deg"})."""
     desc = plant.describe()
     dt = float(desc.control_period_s)
     q0 = np.asarray(q0, float)
